@@ -1,0 +1,37 @@
+# The two commands of the README: `make demo` (train, evaluate, plot) and `make test` (lint, types, tests).
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test test-fast bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	# The CPU build of PyTorch, pinned: a looser requirement can pull a multi-GB CUDA build.
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/dqtcp train --preset paper-single --seed 0 --out runs/demo --force
+	$(BIN)/dqtcp evaluate runs/demo
+	@echo "Fig. 5-style plot: runs/demo/reward.png"
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/mypy
+	MPLBACKEND=Agg $(BIN)/pytest -q -m "slow or not slow"
+
+test-fast: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/pytest -q -m "not slow"
+
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks.paper_single
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,183 @@
+"""The ``dqtcp`` command: train, evaluate, oracle and presets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from dqtcp import config as config_mod
+from dqtcp.errors import DqtcpError, RunError
+from dqtcp.scenario import PRESET_NOTES, PRESETS
+
+EXAMPLES = {
+    "train": "examples:\n  dqtcp train --preset paper-single --seed 0 --out runs/single\n"
+    "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000",
+    "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json",
+    "oracle": "examples:\n  dqtcp oracle --preset paper-single --json\n  dqtcp oracle --preset paper-single --set radius=3",
+}
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", help=f"base preset ({', '.join(PRESETS)}); default paper-single or the config's")
+    p.add_argument("--config", type=Path, help="TOML config file with [scenario], [agent] and [train] tables")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. radius=5 or agent.lr=0.001 (repeatable)",
+    )
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``dqtcp`` command."""
+    top = argparse.ArgumentParser(prog="dqtcp", description="Deep Q-learning for target k-coverage by UAVs (DQTCP).")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = sub.add_parser(
+        "train", help="train DQN UAVs and write a run folder", epilog=EXAMPLES["train"], formatter_class=fmt
+    )
+    _scenario_args(p)
+    p.add_argument("--seed", type=int, help="seed of the run (same as --set train.seed=S)")
+    p.add_argument("--episodes", type=int, help="training episodes (same as --set train.episodes=N)")
+    p.add_argument("--out", type=Path, help="run folder to write (default runs/PRESET-seedS)")
+    p.add_argument("--force", action="store_true", help="replace the run folder if it exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser(
+        "evaluate",
+        help="run a trained run's greedy policy and score it against the oracle",
+        epilog=EXAMPLES["evaluate"],
+        formatter_class=fmt,
+    )
+    p.add_argument("run", type=Path, help="run folder written by dqtcp train")
+    p.add_argument("--episodes", type=int, default=10, help="episodes to run (default 10)")
+    p.add_argument(
+        "--layouts", choices=("fixed", "random"), default="fixed", help="the run's own layout, or fresh random layouts"
+    )
+    p.add_argument("--seed", type=int, default=12345, help="seed of the random layouts (default 12345)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    p = sub.add_parser(
+        "oracle",
+        help="the exact optimal return of a scenario's layout (one UAV)",
+        epilog=EXAMPLES["oracle"],
+        formatter_class=fmt,
+    )
+    _scenario_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    sub.add_parser("presets", help="list the built-in scenarios")
+    return top
+
+
+def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.RunConfig:
+    return config_mod.load(args.config, preset=args.preset, overrides=[*args.overrides, *extra])
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from dqtcp.train import train
+
+    extra = []
+    if args.seed is not None:
+        extra.append(f"train.seed={args.seed}")
+    if args.episodes is not None:
+        extra.append(f"train.episodes={args.episodes}")
+    cfg = _load(args, extra)
+    out = args.out or Path("runs") / f"{cfg.preset}-seed{cfg.train.seed}"
+    if out.exists():
+        if not args.force:
+            raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
+        shutil.rmtree(out)
+    result = train(cfg, out=out, progress=not args.quiet)
+    final = result.final
+    print(f"trained {result.episodes} episodes in {result.wall_time:.1f} s -> {out}")
+    _print_table(
+        {k: final[k] for k in ("return", "optimum", "optimality", "k_coverage", "mean_k_coverage") if k in final},
+        "greedy policy",
+    )
+    print(f"plots: {out / 'reward.png'}  {out / 'kcoverage.png'}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from dqtcp.evaluate import run_episodes
+    from dqtcp.policies import GreedyPolicy
+    from dqtcp.runs import load_agents
+
+    if args.episodes < 1:
+        raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
+    cfg, agents = load_agents(args.run)
+    scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
+    episodes = run_episodes(scenario, GreedyPolicy(agents), args.episodes, seed=args.seed)
+    summary = episodes.summary()
+    if args.json:
+        print(json.dumps({"run": str(args.run), "layouts": args.layouts, **summary}, indent=2))
+    else:
+        _print_table(summary, f"greedy policy of {args.run} on {args.layouts} layouts")
+    return 0
+
+
+def cmd_oracle(args: argparse.Namespace) -> int:
+    from dqtcp import oracle
+
+    cfg = _load(args)
+    plan = oracle.solve_single(cfg.scenario)
+    if args.json:
+        print(json.dumps({"preset": cfg.preset, **plan.to_dict()}, indent=2))
+    else:
+        print(f"optimal return: {plan.value:g} (never sensing: {cfg.scenario.no_coverage_return:g})")
+        print("plan: " + " ".join(_runs_of(plan.to_dict()["actions"])))  # type: ignore[arg-type]
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    for name, sc in PRESETS.items():
+        print(
+            f"{name:14s} n={sc.n_uavs} k={sc.k} m={sc.n_targets} {sc.width}x{sc.height} R={sc.radius:g} steps={sc.max_steps}: {PRESET_NOTES.get(name, '')}"
+        )
+    return 0
+
+
+def _runs_of(actions: list[str]) -> list[str]:
+    out: list[str] = []
+    for a in actions:
+        if out and out[-1].split(" x")[0] == a:
+            name, _, count = out[-1].partition(" x")
+            out[-1] = f"{name} x{int(count or 1) + 1}"
+        else:
+            out.append(a)
+    return out
+
+
+def _print_table(values: dict[str, Any], title: str) -> None:
+    print(title)
+    for key, value in values.items():
+        print(f"  {key:18s} {value:10.4g}" if isinstance(value, float) else f"  {key:18s} {value}")
+
+
+COMMANDS = {"train": cmd_train, "evaluate": cmd_evaluate, "oracle": cmd_oracle, "presets": cmd_presets}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; a DqtcpError becomes one line on stderr and exit code 2."""
+    args = parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except DqtcpError as exc:
+        print(f"dqtcp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dqtcp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

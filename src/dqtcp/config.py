@@ -1,0 +1,216 @@
+"""A run's whole configuration: the scenario, the agent's learning parameters and the training budget.
+
+A config file is TOML with up to three tables and an optional base preset::
+
+    preset = "paper-single"      # start from a preset (default: paper-single)
+    [scenario]                   # any field of dqtcp.scenario.Scenario
+    radius = 5
+    [agent]                      # any field of AgentConfig
+    lr = 0.001
+    [train]                      # any field of TrainConfig
+    episodes = 2000
+
+``--set key=value`` overrides use the same names; a key without a table (``radius=5``) is a scenario key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+from dqtcp import scenario as scenario_mod
+from dqtcp import settings
+from dqtcp.errors import ConfigError
+from dqtcp.scenario import Scenario
+from dqtcp.settings import require, setting, tomllib
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """One DQN agent's learning parameters (the paper's individualised parameters and the rest)."""
+
+    lr: float = setting(1e-3, "Adam learning rate")
+    gamma: float = setting(0.99, "discount factor")
+    epsilon_start: float = setting(1.0, "exploration rate at the first episode")
+    epsilon_end: float = setting(0.02, "exploration rate after the decay")
+    epsilon_decay_episodes: int = setting(300, "episodes over which epsilon falls linearly from start to end")
+    epsilon_spread: float = setting(
+        4.0,
+        "spread of exploration rates across the batch: environment i of B explores with "
+        "epsilon ** (1 + spread * i / (B - 1)), so some keep exploring while others exploit (0 = one rate)",
+    )
+    hidden: tuple[int, ...] = setting((128, 128), "hidden layer sizes of the Q-network")
+    batch_size: int = setting(128, "minibatch size of a gradient step")
+    loss: Literal["mse", "huber"] = setting("mse", "TD loss: the paper's squared error, or Huber")
+    double: bool = setting(True, "Double DQN targets (the online network picks, the target network rates)")
+    n_step: int = setting(1, "steps of reward in a TD target before bootstrapping (1 = the paper's)")
+    target_update: int = setting(200, "gradient steps between hard target-network copies (when tau = 1)")
+    tau: float = setting(1.0, "Polyak rate of the target network per gradient step (1 = hard copies)")
+    grad_clip: float = setting(10.0, "gradient norm clip (0 = none)")
+    reward_scale: float = setting(0.0, "factor applied to rewards inside the learner (0 = 1 / largest step reward)")
+
+    def __post_init__(self) -> None:
+        require(math.isfinite(self.lr) and self.lr > 0, "agent.lr", f"must be > 0, got {self.lr}")
+        require(0.0 <= self.gamma <= 1.0, "agent.gamma", f"must be in [0, 1], got {self.gamma}")
+        for key in ("epsilon_start", "epsilon_end"):
+            v = getattr(self, key)
+            require(0.0 <= v <= 1.0, f"agent.{key}", f"must be in [0, 1], got {v}")
+        require(
+            self.epsilon_decay_episodes >= 1,
+            "agent.epsilon_decay_episodes",
+            f"must be >= 1, got {self.epsilon_decay_episodes}",
+        )
+        require(
+            0.0 <= self.epsilon_spread <= 100.0,
+            "agent.epsilon_spread",
+            f"must be in [0, 100], got {self.epsilon_spread}",
+        )
+        require(
+            len(self.hidden) >= 1 and all(1 <= h <= 8192 for h in self.hidden),
+            "agent.hidden",
+            f"must be a non-empty list of sizes in [1, 8192], got {list(self.hidden)}",
+        )
+        require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
+        require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")
+        require(1 <= self.n_step <= 100, "agent.n_step", f"must be in [1, 100], got {self.n_step}")
+        require(self.target_update >= 1, "agent.target_update", f"must be >= 1, got {self.target_update}")
+        require(0.0 < self.tau <= 1.0, "agent.tau", f"must be in (0, 1], got {self.tau}")
+        require(
+            math.isfinite(self.grad_clip) and self.grad_clip >= 0,
+            "agent.grad_clip",
+            f"must be >= 0, got {self.grad_clip}",
+        )
+        require(
+            math.isfinite(self.reward_scale) and self.reward_scale >= 0,
+            "agent.reward_scale",
+            f"must be >= 0, got {self.reward_scale}",
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """The training budget and loop settings."""
+
+    episodes: int = setting(600, "training episodes, counted over all environments of the batch")
+    num_envs: int = setting(8, "environments stepped together by the engine")
+    updates_per_step: int = setting(4, "gradient steps per step of the batch")
+    learning_starts: int = setting(1000, "transitions stored before the first gradient step")
+    buffer_size: int = setting(100_000, "replay capacity in transitions")
+    eval_every: int = setting(40, "episodes between greedy evaluations (0 = only at the end)")
+    eval_episodes: int = setting(1, "episodes per greedy evaluation (more help with random layouts)")
+    seed: int = setting(0, "seed of every random generator of the run")
+    threads: int = setting(1, "torch threads (one is fastest for small networks)")
+
+    def __post_init__(self) -> None:
+        require(1 <= self.episodes <= 100_000_000, "train.episodes", f"must be in [1, 1e8], got {self.episodes}")
+        require(1 <= self.num_envs <= 65536, "train.num_envs", f"must be in [1, 65536], got {self.num_envs}")
+        require(
+            0 <= self.updates_per_step <= 1000,
+            "train.updates_per_step",
+            f"must be in [0, 1000], got {self.updates_per_step}",
+        )
+        require(self.learning_starts >= 0, "train.learning_starts", f"must be >= 0, got {self.learning_starts}")
+        require(self.buffer_size >= 1, "train.buffer_size", f"must be >= 1, got {self.buffer_size}")
+        require(self.eval_every >= 0, "train.eval_every", f"must be >= 0, got {self.eval_every}")
+        require(
+            1 <= self.eval_episodes <= 100_000,
+            "train.eval_episodes",
+            f"must be in [1, 100000], got {self.eval_episodes}",
+        )
+        require(self.seed >= 0, "train.seed", f"must be >= 0, got {self.seed}")
+        require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
+
+
+SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train": TrainConfig}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything a run needs; written to and read from ``config.toml`` in the run folder."""
+
+    scenario: Scenario
+    agent: AgentConfig
+    train: TrainConfig
+    preset: str = "paper-single"
+
+    def to_toml(self) -> str:
+        """The resolved configuration as TOML, every value explicit."""
+        lines = [f'preset = "{self.preset}"', ""]
+        for name in SECTIONS:
+            lines.append(f"[{name}]")
+            for key, value in settings.to_mapping(getattr(self, name)).items():
+                lines.append(f"{key} = {_toml_value(value)}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return (
+            repr(value)
+            if math.isfinite(value)
+            else ("inf" if value > 0 else "-inf")
+            if not math.isnan(value)
+            else "nan"
+        )
+    return str(value)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file as data, or a ConfigError saying why it cannot be read."""
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("config", f"file {str(path)!r} does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError("config", f"file {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def build(
+    data: Mapping[str, Any] | None = None,
+    preset: str | None = None,
+    overrides: Iterable[str] = (),
+) -> RunConfig:
+    """Resolve a configuration: preset, then the file's tables, then ``key=value`` overrides."""
+    data = dict(data or {})
+    unknown = set(data) - set(SECTIONS) - {"preset"}
+    if unknown:
+        raise ConfigError(
+            sorted(unknown)[0], f"no such table or key; a config holds 'preset' and the tables {', '.join(SECTIONS)}"
+        )
+    name = preset or data.get("preset") or "paper-single"
+    if not isinstance(name, str):
+        raise ConfigError("preset", f"expected a preset name, got {name!r}")
+    tables: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for section in SECTIONS:
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ConfigError(section, "expected a table of settings")
+        tables[section].update(table)
+    for text in overrides:
+        key, value = settings.parse_override(text)
+        section, dot, field = key.partition(".")
+        if not dot:
+            section, field = "scenario", key
+        if section not in SECTIONS:
+            raise ConfigError(key, f"unknown table {section!r}; tables are {', '.join(SECTIONS)}")
+        tables[section][field] = value
+    scenario = scenario_mod.from_mapping(tables["scenario"], base=scenario_mod.preset(name))
+    agent = settings.from_mapping(AgentConfig, tables["agent"], section="agent")
+    train = settings.from_mapping(TrainConfig, tables["train"], section="train")
+    return RunConfig(scenario=scenario, agent=agent, train=train, preset=name)
+
+
+def load(path: Path | None = None, preset: str | None = None, overrides: Iterable[str] = ()) -> RunConfig:
+    """Resolve a configuration from an optional TOML file, an optional preset and overrides."""
+    data = read_toml(path) if path is not None else {}
+    return build(data, preset=preset, overrides=overrides)

@@ -1,0 +1,127 @@
+"""A DQN agent: Q-network, target network, epsilon-greedy acting and the TD update.
+
+Replay lives in :mod:`dqtcp.replay`, the loop that feeds both in :mod:`dqtcp.train`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from dqtcp.config import AgentConfig
+from dqtcp.replay import Batch
+
+
+def q_network(obs_size: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    """An MLP from an observation vector to one Q-value per action."""
+    layers: list[nn.Module] = []
+    width = obs_size
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.ReLU()]
+        width = h
+    layers.append(nn.Linear(width, n_actions))
+    return nn.Sequential(*layers)
+
+
+def linear_epsilon(config: AgentConfig, episode: float) -> float:
+    """The exploration rate after ``episode`` episodes: a linear fall from start to end."""
+    frac = min(1.0, max(0.0, episode / config.epsilon_decay_episodes))
+    return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+
+
+def epsilon_ladder(epsilon: float, count: int, spread: float) -> NDArray[np.float64]:
+    """Per-environment rates epsilon ** (1 + spread * i / (count - 1)): from epsilon down to near zero.
+
+    Ape-X's idea: a batch of explorers at different rates sees both wide exploration and the greedy
+    path, so the replay never loses either.
+    """
+    if count == 1 or spread == 0:
+        return np.full(count, epsilon)
+    return epsilon ** (1.0 + spread * np.arange(count) / (count - 1))
+
+
+class DQNAgent:
+    """One DQN learner with its own parameters.
+
+    Args:
+        obs_size: length of the observation vector.
+        n_actions: number of discrete actions.
+        config: learning parameters.
+        seed: seed of the network's initial weights.
+        reward_scale: factor applied to rewards before learning (returns are reported unscaled).
+    """
+
+    def __init__(
+        self, obs_size: int, n_actions: int, config: AgentConfig, seed: int, reward_scale: float = 1.0
+    ) -> None:
+        self.config = config
+        self.n_actions = n_actions
+        self.reward_scale = reward_scale
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.online = q_network(obs_size, n_actions, config.hidden)
+        self.target = copy.deepcopy(self.online)
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.updates = 0
+
+    @torch.no_grad()
+    def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """Q-values of a batch of observations, shape (batch, n_actions)."""
+        return self.online(torch.as_tensor(obs)).numpy()
+
+    def act(
+        self, obs: NDArray[np.float32], epsilon: NDArray[np.float64] | float, rng: np.random.Generator
+    ) -> NDArray[np.int64]:
+        """Epsilon-greedy actions for a batch of observations (one rate per row, or one for all)."""
+        greedy = self.q_values(obs).argmax(-1)
+        explore = rng.random(len(obs)) < epsilon
+        random_actions = rng.integers(0, self.n_actions, size=len(obs))
+        return np.where(explore, random_actions, greedy).astype(np.int64)
+
+    def update(self, batch: Batch) -> float:
+        """One gradient step on the TD error of ``batch``; returns the loss."""
+        cfg = self.config
+        with torch.no_grad():
+            next_q = self.target(batch.next_obs)
+            if cfg.double:
+                best = self.online(batch.next_obs).argmax(-1, keepdim=True)
+                bootstrap = next_q.gather(1, best).squeeze(1)
+            else:
+                bootstrap = next_q.max(-1).values
+            target = batch.returns * self.reward_scale + batch.discount * bootstrap
+        q = self.online(batch.obs).gather(1, batch.actions[:, None]).squeeze(1)
+        loss = nn.functional.smooth_l1_loss(q, target) if cfg.loss == "huber" else nn.functional.mse_loss(q, target)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        if cfg.tau < 1.0:
+            with torch.no_grad():
+                for p_t, p in zip(self.target.parameters(), self.online.parameters()):
+                    p_t.lerp_(p, cfg.tau)
+        elif self.updates % cfg.target_update == 0:
+            self.target.load_state_dict(self.online.state_dict())
+        return float(loss.item())
+
+    def state_dict(self) -> dict[str, object]:
+        """Tensors and plain containers only, so checkpoints load with ``weights_only=True``."""
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Restore what :meth:`state_dict` saved."""
+        self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
+        self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
+        self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+        self.updates = int(state["updates"])  # type: ignore[call-overload]

@@ -1,0 +1,255 @@
+"""The world engine: moves, sensing, coverage degree, rewards, episode ends and metrics (SPEC.md).
+
+This module is the only place where the rules of the world are written. It is plain numpy, vectorised
+over a batch of B environments: UAV cells are an int array of shape (B, n, 2), target cells (B, m, 2).
+The Gymnasium and PettingZoo environments, the trainer and the oracles are thin layers over it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dqtcp.errors import DqtcpError
+from dqtcp.scenario import Scenario
+
+ACTIONS = ("up", "down", "left", "right", "scan", "stay")
+"""Action names, in the paper's order; an action is its index here."""
+UP, DOWN, LEFT, RIGHT, SCAN, STAY = range(6)
+N_ACTIONS = len(ACTIONS)
+MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0], [0, 0]], dtype=np.int64)
+"""Cell offset (dx, dy) of each action; up is y + 1."""
+
+IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+def radius_sq_cells(radius: float) -> int:
+    """The largest squared integer distance d2 with sqrt(d2) <= radius, so coverage is an int compare."""
+    d2 = math.floor(radius * radius)
+    while math.sqrt(d2 + 1) <= radius:
+        d2 += 1
+    while d2 >= 0 and math.sqrt(d2) > radius:
+        d2 -= 1
+    return d2
+
+
+def move(pos: IntArray, actions: IntArray, width: int, height: int) -> tuple[IntArray, BoolArray]:
+    """Apply simultaneous moves with blocking; return the new cells and which moves were blocked.
+
+    A move is blocked when its destination lies outside the grid, is a cell another UAV holds now, or
+    is the destination of another UAV's move this step. So no two UAVs share a cell and none swap.
+    """
+    dest = pos + MOVES[actions]
+    moving = actions < SCAN
+    inside = (dest[..., 0] >= 0) & (dest[..., 0] < width) & (dest[..., 1] >= 0) & (dest[..., 1] < height)
+    ok = moving & inside
+    if pos.shape[-2] > 1:
+        here = pos[..., 0] + width * pos[..., 1]
+        there = np.where(ok, dest[..., 0] + width * dest[..., 1], -1)
+        onto_held = (there[..., :, None] == here[..., None, :]).any(-1)
+        same = there[..., :, None] == there[..., None, :]
+        n = pos.shape[-2]
+        same &= ~np.eye(n, dtype=bool)
+        contested = same.any(-1)
+        ok &= ~onto_held & ~contested
+    new_pos = np.where(ok[..., None], dest, pos)
+    return new_pos, moving & ~ok
+
+
+def coverage(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> BoolArray:
+    """covers[b, i, j]: UAV i senses and target j lies within its radius (shape (B, n, m))."""
+    diff = pos[..., :, None, :] - targets[..., None, :, :]
+    d2 = (diff * diff).sum(-1)
+    return (d2 <= radius_sq) & sensing[..., :, None]
+
+
+def target_rewards(degree: IntArray, scenario: Scenario) -> FloatArray:
+    """Reward of each target given its coverage degree: k-covered, partly covered, or uncovered."""
+    return np.where(
+        degree >= scenario.k,
+        scenario.reward_k,
+        np.where(degree >= 1, scenario.reward_partial, scenario.penalty_uncovered),
+    )
+
+
+def sensing_mask(actions: IntArray, scenario: Scenario) -> BoolArray:
+    """Which UAVs sense this step: those that scan, or all of them with ``sensing = 'always'``."""
+    if scenario.sensing == "always":
+        return np.ones(actions.shape, dtype=bool)
+    return actions == SCAN
+
+
+def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
+    """Target cells for ``batch`` layouts: distinct cells, none on a UAV start cell."""
+    w, h, m = scenario.width, scenario.height, scenario.n_targets
+    blocked = np.zeros(w * h, dtype=bool)
+    for x, y in scenario.start_cells:
+        blocked[x + w * y] = True
+    free = np.flatnonzero(~blocked)
+    out = np.empty((batch, m, 2), dtype=np.int64)
+    for b in range(batch):
+        ids = free[rng.choice(free.size, size=m, replace=False)]
+        out[b, :, 0] = ids % w
+        out[b, :, 1] = ids // w
+    return out
+
+
+def fixed_layout(scenario: Scenario) -> IntArray:
+    """The scenario's own layout, shape (m, 2): the explicit list, or the one drawn from its seed."""
+    if scenario.layout == "explicit":
+        return np.array(scenario.targets, dtype=np.int64).reshape(-1, 2)
+    return draw_targets(scenario, np.random.default_rng(scenario.seed), 1)[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class StepResult:
+    """What one step of the batch produced; arrays are indexed by environment first."""
+
+    reward: FloatArray
+    """(B,) team reward of the step."""
+    agent_rewards: FloatArray
+    """(B, n) each UAV's reward under the scenario's credit scheme."""
+    degree: IntArray
+    """(B, m) coverage degree c_j of each target this step."""
+    sensing: BoolArray
+    """(B, n) which UAVs sensed."""
+    blocked: BoolArray
+    """(B, n) which moves were blocked."""
+    terminated: BoolArray
+    """(B,) episode ended because every target is k-covered (only with terminate_on_full_coverage)."""
+    truncated: BoolArray
+    """(B,) episode ended at max_steps."""
+
+    @property
+    def done(self) -> BoolArray:
+        """(B,) episode over, for either reason."""
+        return self.terminated | self.truncated
+
+
+METRICS = ("return", "k_coverage", "mean_k_coverage", "coverage_1", "blocked_moves", "steps")
+"""Per-episode metrics, in SPEC.md's words: return, k-coverage achievement (last step), mean k-coverage
+(over the steps), 1-coverage achievement (last step), blocked moves, and the episode's length."""
+
+
+class World:
+    """B copies of one scenario, stepped together.
+
+    Args:
+        scenario: the world's settings.
+        batch: number of environments B.
+        rng: generator for random layouts (layout 'random'); one is made from ``seed`` if not given.
+        seed: seed for that generator.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        batch: int = 1,
+        rng: np.random.Generator | None = None,
+        seed: int | None = None,
+    ) -> None:
+        if batch < 1:
+            raise DqtcpError(f"batch must be >= 1, got {batch}")
+        self.scenario = scenario
+        self.batch = batch
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.radius_sq = radius_sq_cells(scenario.radius)
+        n, m = scenario.n_uavs, scenario.n_targets
+        self._start = np.array(scenario.start_cells, dtype=np.int64)
+        self._layout = None if scenario.layout == "random" else fixed_layout(scenario)
+        self.uav_pos = np.empty((batch, n, 2), dtype=np.int64)
+        self.target_pos = np.empty((batch, m, 2), dtype=np.int64)
+        self.t = np.zeros(batch, dtype=np.int64)
+        self.degree = np.zeros((batch, m), dtype=np.int64)
+        self.ep_return = np.zeros(batch)
+        self.ep_kcov_sum = np.zeros(batch)
+        self.ep_blocked = np.zeros(batch, dtype=np.int64)
+        self.last_kcov = np.zeros(batch)
+        self.last_cov1 = np.zeros(batch)
+        self.reset()
+
+    def reset(self, mask: BoolArray | None = None) -> None:
+        """Start new episodes in the environments where ``mask`` is true (all when None)."""
+        idx = np.arange(self.batch) if mask is None else np.flatnonzero(mask)
+        if idx.size == 0:
+            return
+        self.uav_pos[idx] = self._start
+        if self._layout is None:
+            self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size)
+        else:
+            self.target_pos[idx] = self._layout
+        self.t[idx] = 0
+        self.degree[idx] = 0
+        self.ep_return[idx] = 0.0
+        self.ep_kcov_sum[idx] = 0.0
+        self.ep_blocked[idx] = 0
+        self.last_kcov[idx] = 0.0
+        self.last_cov1[idx] = 0.0
+
+    def step(self, actions: NDArray[np.integer]) -> StepResult:
+        """Advance every environment by one step; ``actions`` has shape (B, n) (or (B,) when n = 1)."""
+        sc = self.scenario
+        actions = self.check_actions(actions)
+        self.uav_pos, blocked = move(self.uav_pos, actions, sc.width, sc.height)
+        sensing = sensing_mask(actions, sc)
+        covers = coverage(self.uav_pos, sensing, self.target_pos, self.radius_sq)
+        degree = covers.sum(1)
+        reward = target_rewards(degree, sc).sum(-1)
+        if sc.credit == "difference":
+            without = target_rewards(degree[:, None, :] - covers, sc).sum(-1)
+            agent_rewards = reward[:, None] - without
+        else:
+            agent_rewards = np.repeat(reward[:, None], sc.n_uavs, axis=1)
+        self.t += 1
+        self.degree = degree
+        k_covered = degree >= sc.k
+        self.last_kcov = k_covered.mean(-1)
+        self.last_cov1 = (degree >= 1).mean(-1)
+        self.ep_return += reward
+        self.ep_kcov_sum += self.last_kcov
+        self.ep_blocked += blocked.sum(-1)
+        terminated = k_covered.all(-1) if sc.terminate_on_full_coverage else np.zeros(self.batch, dtype=bool)
+        truncated = (self.t >= sc.max_steps) & ~terminated
+        return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated)
+
+    def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
+        """Actions as an int array of shape (B, n), or a DqtcpError naming what is wrong."""
+        arr = np.asarray(actions)
+        n = self.scenario.n_uavs
+        if arr.shape == (self.batch,) and n == 1:
+            arr = arr[:, None]
+        if arr.shape != (self.batch, n):
+            raise DqtcpError(f"actions must have shape ({self.batch}, {n}), got {arr.shape}")
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise DqtcpError(f"actions must be integers in [0, {N_ACTIONS - 1}], got dtype {arr.dtype}")
+        arr = arr.astype(np.int64)
+        if arr.size and (arr.min() < 0 or arr.max() >= N_ACTIONS):
+            bad = arr[(arr < 0) | (arr >= N_ACTIONS)].ravel()[0]
+            raise DqtcpError(f"action {bad} is outside the action space [0, {N_ACTIONS - 1}] ({', '.join(ACTIONS)})")
+        return arr
+
+    def episode_metrics(self) -> dict[str, NDArray[np.float64]]:
+        """The running episode's metrics for every environment (read them before a reset)."""
+        steps = np.maximum(self.t, 1)
+        return {
+            "return": self.ep_return.copy(),
+            "k_coverage": self.last_kcov.copy(),
+            "mean_k_coverage": self.ep_kcov_sum / steps,
+            "coverage_1": self.last_cov1.copy(),
+            "blocked_moves": self.ep_blocked.astype(np.float64),
+            "steps": self.t.astype(np.float64),
+        }
+
+
+def optimality_score(
+    episode_return: float | NDArray[np.float64], optimum: float | NDArray[np.float64], scenario: Scenario
+) -> NDArray[np.float64]:
+    """(return - R0) / (R* - R0) of SPEC.md: 1 is optimal, 0 is never sensing anything."""
+    r0 = scenario.no_coverage_return
+    span = np.asarray(optimum, dtype=np.float64) - r0
+    return np.where(span > 0, (np.asarray(episode_return, dtype=np.float64) - r0) / np.where(span > 0, span, 1.0), 1.0)

@@ -1,0 +1,24 @@
+"""The project's own errors: one clear message that names the problem and its fix."""
+
+from __future__ import annotations
+
+
+class DqtcpError(Exception):
+    """Base of every error ``dqtcp`` raises on purpose; the CLI prints it as one line."""
+
+
+class ConfigError(DqtcpError, ValueError):
+    """A configuration key or value that does not exist or lies outside its allowed range."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"config key '{key}': {problem}")
+
+
+class RunError(DqtcpError):
+    """A run folder that is missing, incomplete or not a ``dqtcp`` run."""
+
+
+class CheckpointError(DqtcpError):
+    """A checkpoint that is truncated, corrupt, foreign or of another version."""

@@ -1,0 +1,65 @@
+"""Running a policy for whole episodes and judging it against the oracle."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dqtcp import engine, oracle
+from dqtcp.observation import observe
+from dqtcp.policies import Policy
+from dqtcp.scenario import Scenario
+
+
+@dataclasses.dataclass(frozen=True)
+class Episodes:
+    """Per-episode results of a batch of episodes."""
+
+    scenario: Scenario
+    metrics: dict[str, NDArray[np.float64]]
+    """Each metric of :data:`dqtcp.engine.METRICS`, one value per episode."""
+    layouts: NDArray[np.int64]
+    """(E, m, 2) the target cells of each episode."""
+    optimum: NDArray[np.float64] | None
+    """(E,) the oracle's optimal return of each layout, where an oracle applies (one UAV)."""
+
+    @property
+    def optimality(self) -> NDArray[np.float64] | None:
+        """(E,) optimality score of each episode, where an oracle applies."""
+        if self.optimum is None:
+            return None
+        return engine.optimality_score(self.metrics["return"], self.optimum, self.scenario)
+
+    def summary(self) -> dict[str, float]:
+        """Means over the episodes (and the oracle's mean optimum and the mean optimality score)."""
+        out = {name: float(values.mean()) for name, values in self.metrics.items()}
+        score = self.optimality
+        if self.optimum is not None and score is not None:
+            out["optimum"] = float(self.optimum.mean())
+            out["optimality"] = float(score.mean())
+        out["episodes"] = float(len(self.layouts))
+        return out
+
+
+def run_episodes(
+    scenario: Scenario, policy: Policy, episodes: int, seed: int = 0, with_oracle: bool = True
+) -> Episodes:
+    """Run ``episodes`` episodes of ``policy`` side by side; layouts come from ``seed`` when random."""
+    world = engine.World(scenario, batch=episodes, seed=seed)
+    layouts = world.target_pos.copy()
+    metrics = {name: np.zeros(episodes) for name in engine.METRICS}
+    pending = np.ones(episodes, dtype=bool)
+    obs = observe(world)
+    while pending.any():
+        result = world.step(policy.act(obs))
+        ended = result.done & pending
+        if ended.any():
+            current = world.episode_metrics()
+            for name in engine.METRICS:
+                metrics[name][ended] = current[name][ended]
+            pending &= ~ended
+        obs = observe(world)
+    optimum = oracle.optimal_returns(scenario, layouts) if with_oracle and scenario.n_uavs == 1 else None
+    return Episodes(scenario=scenario, metrics=metrics, layouts=layouts, optimum=optimum)

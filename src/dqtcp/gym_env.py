@@ -1,0 +1,134 @@
+"""The Gymnasium environment of one UAV, a thin layer over the engine."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from dqtcp import engine, observation
+from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.scenario import Scenario, preset
+
+ENV_ID = "dqtcp/TargetCoverage-v0"
+
+
+def resolve_scenario(scenario: Scenario | str | None, **overrides: Any) -> Scenario:
+    """A scenario from a Scenario, a preset name or None (``paper-single``), with overrides applied."""
+    if scenario is None:
+        scenario = "paper-single"
+    if isinstance(scenario, str):
+        scenario = preset(scenario)
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", f"expected a Scenario or a preset name, got {type(scenario).__name__}")
+    return scenario.replace(**overrides) if overrides else scenario
+
+
+def step_info(world: engine.World, result: engine.StepResult | None, index: int = 0) -> dict[str, Any]:
+    """What every step reports about environment ``index`` of ``world``, so users can see the world."""
+    degree = world.degree[index].copy()
+    info: dict[str, Any] = {
+        "uav_positions": world.uav_pos[index].copy(),
+        "target_positions": world.target_pos[index].copy(),
+        "coverage_degree": degree,
+        "k_covered": degree >= world.scenario.k,
+        "blocked_moves": np.zeros(world.scenario.n_uavs, dtype=bool)
+        if result is None
+        else result.blocked[index].copy(),
+        "step": int(world.t[index]),
+    }
+    if result is not None and result.done[index]:
+        info["metrics"] = {k: float(v[index]) for k, v in world.episode_metrics().items()}
+    return info
+
+
+class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
+    """One UAV over a grid of static targets, rewarded for covering them (DQTCP, SPEC.md).
+
+    ## Description
+    A UAV starts at the base cell of a W x H grid holding m static targets. When it scans, it covers
+    every target within Euclidean distance R of its cell. Each step, every target adds a reward:
+    ``reward_k`` when covered by at least k sensing UAVs, ``reward_partial`` when covered by fewer, and
+    ``penalty_uncovered`` when not covered. With one UAV, k is 1. The paper's scenario is the preset
+    ``paper-single``: 20 x 20 cells, 5 targets, R = 4, 30 steps, +20 / -10.
+
+    ## Action space
+    ``Discrete(6)``: 0 up (y + 1), 1 down (y - 1), 2 left (x - 1), 3 right (x + 1), 4 scan, 5 stay. A
+    move off the grid is blocked: the UAV keeps its cell and the move is counted in ``blocked_moves``.
+
+    ## Observation space
+    A float32 ``Box`` of size 2 + 4m + 1, documented in :mod:`dqtcp.observation`: the UAV's cell, each
+    target's offset, in-range flag and last coverage degree, and the fraction of the episode left.
+
+    ## Rewards
+    The team reward of SPEC.md, in the scenario's units (between m * penalty and m * reward_k a step).
+
+    ## Episode end
+    Truncated after ``max_steps`` steps; terminated early only with ``terminate_on_full_coverage``.
+
+    ## Info
+    Every step: ``uav_positions`` (n, 2), ``target_positions`` (m, 2), ``coverage_degree`` (m,),
+    ``k_covered`` (m,), ``blocked_moves`` (n,) and ``step``; at an episode's end also ``metrics``
+    (return, k_coverage, mean_k_coverage, coverage_1, blocked_moves, steps).
+
+    ## Arguments
+    ``gymnasium.make("dqtcp/TargetCoverage-v0", scenario="paper-single", render_mode=None, **overrides)``:
+    ``scenario`` is a :class:`~dqtcp.scenario.Scenario` or a preset name; overrides are scenario fields.
+    With layout ``random`` the targets are drawn anew at every reset from the seeded generator.
+
+    ## Version history
+    - v0: first version (observation layout 1).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+
+    def __init__(
+        self, scenario: Scenario | str | None = None, render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        self.scenario = resolve_scenario(scenario, **overrides)
+        if self.scenario.n_uavs != 1:
+            raise ConfigError(
+                "n_uavs",
+                f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env for several",
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise DqtcpError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        low, high = observation.obs_bounds(self.scenario)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Discrete(engine.N_ACTIONS)
+        self._world = engine.World(self.scenario, batch=1, rng=self.np_random)
+        self._last: engine.StepResult | None = None
+
+    @property
+    def world(self) -> engine.World:
+        """The engine batch (of one) behind this environment."""
+        return self._world
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        self._world.rng = self.np_random
+        self._world.reset()
+        self._last = None
+        return observation.observe(self._world)[0, 0], step_info(self._world, None)
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        if not self.action_space.contains(action):
+            raise DqtcpError(f"action {action!r} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})")
+        result = self._world.step(np.array([[int(action)]]))
+        self._last = result
+        obs = observation.observe(self._world)[0, 0]
+        info = step_info(self._world, result)
+        return obs, float(result.reward[0]), bool(result.terminated[0]), bool(result.truncated[0]), info
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from dqtcp.frames import draw_frame
+
+        return draw_frame(self._world, 0, self._last)

@@ -1,0 +1,102 @@
+"""Experience replay for a batch of environments, with n-step returns computed at sampling time.
+
+Transitions are stored as rows of B (one row per step of the vectorised engine), so each environment's
+steps lie in one column and an n-step return is a short walk down that column, stopped at the end of
+an episode. A ``no_bootstrap`` flag keeps "the episode ended here and its value is zero" apart from
+"the episode was cut here", as truncation is not termination in general.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+
+@dataclasses.dataclass(frozen=True)
+class Batch:
+    """A sampled minibatch, ready for a TD update."""
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    returns: torch.Tensor
+    """Discounted sum of the next L rewards (L <= n, fewer when the episode ends)."""
+    next_obs: torch.Tensor
+    """The observation L steps later, to bootstrap from."""
+    discount: torch.Tensor
+    """gamma ** L, or 0 where the episode ended with nothing to bootstrap."""
+
+
+class ReplayBuffer:
+    """A ring of ``capacity`` transitions in rows of ``width`` environments.
+
+    Args:
+        capacity: transitions kept (rounded up to whole rows).
+        width: environments per row (the engine's batch times the UAVs learning from it).
+        obs_size: length of an observation vector.
+    """
+
+    def __init__(self, capacity: int, width: int, obs_size: int) -> None:
+        self.rows = max(2, -(-capacity // width))
+        self.width = width
+        self.obs = np.zeros((self.rows, width, obs_size), dtype=np.float32)
+        self.next_obs = np.zeros((self.rows, width, obs_size), dtype=np.float32)
+        self.actions = np.zeros((self.rows, width), dtype=np.int64)
+        self.rewards = np.zeros((self.rows, width), dtype=np.float32)
+        self.ends = np.zeros((self.rows, width), dtype=bool)
+        self.no_bootstrap = np.zeros((self.rows, width), dtype=bool)
+        self.cursor = 0
+        self.filled = 0
+
+    def __len__(self) -> int:
+        return self.filled * self.width
+
+    def add(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        rewards: NDArray[np.floating],
+        next_obs: NDArray[np.float32],
+        ends: NDArray[np.bool_],
+        no_bootstrap: NDArray[np.bool_],
+    ) -> None:
+        """Store one row: a step of every environment; ``ends`` marks episodes that ended on it."""
+        i = self.cursor
+        self.obs[i] = obs
+        self.actions[i] = actions
+        self.rewards[i] = rewards
+        self.next_obs[i] = next_obs
+        self.ends[i] = ends
+        self.no_bootstrap[i] = no_bootstrap
+        self.cursor = (i + 1) % self.rows
+        self.filled = min(self.filled + 1, self.rows)
+
+    def sample(self, size: int, rng: np.random.Generator, n_step: int, gamma: float) -> Batch:
+        """``size`` transitions drawn uniformly, each with its n-step return."""
+        usable = self.filled - (n_step - 1)
+        if usable <= 0:
+            raise ValueError("not enough rows stored for an n-step sample")
+        oldest = (self.cursor - self.filled) % self.rows
+        logical = rng.integers(0, usable, size=size)
+        col = rng.integers(0, self.width, size=size)
+        offsets = np.arange(n_step)
+        rows = (oldest + logical[:, None] + offsets[None, :]) % self.rows  # (S, n)
+        rewards = self.rewards[rows, col[:, None]]
+        ends = self.ends[rows, col[:, None]]
+        # Step j counts while no earlier step of the window ended the episode.
+        alive = np.ones_like(ends)
+        alive[:, 1:] = ~np.cumsum(ends[:, :-1], axis=1, dtype=np.int64).astype(bool)
+        powers = gamma ** offsets.astype(np.float64)
+        returns = (rewards * alive * powers).sum(1)
+        length = alive.sum(1)
+        last = rows[np.arange(size), length - 1]
+        discount = np.where(self.no_bootstrap[last, col], 0.0, gamma**length)
+        return Batch(
+            obs=torch.from_numpy(self.obs[rows[:, 0], col]),
+            actions=torch.from_numpy(self.actions[rows[:, 0], col]),
+            returns=torch.from_numpy(returns.astype(np.float32)),
+            next_obs=torch.from_numpy(self.next_obs[last, col]),
+            discount=torch.from_numpy(discount.astype(np.float32)),
+        )

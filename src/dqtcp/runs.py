@@ -1,0 +1,190 @@
+"""A run is a folder: its resolved config, per-episode metrics, evaluations, checkpoint and plots.
+
+Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
+
+    config.toml     the resolved configuration, every value explicit
+    metrics.csv     one row per training episode
+    eval.csv        one row per greedy evaluation during training
+    checkpoint.pt   the agents' networks and optimiser states (tensors and plain containers)
+    summary.json    the final evaluation, the oracle's optimum and the wall time
+    reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import torch
+
+from dqtcp import config as config_mod
+from dqtcp.config import RunConfig
+from dqtcp.errors import CheckpointError, RunError
+
+if TYPE_CHECKING:
+    from dqtcp.dqn import DQNAgent
+
+CHECKPOINT_FORMAT = "dqtcp-checkpoint"
+CHECKPOINT_VERSION = 1
+EPISODE_COLUMNS = (
+    "episode",
+    "return",
+    "k_coverage",
+    "mean_k_coverage",
+    "coverage_1",
+    "blocked_moves",
+    "steps",
+    "epsilon",
+    "loss",
+)
+EVAL_COLUMNS = (
+    "episode",
+    "wall_time",
+    "return",
+    "optimality",
+    "optimum",
+    "k_coverage",
+    "mean_k_coverage",
+    "coverage_1",
+    "blocked_moves",
+)
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename, so no reader sees half a file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class RunWriter:
+    """Writes a run folder while training goes on."""
+
+    def __init__(self, folder: Path, config: RunConfig) -> None:
+        self.folder = Path(folder)
+        self.config = config
+        self.folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.folder / "config.toml", config.to_toml().encode())
+        self._metrics = (self.folder / "metrics.csv").open("w", newline="", encoding="utf-8")
+        self._metrics_csv = csv.writer(self._metrics)
+        self._metrics_csv.writerow(EPISODE_COLUMNS)
+        self._eval = (self.folder / "eval.csv").open("w", newline="", encoding="utf-8")
+        self._eval_csv = csv.writer(self._eval)
+        self._eval_csv.writerow(EVAL_COLUMNS)
+
+    def episode(self, episode: int, row: dict[str, float], epsilon: float, loss: float) -> None:
+        """Append one training episode's metrics."""
+        values = {**row, "episode": episode, "epsilon": epsilon, "loss": loss}
+        self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS])
+
+    def evaluation(self, report: dict[str, float]) -> None:
+        """Append one greedy evaluation."""
+        self._eval_csv.writerow([_fmt(report.get(c, math.nan)) for c in EVAL_COLUMNS])
+        self._eval.flush()
+        self._metrics.flush()
+
+    def finish(self, agents: list[DQNAgent], evaluations: list[dict[str, float]], wall_time: float) -> None:
+        """Close the logs and write the checkpoint, the summary and the plots."""
+        self._metrics.close()
+        self._eval.close()
+        save_checkpoint(self.folder / "checkpoint.pt", agents, self.config)
+        summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
+        atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
+        from dqtcp.plots import plot_run
+
+        plot_run(self.folder)
+
+
+def _fmt(value: float | int) -> str:
+    if isinstance(value, int):
+        return str(value)
+    return "" if math.isnan(value) else f"{value:.6g}"
+
+
+def save_checkpoint(path: Path, agents: list[DQNAgent], config: RunConfig) -> None:
+    """Save the agents with the config that made them, atomically."""
+    import io
+
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config": config.to_toml(),
+        "agents": [agent.state_dict() for agent in agents],
+    }
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    atomic_write(Path(path), buffer.getvalue())
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint's contents, read as data only (``weights_only=True``), or a CheckpointError."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
+    except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): it is truncated, corrupt or not a dqtcp checkpoint"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a dqtcp checkpoint")
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has version {payload.get('version')!r}; this dqtcp reads version {CHECKPOINT_VERSION}"
+        )
+    return payload
+
+
+def load_config(folder: Path) -> RunConfig:
+    """The resolved configuration of a run folder."""
+    folder = require_run(folder)
+    return config_mod.load(folder / "config.toml")
+
+
+def load_agents(folder: Path) -> tuple[RunConfig, list[DQNAgent]]:
+    """A run's configuration and its trained agents, ready to act."""
+    from dqtcp.train import make_agents
+
+    config = load_config(folder)
+    payload = load_checkpoint(Path(folder) / "checkpoint.pt")
+    agents = make_agents(config)
+    states = payload.get("agents")
+    if not isinstance(states, list) or len(states) != len(agents):
+        raise CheckpointError(f"checkpoint in {str(folder)!r} holds a different number of agents than its config")
+    for agent, state in zip(agents, states):
+        try:
+            agent.load_state_dict(state)
+        except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
+    return config, agents
+
+
+def require_run(folder: Path) -> Path:
+    """``folder`` if it is a run folder, else a RunError saying what is missing."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RunError(f"run folder {str(folder)!r} does not exist; train one with: dqtcp train --out {folder}")
+    if not (folder / "config.toml").is_file():
+        raise RunError(f"{str(folder)!r} is not a dqtcp run folder (no config.toml)")
+    return folder
+
+
+def read_csv(path: Path) -> dict[str, list[float]]:
+    """A metrics CSV as columns of floats (empty cells are NaN)."""
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return {}
+    return {key: [float(r[key]) if r[key] != "" else math.nan for r in rows] for key in rows[0]}

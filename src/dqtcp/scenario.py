@@ -1,0 +1,198 @@
+"""The scenario: every setting of the world (SPEC.md), the paper's presets, and their checks."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from functools import cached_property
+from typing import Any, Literal
+
+from dqtcp import settings
+from dqtcp.errors import ConfigError
+from dqtcp.settings import require, setting
+
+Cell = tuple[int, int]
+
+LAYOUTS = ("fixed", "random", "explicit")
+SENSING = ("scan", "always")
+CREDITS = ("team", "difference")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A target k-coverage world: grid, UAVs, targets, sensing, rewards and episode length.
+
+    Every field has a default (the paper's Table II); a scenario is checked as a whole when built, so
+    an invalid one never reaches the engine.
+    """
+
+    width: int = setting(20, "grid width W in cells (one cell = 1 m)")
+    height: int = setting(20, "grid height H in cells")
+    n_uavs: int = setting(1, "number of UAVs n")
+    n_targets: int = setting(5, "number of targets m (taken from `targets` when it is given)")
+    radius: float = setting(4.0, "sensing radius R in cells: a UAV covers a target at distance <= R")
+    k: int = setting(1, "coverage degree k: a target is k-covered when >= k sensing UAVs cover it")
+    reward_k: float = setting(20.0, "reward per target with coverage degree >= k")
+    reward_partial: float = setting(10.0, "reward per target covered by at least one but fewer than k UAVs")
+    penalty_uncovered: float = setting(-10.0, "reward per target that no sensing UAV covers")
+    base: Cell | None = setting(None, "base cell [x, y] where UAVs start; default the centre [W//2, H//2]")
+    layout: Literal["fixed", "random", "explicit"] = setting(
+        "fixed", "targets: 'fixed' (drawn once from `seed`), 'random' (new at each reset) or 'explicit'"
+    )
+    targets: tuple[Cell, ...] = setting((), "explicit target cells [[x, y], ...] (layout 'explicit')")
+    sensing: Literal["scan", "always"] = setting(
+        "scan", "'scan': only a UAV that chose scan senses; 'always': every UAV senses every step"
+    )
+    max_steps: int = setting(30, "steps per episode before truncation")
+    terminate_on_full_coverage: bool = setting(False, "end the episode once every target is k-covered")
+    credit: Literal["team", "difference"] = setting(
+        "team", "per-UAV reward: the team reward, or the difference reward (team minus team without it)"
+    )
+    seed: int = setting(0, "seed of the fixed layout")
+
+    def __post_init__(self) -> None:
+        require(2 <= self.width <= 4096, "width", f"must be an integer in [2, 4096], got {self.width}")
+        require(2 <= self.height <= 4096, "height", f"must be an integer in [2, 4096], got {self.height}")
+        cells = self.width * self.height
+        require(
+            1 <= self.n_uavs <= min(1024, cells - 1),
+            "n_uavs",
+            f"must be in [1, {min(1024, cells - 1)}], got {self.n_uavs}",
+        )
+        free = cells - self.n_uavs
+        require(
+            1 <= self.n_targets <= free,
+            "n_targets",
+            f"must be in [1, {free}] (cells left free by the UAVs' start cells), got {self.n_targets}",
+        )
+        require(
+            math.isfinite(self.radius) and self.radius > 0, "radius", f"must be a finite number > 0, got {self.radius}"
+        )
+        require(1 <= self.k <= self.n_uavs, "k", f"must be in [1, n_uavs={self.n_uavs}], got {self.k}")
+        for key in ("reward_k", "reward_partial", "penalty_uncovered"):
+            value = getattr(self, key)
+            require(math.isfinite(value), key, f"must be a finite number, got {value}")
+        require(1 <= self.max_steps <= 100_000, "max_steps", f"must be in [1, 100000], got {self.max_steps}")
+        if self.base is not None:
+            require(
+                self.in_grid(self.base),
+                "base",
+                f"must lie in the grid [0, {self.width - 1}] x [0, {self.height - 1}], got {list(self.base)}",
+            )
+        require(self.layout in LAYOUTS, "layout", f"must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        require(self.sensing in SENSING, "sensing", f"must be one of {', '.join(SENSING)}, got {self.sensing!r}")
+        require(self.credit in CREDITS, "credit", f"must be one of {', '.join(CREDITS)}, got {self.credit!r}")
+        if self.layout == "explicit":
+            self._check_targets()
+        else:
+            require(not self.targets, "targets", "explicit targets need layout = 'explicit'")
+        # Start cells are computed here so that an impossible start fails at construction.
+        require(len(self.start_cells) == self.n_uavs, "n_uavs", "too many UAVs for the grid")
+
+    def _check_targets(self) -> None:
+        require(len(self.targets) > 0, "targets", "layout 'explicit' needs a non-empty list of target cells")
+        require(
+            len(self.targets) == self.n_targets,
+            "n_targets",
+            f"is {self.n_targets} but {len(self.targets)} targets are listed",
+        )
+        starts = set(self.start_cells)
+        seen: set[Cell] = set()
+        for i, cell in enumerate(self.targets):
+            require(
+                self.in_grid(cell),
+                f"targets[{i}]",
+                f"{list(cell)} lies outside the grid [0, {self.width - 1}] x [0, {self.height - 1}]",
+            )
+            require(cell not in seen, f"targets[{i}]", f"{list(cell)} is listed twice; targets lie on distinct cells")
+            require(cell not in starts, f"targets[{i}]", f"{list(cell)} is a UAV start cell; no target may lie on one")
+            seen.add(cell)
+
+    def in_grid(self, cell: Cell) -> bool:
+        """Whether ``cell`` lies inside the grid."""
+        return 0 <= cell[0] < self.width and 0 <= cell[1] < self.height
+
+    @property
+    def base_cell(self) -> Cell:
+        """The base: ``base`` if set, else the grid's centre."""
+        return self.base if self.base is not None else (self.width // 2, self.height // 2)
+
+    @cached_property
+    def start_cells(self) -> tuple[Cell, ...]:
+        """Start cells: the base, then the nearest cells (Chebyshev, then Manhattan), ties by y then x."""
+        bx, by = self.base_cell
+        reach = 0
+        while True:
+            square = [
+                (x, y)
+                for x in range(bx - reach, bx + reach + 1)
+                for y in range(by - reach, by + reach + 1)
+                if self.in_grid((x, y))
+            ]
+            if len(square) >= self.n_uavs or reach > max(self.width, self.height):
+                break
+            reach += 1
+
+        def order(c: Cell) -> tuple[int, int, int, int]:
+            dx, dy = abs(c[0] - bx), abs(c[1] - by)
+            return (max(dx, dy), dx + dy, c[1], c[0])
+
+        return tuple(sorted(square, key=order)[: self.n_uavs])
+
+    @property
+    def no_coverage_return(self) -> float:
+        """R0 of SPEC.md: the return of never sensing anything."""
+        return self.n_targets * self.max_steps * self.penalty_uncovered
+
+    @property
+    def max_abs_step_reward(self) -> float:
+        """The largest magnitude a team reward of one step can take (for internal reward scaling)."""
+        return self.n_targets * max(abs(self.reward_k), abs(self.reward_partial), abs(self.penalty_uncovered), 1e-9)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with ``changes`` applied and checked."""
+        return from_mapping(changes, base=self)
+
+
+def from_mapping(data: Mapping[str, Any], base: Scenario | None = None, section: str = "scenario") -> Scenario:
+    """Build a scenario from plain data; listing `targets` implies layout 'explicit' and their count."""
+    data = dict(data)
+    if data.get("targets"):
+        data.setdefault("layout", "explicit")
+        if isinstance(data["targets"], list | tuple):
+            data.setdefault("n_targets", len(data["targets"]))
+    elif "layout" in data and data["layout"] != "explicit" and base is not None and base.targets:
+        data.setdefault("targets", ())
+    return settings.from_mapping(Scenario, data, section=section, base=base)
+
+
+PRESETS: dict[str, Scenario] = {
+    "paper-single": Scenario(
+        n_uavs=1,
+        k=1,
+        layout="explicit",
+        targets=((9, 6), (1, 0), (16, 0), (8, 6), (15, 4)),
+        base=(10, 10),
+    ),
+    "paper-kcov": Scenario(
+        n_uavs=4,
+        k=2,
+        layout="explicit",
+        targets=((10, 4), (4, 8), (1, 11), (5, 12), (6, 9)),
+        base=(10, 10),
+    ),
+}
+
+PRESET_NOTES: dict[str, str] = {
+    "paper-single": "the paper's Fig. 5: one UAV, k = 1, optimum 660 at the one cell covering three targets",
+    "paper-kcov": "the paper's Fig. 6: four UAVs, k = 2, all five targets 2-coverable (100 per step)",
+}
+
+
+def preset(name: str) -> Scenario:
+    """The preset scenario ``name`` (see :data:`PRESETS`)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ConfigError("preset", f"unknown preset {name!r}; presets are: {', '.join(PRESETS)}") from None
