@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/mypy
-	MPLBACKEND=Agg $(BIN)/pytest -q -m "slow or not slow"
+	MPLBACKEND=Agg $(BIN)/pytest -q
 
 test-fast: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/pytest -q -m "not slow"

@@ -38,7 +38,7 @@ class AgentConfig:
     epsilon_end: float = setting(0.02, "exploration rate after the decay")
     epsilon_decay_episodes: int = setting(300, "episodes over which epsilon falls linearly from start to end")
     epsilon_spread: float = setting(
-        4.0,
+        0.0,
         "spread of exploration rates across the batch: environment i of B explores with "
         "epsilon ** (1 + spread * i / (B - 1)), so some keep exploring while others exploit (0 = one rate)",
     )

@@ -42,7 +42,6 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     folder = Path(folder)
     config = load_config(folder)
@@ -53,37 +52,67 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
     window = max(10, len(episode) // 50)
     written = []
 
-    returns = np.asarray(columns["return"])
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    ax.plot(episode, returns, color="#9ab", lw=0.6, alpha=0.6, label="return per episode")
-    ax.plot(episode, moving_average(returns, window), color="#136", lw=1.8, label=f"moving average ({window})")
     optimum = run_optimum(folder)
-    if optimum is not None and math.isfinite(optimum):
-        ax.axhline(optimum, color="#c33", ls="--", lw=1.2, label=f"oracle optimum ({optimum:g})")
-    ax.set_xlabel("episode")
-    ax.set_ylabel("return (sum of team rewards)")
-    ax.set_title(f"Reward per episode: {config.preset}, seed {config.train.seed}")
-    ax.legend(loc="lower right", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = folder / f"reward.{fmt}"
-    fig.savefig(path)
-    plt.close(fig)
-    written.append(path)
-
-    kcov = 100 * np.asarray(columns["k_coverage"])
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    ax.plot(episode, kcov, color="#9b9", lw=0.6, alpha=0.6, label="k-coverage at the last step")
-    ax.plot(episode, moving_average(kcov, window), color="#263", lw=1.8, label=f"moving average ({window})")
-    ax.set_ylim(-2, 102)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(f"k-coverage achievement (%), k = {config.scenario.k}")
-    ax.set_title(f"k-coverage achievement: {config.preset}, seed {config.train.seed}")
-    ax.legend(loc="lower right", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = folder / f"kcoverage.{fmt}"
-    fig.savefig(path)
-    plt.close(fig)
-    written.append(path)
+    line = (optimum, f"oracle optimum ({optimum:g})") if optimum is not None and math.isfinite(optimum) else None
+    title = f"{config.preset}, seed {config.train.seed}"
+    written.append(
+        _curve(
+            episode,
+            np.asarray(columns["return"]),
+            window,
+            folder / f"reward.{fmt}",
+            label="return per episode",
+            ylabel="return (sum of team rewards)",
+            title=f"Reward per episode: {title}",
+            colours=("#9ab", "#136"),
+            line=line,
+        )
+    )
+    written.append(
+        _curve(
+            episode,
+            100 * np.asarray(columns["k_coverage"]),
+            window,
+            folder / f"kcoverage.{fmt}",
+            label="k-coverage at the last step",
+            ylabel=f"k-coverage achievement (%), k = {config.scenario.k}",
+            title=f"k-coverage achievement: {title}",
+            colours=("#9b9", "#263"),
+            ylim=(-2, 102),
+        )
+    )
     return written
+
+
+def _curve(
+    episode: NDArray[np.float64],
+    values: NDArray[np.float64],
+    window: int,
+    path: Path,
+    *,
+    label: str,
+    ylabel: str,
+    title: str,
+    colours: tuple[str, str],
+    line: tuple[float, str] | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> Path:
+    """One per-episode curve with its moving average (and a reference line), saved to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    ax.plot(episode, values, color=colours[0], lw=0.6, alpha=0.6, label=label)
+    ax.plot(episode, moving_average(values, window), color=colours[1], lw=1.8, label=f"moving average ({window})")
+    if line is not None:
+        ax.axhline(line[0], color="#c33", ls="--", lw=1.2, label=line[1])
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -155,7 +155,7 @@ class Scenario:
         return from_mapping(changes, base=self)
 
 
-def from_mapping(data: Mapping[str, Any], base: Scenario | None = None, section: str = "scenario") -> Scenario:
+def from_mapping(data: Mapping[str, Any], base: Scenario | None = None, section: str = "") -> Scenario:
     """Build a scenario from plain data; listing `targets` implies layout 'explicit' and their count."""
     data = dict(data)
     if data.get("targets"):

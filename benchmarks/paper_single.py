@@ -1,0 +1,120 @@
+"""Does the DQN UAV find paper-single's optimum, how fast, and what makes it?
+
+For each variant and seed, trains on ``paper-single`` with the given overrides (one torch thread per
+run), evaluates the greedy policy every 20 episodes, and records the first evaluation at an optimality
+score >= 0.99 (episodes and wall time) and the final score. Writes a Markdown table to
+``benchmarks/results/paper_single.md`` and prints it.
+
+    python -m benchmarks.paper_single                  # default agent on 10 seeds + ablations on 5
+    python -m benchmarks.paper_single --seeds 3 --variants default --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import platform
+import statistics
+import time
+from pathlib import Path
+
+VARIANTS: dict[str, list[str]] = {
+    "default": [],
+    "n_step=3": ["agent.n_step=3"],
+    "epsilon ladder (spread 4)": ["agent.epsilon_spread=4"],
+    "no Double DQN": ["agent.double=false"],
+    "huber loss": ["agent.loss=huber"],
+}
+RESULTS = Path(__file__).parent / "results" / "paper_single.md"
+
+
+def one_run(job: tuple[str, int]) -> dict[str, object]:
+    from dqtcp import config
+    from dqtcp.train import train
+
+    variant, seed = job
+    cfg = config.build(
+        preset="paper-single", overrides=[f"train.seed={seed}", "train.eval_every=20", *VARIANTS[variant]]
+    )
+    result = train(cfg, progress=False)
+    first = result.first_reaching("optimality", 0.99)
+    return {
+        "variant": variant,
+        "seed": seed,
+        "episodes_to_099": first["episode"] if first else None,
+        "seconds_to_099": first["wall_time"] if first else None,
+        "final": result.final["optimality"],
+        "wall": result.wall_time,
+        "episodes": result.episodes,
+    }
+
+
+def table(rows: list[dict[str, object]]) -> str:
+    lines = [
+        "| variant | seeds at >= 0.99 | median episodes to 0.99 | median s to 0.99 | max s to 0.99 | mean final score | s per run |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for variant in VARIANTS:
+        rs = [r for r in rows if r["variant"] == variant]
+        if not rs:
+            continue
+        reached = [r for r in rs if r["episodes_to_099"] is not None]
+        eps = [float(r["episodes_to_099"]) for r in reached]  # type: ignore[arg-type]
+        secs = [float(r["seconds_to_099"]) for r in reached]  # type: ignore[arg-type]
+        med_e = f"{statistics.median(eps):.0f}" if eps else "never"
+        med_s = f"{statistics.median(secs):.1f}" if secs else "never"
+        max_s = f"{max(secs):.1f}" if secs else "never"
+        final = statistics.mean(float(r["final"]) for r in rs)  # type: ignore[arg-type]
+        wall = statistics.mean(float(r["wall"]) for r in rs)  # type: ignore[arg-type]
+        lines.append(
+            f"| {variant} | {len(reached)}/{len(rs)} | {med_e} | {med_s} | {max_s} | {final:.3f} | {wall:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _seconds(value: object) -> str:
+    return "" if value is None else f"{float(value):.1f}"  # type: ignore[arg-type]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, default=10, help="seeds of the default variant (ablations use half)")
+    p.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
+    p.add_argument("--out", type=Path, default=RESULTS)
+    args = p.parse_args()
+    jobs = [(v, s) for v in args.variants for s in range(args.seeds if v == "default" else max(1, args.seeds // 2))]
+    start = time.perf_counter()
+    rows: list[dict[str, object]] = []
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        for row in pool.imap_unordered(one_run, jobs):
+            rows.append(row)
+            print(
+                f"[{len(rows)}/{len(jobs)}] {row['variant']} seed {row['seed']}: 0.99 at {row['episodes_to_099']} episodes, final {row['final']:.3f}",
+                flush=True,
+            )
+    rows.sort(key=lambda r: (list(VARIANTS).index(str(r["variant"])), int(r["seed"])))  # type: ignore[call-overload]
+    header = (
+        f"# paper-single: episodes and seconds until the greedy policy scores >= 0.99\n\n"
+        f"Machine: {platform.processor() or platform.machine()}, {mp.cpu_count()} cores; one torch thread per run, "
+        f"{args.workers} run(s) at once; 600 training episodes per run (8 environments), greedy evaluation every 20 episodes. "
+        f"Total {time.perf_counter() - start:.0f} s. Command: `python -m benchmarks.paper_single --workers {args.workers}`.\n\n"
+    )
+    per_seed = "\n".join(
+        f"| {r['variant']} | {r['seed']} | {r['episodes_to_099']} | {_seconds(r['seconds_to_099'])} | {r['final']:.3f} |"
+        for r in rows
+    )
+    text = (
+        header
+        + table(rows)
+        + "\n\n## Per seed\n\n| variant | seed | episodes to 0.99 | s to 0.99 | final score |\n|---|---|---|---|---|\n"
+        + per_seed
+        + "\n"
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+import json
+
+import pytest
+
+from dqtcp.cli import main
+
+SMALL = [
+    "--set",
+    "width=9",
+    "--set",
+    "height=9",
+    "--set",
+    "base=[4, 4]",
+    "--set",
+    "targets=[[7, 7], [8, 5], [1, 1]]",
+    "--set",
+    "radius=2.0",
+    "--set",
+    "max_steps=16",
+]
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", *SMALL, "--episodes", "24", "--quiet", "--out", str(out)]) == 0
+    return out
+
+
+def test_train_then_evaluate_json(run_dir, capsys):
+    capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--json", "--episodes", "3"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["optimum"] == 240 and report["episodes"] == 3
+    assert 0 <= report["k_coverage"] <= 1 and "optimality" in report and "blocked_moves" in report
+    assert main(["evaluate", str(run_dir), "--layouts", "random", "--episodes", "5", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["layouts"] == "random" and report["episodes"] == 5
+
+
+def test_existing_run_folder_is_not_overwritten_without_force(run_dir, capsys):
+    before = (run_dir / "metrics.csv").read_bytes()
+    assert main(["train", *SMALL, "--episodes", "8", "--quiet", "--out", str(run_dir)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (run_dir / "metrics.csv").read_bytes() == before
+
+
+def test_oracle_json(capsys):
+    assert main(["oracle", "--preset", "paper-single", "--json"]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    assert plan["value"] == 660 and plan["cells"][-1] == [12, 6]
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["train", "--set", "raduis=3", "--quiet"], "raduis"),
+        (["train", "--set", "radius=0", "--quiet"], "radius"),
+        (["train", "--preset", "nope", "--quiet"], "unknown preset"),
+        (["oracle", "--preset", "paper-kcov"], "one UAV"),
+        (["evaluate", "no/such/run"], "does not exist"),
+    ],
+)
+def test_bad_input_is_one_line_naming_the_problem(argv, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+class _Evil:
+    """A pickle that would run a command when loaded without ``weights_only``."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "foreign", "malicious"])
+def test_damaged_checkpoint_is_refused_and_left_as_it_was(run_dir, damage, capsys):
+    import torch
+
+    ckpt = run_dir / "checkpoint.pt"
+    data = ckpt.read_bytes()
+    if damage == "truncate":
+        ckpt.write_bytes(data[: len(data) // 2])
+    elif damage == "garbage":
+        ckpt.write_bytes(b"\x00not a checkpoint" * 10)
+    elif damage == "foreign":
+        torch.save({"weights": torch.zeros(3)}, ckpt)
+    else:
+        torch.save({"format": "dqtcp-checkpoint", "agents": [_Evil(run_dir.parent / "pwned")]}, ckpt)
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+    assert main(["evaluate", str(run_dir)]) == 2
+    assert "checkpoint" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == before
+    assert not (run_dir.parent / "pwned").exists()
+
+
+def test_presets_lists_both(capsys):
+    assert main(["presets"]) == 0
+    out = capsys.readouterr().out
+    assert "paper-single" in out and "paper-kcov" in out

@@ -1,0 +1,107 @@
+import pytest
+
+from dqtcp import config
+from dqtcp.errors import ConfigError
+from dqtcp.scenario import PRESETS, Scenario, preset
+
+
+def test_presets_match_the_spec():
+    single = preset("paper-single")
+    assert (single.n_uavs, single.k, single.n_targets, single.width, single.radius, single.max_steps) == (
+        1,
+        1,
+        5,
+        20,
+        4.0,
+        30,
+    )
+    assert single.targets == ((9, 6), (1, 0), (16, 0), (8, 6), (15, 4))
+    kcov = preset("paper-kcov")
+    assert (kcov.n_uavs, kcov.k) == (4, 2)
+    assert kcov.start_cells == ((10, 10), (10, 9), (9, 10), (11, 10))
+
+
+def test_start_cells_follow_chebyshev_then_manhattan_then_y_then_x():
+    sc = Scenario(n_uavs=9, k=1, base=(0, 0), width=5, height=5)
+    assert sc.start_cells[:4] == ((0, 0), (1, 0), (0, 1), (1, 1))
+    assert sc.start_cells[4:] == ((2, 0), (0, 2), (2, 1), (1, 2), (2, 2))
+
+
+def test_toml_file_and_overrides(tmp_path):
+    path = tmp_path / "my.toml"
+    path.write_text('preset = "paper-kcov"\n[scenario]\nradius = 5\n[agent]\nlr = 0.01\n[train]\nepisodes = 7\n')
+    cfg = config.load(path, overrides=["k=3", "agent.gamma=0.9", "layout=random"])
+    assert cfg.preset == "paper-kcov"
+    assert (cfg.scenario.radius, cfg.scenario.k, cfg.scenario.layout, cfg.scenario.targets) == (5.0, 3, "random", ())
+    assert (cfg.agent.lr, cfg.agent.gamma, cfg.train.episodes) == (0.01, 0.9, 7)
+
+
+def test_resolved_config_round_trips_through_toml(tmp_path):
+    cfg = config.build(preset="paper-kcov", overrides=["agent.hidden=[64, 32]", "train.seed=3", "sensing=always"])
+    path = tmp_path / "config.toml"
+    path.write_text(cfg.to_toml())
+    assert config.load(path) == cfg
+
+
+def test_explicit_targets_set_their_count_and_layout():
+    cfg = config.build(overrides=["targets=[[1, 1], [2, 2]]"])
+    assert cfg.scenario.layout == "explicit" and cfg.scenario.n_targets == 2
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key", "words"),
+    [
+        (["raduis=5"], "raduis", "no such setting"),
+        (["agent.lrr=1"], "agent.lrr", "no such setting"),
+        (["bogus.x=1"], "bogus.x", "unknown table"),
+        (["radius=0"], "radius", "> 0"),
+        (["radius=-1"], "radius", "> 0"),
+        (["radius=nan"], "radius", "finite"),
+        (["radius=big"], "radius", "expected float"),
+        (["k=2"], "k", "n_uavs=1"),
+        (["n_uavs=2", "k=0"], "k", "[1, n_uavs=2]"),
+        (["width=3", "height=3", "layout=random", "n_targets=9"], "n_targets", "[1, 8]"),
+        (["targets=[[1, 1], [1, 1]]"], "targets[1]", "listed twice"),
+        (["targets=[[10, 10]]"], "targets[0]", "start cell"),
+        (["targets=[[30, 1]]"], "targets[0]", "outside the grid"),
+        (["layout=spiral"], "layout", "one of"),
+        (["sensing=sometimes"], "sensing", "one of"),
+        (["max_steps=0"], "max_steps", "[1, 100000]"),
+        (["base=[99, 0]"], "base", "lie in the grid"),
+        (["n_uavs=1.5"], "n_uavs", "expected int"),
+        (["terminate_on_full_coverage=1"], "terminate_on_full_coverage", "expected bool"),
+        (["agent.gamma=1.5"], "agent.gamma", "[0, 1]"),
+        (["agent.hidden=[]"], "agent.hidden", "non-empty"),
+        (["train.episodes=0"], "train.episodes", "[1, 1e8]"),
+        (["radius"], "radius", "key=value"),
+    ],
+)
+def test_invalid_input_names_the_key_and_the_allowed_range(overrides, key, words):
+    with pytest.raises(ConfigError) as err:
+        config.build(overrides=overrides)
+    assert err.value.key == key
+    assert words in str(err.value)
+
+
+def test_unknown_preset_lists_the_presets():
+    with pytest.raises(ConfigError, match="paper-single"):
+        config.build(preset="paper-double")
+
+
+def test_config_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        config.load(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\nradius = ")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        config.load(bad)
+    extra = tmp_path / "extra.toml"
+    extra.write_text("[world]\nradius = 2\n")
+    with pytest.raises(ConfigError, match="no such table"):
+        config.load(extra)
+
+
+def test_every_preset_is_valid_and_documented():
+    from dqtcp.scenario import PRESET_NOTES
+
+    assert set(PRESETS) == set(PRESET_NOTES)

@@ -1,0 +1,172 @@
+import numpy as np
+import pytest
+
+from dqtcp import engine
+from dqtcp.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
+from dqtcp.errors import DqtcpError
+from dqtcp.scenario import Scenario
+
+
+def world_at(uavs, targets, **kw) -> World:
+    sc = Scenario(
+        n_uavs=len(uavs), k=kw.pop("k", 1), layout="explicit", targets=tuple(targets), n_targets=len(targets), **kw
+    )
+    w = World(sc, batch=1)
+    w.uav_pos[0] = np.array(uavs)
+    return w
+
+
+@pytest.mark.parametrize(
+    ("action", "expected"),
+    [(UP, (5, 6)), (DOWN, (5, 4)), (LEFT, (4, 5)), (RIGHT, (6, 5)), (SCAN, (5, 5)), (STAY, (5, 5))],
+)
+def test_each_action_moves_as_the_paper_says(action, expected):
+    w = world_at([(5, 5)], [(0, 0)], width=10, height=10, base=(5, 5))
+    res = w.step(np.array([[action]]))
+    assert tuple(w.uav_pos[0, 0]) == expected
+    assert not res.blocked.any()
+
+
+@pytest.mark.parametrize(("cell", "action"), [((0, 3), LEFT), ((9, 3), RIGHT), ((3, 0), DOWN), ((3, 9), UP)])
+def test_walls_block_and_are_counted(cell, action):
+    w = world_at([cell], [(5, 5)], width=10, height=10, base=cell)
+    res = w.step(np.array([[action]]))
+    assert tuple(w.uav_pos[0, 0]) == cell
+    assert res.blocked[0, 0]
+    assert w.episode_metrics()["blocked_moves"][0] == 1
+
+
+def test_move_into_a_held_cell_is_blocked_even_if_its_holder_leaves():
+    # UAV 0 moves right into UAV 1's cell while UAV 1 moves right too: the rule uses cells held now.
+    w = world_at([(3, 3), (4, 3)], [(9, 9)], width=10, height=10, base=(3, 3))
+    res = w.step(np.array([[RIGHT, RIGHT]]))
+    assert w.uav_pos[0].tolist() == [[3, 3], [5, 3]]
+    assert res.blocked[0].tolist() == [True, False]
+
+
+def test_swap_is_blocked_both_ways():
+    w = world_at([(3, 3), (4, 3)], [(9, 9)], width=10, height=10, base=(3, 3))
+    res = w.step(np.array([[RIGHT, LEFT]]))
+    assert w.uav_pos[0].tolist() == [[3, 3], [4, 3]]
+    assert res.blocked[0].all()
+
+
+def test_two_moves_into_one_cell_are_both_blocked():
+    w = world_at([(3, 3), (5, 3), (4, 5)], [(9, 9)], width=10, height=10, base=(3, 3))
+    res = w.step(np.array([[RIGHT, LEFT, STAY]]))
+    assert w.uav_pos[0].tolist() == [[3, 3], [5, 3], [4, 5]]
+    assert res.blocked[0].tolist() == [True, True, False]
+
+
+def test_off_grid_move_does_not_alias_a_cell_of_another_row():
+    # x = -1 on row 1 would be cell id W - 1 on row 0 if ids were used without the wall check.
+    w = world_at([(0, 1), (9, 0)], [(5, 5)], width=10, height=10, base=(0, 1))
+    w.step(np.array([[LEFT, UP]]))
+    assert w.uav_pos[0].tolist() == [[0, 1], [9, 1]]
+
+
+def test_no_two_uavs_ever_share_a_cell_under_random_play():
+    sc = Scenario(width=6, height=6, n_uavs=8, k=2, n_targets=4, max_steps=50, layout="random")
+    w = World(sc, batch=64, seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        w.step(rng.integers(0, 6, size=(64, 8)))
+        cells = w.uav_pos[..., 0] + sc.width * w.uav_pos[..., 1]
+        assert all(len(set(row)) == sc.n_uavs for row in cells.tolist())
+        assert (w.uav_pos >= 0).all() and (w.uav_pos[..., 0] < sc.width).all() and (w.uav_pos[..., 1] < sc.height).all()
+        w.reset(w.t >= sc.max_steps)
+
+
+def test_scan_sensing_counts_only_scanning_uavs_within_radius():
+    w = world_at([(5, 5), (5, 6)], [(5, 9), (9, 9)], width=12, height=12, base=(5, 5), radius=4.0, k=2)
+    res = w.step(np.array([[SCAN, STAY]]))
+    # (5,5) -> (5,9) is 4 <= R; (5,5) -> (9,9) is 5.66 > R; the staying UAV does not sense.
+    assert res.degree[0].tolist() == [1, 0]
+    res = w.step(np.array([[SCAN, SCAN]]))
+    assert res.degree[0].tolist() == [2, 0]
+
+
+def test_always_sensing_senses_from_the_new_cell():
+    w = world_at([(5, 4)], [(5, 9)], width=12, height=12, base=(5, 4), radius=4.0, sensing="always")
+    assert w.step(np.array([[STAY]])).degree[0].tolist() == [0]
+    assert w.step(np.array([[UP]])).degree[0].tolist() == [1]
+
+
+def test_reward_levels_with_k_1():
+    w = world_at([(2, 2)], [(2, 3), (9, 9)], width=12, height=12, base=(2, 2), radius=2.0)
+    res = w.step(np.array([[SCAN]]))
+    assert res.reward[0] == 20 - 10
+
+
+def test_reward_levels_with_k_2_include_partial_coverage():
+    w = world_at([(2, 2), (3, 2)], [(2, 3), (5, 2), (11, 11)], width=12, height=12, base=(2, 2), radius=2.0, k=2)
+    res = w.step(np.array([[SCAN, SCAN]]))
+    # (2,3): both cover -> +20; (5,2): only the second (distance 2) -> +10; (11,11): nobody -> -10.
+    assert res.degree[0].tolist() == [2, 1, 0]
+    assert res.reward[0] == 20 + 10 - 10
+    assert res.agent_rewards[0].tolist() == [20.0, 20.0]
+
+
+def test_difference_reward_is_team_minus_team_without_the_uav():
+    w = world_at(
+        [(2, 2), (3, 2)], [(2, 3), (5, 2)], width=12, height=12, base=(2, 2), radius=2.0, k=2, credit="difference"
+    )
+    res = w.step(np.array([[SCAN, SCAN]]))
+    # without UAV 0: (2,3) has 1 (+10), (5,2) has 1 (+10): 20 -> its credit 30 - 20 = 10.
+    # without UAV 1: (2,3) has 1 (+10), (5,2) has 0 (-10): 0 -> its credit 30 - 0 = 30.
+    assert res.reward[0] == 30
+    assert res.agent_rewards[0].tolist() == [10.0, 30.0]
+
+
+def test_metrics_and_truncation():
+    w = world_at([(2, 2)], [(2, 3), (9, 9)], width=12, height=12, base=(2, 2), radius=2.0, max_steps=4)
+    rewards = []
+    for t, a in enumerate([SCAN, STAY, SCAN, SCAN]):
+        res = w.step(np.array([[a]]))
+        rewards.append(res.reward[0])
+        assert res.truncated[0] == (t == 3)
+        assert not res.terminated[0]
+    m = w.episode_metrics()
+    assert m["return"][0] == sum(rewards) == 10 - 20 + 10 + 10
+    assert m["k_coverage"][0] == 0.5  # last step: one of two targets covered
+    assert m["mean_k_coverage"][0] == pytest.approx((0.5 + 0 + 0.5 + 0.5) / 4)
+    assert m["coverage_1"][0] == 0.5
+    assert m["steps"][0] == 4
+
+
+def test_terminate_on_full_coverage_ends_the_episode():
+    w = world_at([(2, 2)], [(2, 3)], width=12, height=12, base=(2, 2), radius=2.0, terminate_on_full_coverage=True)
+    assert not w.step(np.array([[STAY]])).done[0]
+    res = w.step(np.array([[SCAN]]))
+    assert res.terminated[0] and not res.truncated[0]
+
+
+def test_radius_is_euclidean_and_inclusive():
+    assert engine.radius_sq_cells(4.0) == 16
+    assert engine.radius_sq_cells(1.5) == 2
+    assert engine.radius_sq_cells(0.5) == 0
+
+
+def test_random_layouts_are_distinct_cells_off_the_start_cells_and_seeded():
+    sc = Scenario(width=5, height=5, n_uavs=4, k=2, n_targets=21, layout="random")
+    a, b = World(sc, batch=32, seed=7), World(sc, batch=32, seed=7)
+    assert np.array_equal(a.target_pos, b.target_pos)
+    starts = set(sc.start_cells)
+    for layout in a.target_pos.tolist():
+        cells = [tuple(c) for c in layout]
+        assert len(set(cells)) == 21 and not starts & set(cells)
+    a.reset()
+    assert not np.array_equal(a.target_pos, b.target_pos)
+
+
+def test_fixed_layout_comes_from_the_scenario_seed():
+    sc = Scenario(layout="fixed", seed=5)
+    assert np.array_equal(World(sc, batch=3, seed=1).target_pos[0], World(sc, batch=1, seed=2).target_pos[0])
+    assert not np.array_equal(engine.fixed_layout(sc), engine.fixed_layout(sc.replace(seed=6)))
+
+
+@pytest.mark.parametrize("bad", [np.array([[6]]), np.array([[-1]]), np.array([[0.5]]), np.array([[0, 1]])])
+def test_bad_actions_get_one_clear_error(bad):
+    w = World(Scenario(), batch=1)
+    with pytest.raises(DqtcpError, match="action"):
+        w.step(bad)

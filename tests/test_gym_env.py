@@ -1,0 +1,92 @@
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import dqtcp  # noqa: F401  (registers the environment)
+from dqtcp import engine
+from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.frames import TARGET_K, TARGET_NONE, draw_frame
+
+INFO_KEYS = {"uav_positions", "target_positions", "coverage_degree", "k_covered", "blocked_moves", "step"}
+
+
+@pytest.mark.parametrize(
+    "overrides", [{}, {"layout": "random"}, {"sensing": "always", "terminate_on_full_coverage": True}]
+)
+def test_gymnasium_checker_passes_with_warnings_as_errors(overrides):
+    env = gym.make("dqtcp/TargetCoverage-v0", scenario="paper-single", **overrides)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_whole_episodes_stay_in_the_observation_space_and_report_the_world():
+    env = gym.make("dqtcp/TargetCoverage-v0", layout="random")
+    obs, info = env.reset(seed=0)
+    assert set(info) >= INFO_KEYS
+    steps, total = 0, 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert set(info) >= INFO_KEYS
+        pos, targets = info["uav_positions"][0], info["target_positions"]
+        d = np.sqrt(((targets - pos) ** 2).sum(-1))
+        assert obs[2 + 2] == 0 or d[0] <= 4  # in-range flag of target 0 agrees with the cells
+        steps, total = steps + 1, total + reward
+        if terminated or truncated:
+            break
+    assert steps == 30 and truncated
+    assert info["metrics"]["return"] == total
+
+
+def test_same_seed_gives_the_same_whole_episodes():
+    def rollout(seed):
+        env = gym.make("dqtcp/TargetCoverage-v0", layout="random")
+        env.action_space.seed(seed)
+        out = []
+        for ep in range(3):
+            obs, info = env.reset(seed=seed if ep == 0 else None)
+            out.append(info["target_positions"].tolist())
+            done = False
+            while not done:
+                obs, r, term, trunc, info = env.step(env.action_space.sample())
+                out.append((obs.tolist(), r))
+                done = term or trunc
+        return out
+
+    assert rollout(4) == rollout(4)
+    assert rollout(4) != rollout(5)
+
+
+def test_bad_action_and_bad_scenario_get_clear_errors():
+    env = gym.make("dqtcp/TargetCoverage-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(DqtcpError, match="outside the action space"):
+        env.step(6)
+    with pytest.raises(ConfigError, match="parallel_env"):
+        gym.make("dqtcp/TargetCoverage-v0", scenario="paper-kcov")
+    with pytest.raises(ConfigError, match="raduis"):
+        gym.make("dqtcp/TargetCoverage-v0", raduis=3)
+
+
+def test_frame_shows_the_uav_and_target_colours_by_coverage():
+    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="rgb_array").unwrapped
+    env.reset(seed=0)
+    px = 16
+    w = env.world
+
+    def pixel(cell):
+        x, y = cell
+        return env.render()[(env.scenario.height - 1 - y) * px + px // 2, x * px + px // 2]
+
+    assert env.render().shape == (320, 320, 3) and env.render().dtype == np.uint8
+    target = tuple(w.target_pos[0, 0])  # (9, 6), 4.1 from the base: out of range
+    assert tuple(pixel(target)) == TARGET_NONE
+    env.step(engine.DOWN)
+    env.step(engine.SCAN)
+    assert tuple(pixel(target)) == TARGET_K
+    frame = draw_frame(w)
+    assert not np.array_equal(frame[:, :, 2], np.full_like(frame[:, :, 2], frame[0, 0, 2]))

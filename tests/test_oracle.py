@@ -1,0 +1,70 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from dqtcp import engine, oracle
+from dqtcp.engine import World
+from dqtcp.errors import ConfigError
+from dqtcp.scenario import Scenario, preset
+
+
+def replay(scenario: Scenario, actions, targets=None) -> float:
+    w = World(scenario, batch=1)
+    if targets is not None:
+        w.target_pos[0] = targets
+    total = 0.0
+    for a in actions:
+        res = w.step(np.array([[a]]))
+        total += res.reward[0]
+        if res.done[0]:
+            break
+    return total
+
+
+def brute_force(scenario: Scenario, targets) -> float:
+    best = -np.inf
+    for seq in itertools.product(range(engine.N_ACTIONS), repeat=scenario.max_steps):
+        best = max(best, replay(scenario, seq, targets))
+    return best
+
+
+def test_paper_single_optimum_is_660_and_its_plan_earns_it():
+    sc = preset("paper-single")
+    plan = oracle.solve_single(sc)
+    assert plan.value == 660
+    assert plan.cells[-1] == (12, 6)
+    assert replay(sc, plan.actions) == 660
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("sensing", ["scan", "always"])
+def test_oracle_matches_brute_force_on_tiny_grids(seed, sensing):
+    rng = np.random.default_rng(seed)
+    sc = Scenario(
+        width=4,
+        height=3,
+        n_targets=3,
+        radius=float(rng.choice([1.0, 1.5])),
+        max_steps=4,
+        layout="random",
+        base=(0, 0),
+        sensing=sensing,
+        terminate_on_full_coverage=bool(seed % 2),
+    )
+    targets = engine.draw_targets(sc, rng, 1)[0]
+    assert oracle.optimal_return(sc, targets) == brute_force(sc, targets)
+
+
+def test_many_layouts_at_once_equal_one_at_a_time():
+    sc = Scenario(width=8, height=8, n_targets=4, radius=2.0, max_steps=10, layout="random")
+    layouts = engine.draw_targets(sc, np.random.default_rng(0), 5)
+    values = oracle.optimal_returns(sc, layouts)
+    assert values.tolist() == [oracle.optimal_return(sc, t) for t in layouts]
+
+
+def test_oracle_refuses_what_it_cannot_solve():
+    with pytest.raises(ConfigError, match="one UAV"):
+        oracle.optimal_return(preset("paper-kcov"))
+    with pytest.raises(ConfigError, match="random layout"):
+        oracle.optimal_return(Scenario(layout="random"))

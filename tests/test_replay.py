@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from dqtcp.replay import ReplayBuffer
+
+
+def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
+    buf = ReplayBuffer(capacity=rows, width=1, obs_size=1)
+    for t in range(rows):
+        end = t in ends_at
+        buf.add(
+            np.array([[t]], np.float32),
+            np.array([0]),
+            np.array([float(t + 1)]),
+            np.array([[t + 0.5]], np.float32),
+            np.array([end]),
+            np.array([end and no_bootstrap]),
+        )
+    return buf
+
+
+def sample_all(buf, n, gamma):
+    batch = buf.sample(400, np.random.default_rng(0), n, gamma)
+    seen = {}
+    for o, ret, nxt, disc in zip(
+        batch.obs[:, 0].tolist(), batch.returns.tolist(), batch.next_obs[:, 0].tolist(), batch.discount.tolist()
+    ):
+        seen[o] = (ret, nxt, disc)
+    return seen
+
+
+def test_n_step_returns_stop_at_episode_ends():
+    seen = sample_all(filled(ends_at=(2,)), n=3, gamma=0.5)
+    # rewards are t + 1; the episode ends after step 2.
+    assert seen[0] == pytest.approx((1 + 0.5 * 2 + 0.25 * 3, 2.5, 0.0))
+    assert seen[1] == pytest.approx((2 + 0.5 * 3, 2.5, 0.0))
+    assert seen[2] == pytest.approx((3, 2.5, 0.0))
+    assert seen[3] == pytest.approx((4 + 0.5 * 5 + 0.25 * 6, 5.5, 0.125))
+    assert set(seen) == {0, 1, 2, 3}  # windows that run past the newest row wait
+
+
+def test_truncation_without_a_terminal_still_bootstraps():
+    seen = sample_all(filled(ends_at=(2,), no_bootstrap=False), n=1, gamma=0.5)
+    assert seen[2] == pytest.approx((3, 2.5, 0.5))
+
+
+def test_ring_overwrites_the_oldest_rows():
+    buf = ReplayBuffer(capacity=4, width=1, obs_size=1)
+    for t in range(7):
+        buf.add(
+            np.array([[t]], np.float32),
+            np.array([0]),
+            np.array([0.0]),
+            np.array([[t]], np.float32),
+            np.array([False]),
+            np.array([False]),
+        )
+    assert set(sample_all(buf, n=1, gamma=0.9)) == {3, 4, 5, 6}

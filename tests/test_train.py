@@ -1,0 +1,77 @@
+import dataclasses
+
+import pytest
+import torch
+
+from dqtcp import config
+from dqtcp.evaluate import run_episodes
+from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
+from dqtcp.train import train
+
+QUICK = ["train.episodes=240", "agent.epsilon_decay_episodes=120", "train.learning_starts=300", "train.eval_every=16"]
+
+
+def quick(scenario, *overrides):
+    return dataclasses.replace(config.build(overrides=[*QUICK, *overrides]), scenario=scenario)
+
+
+def test_agent_learns_the_optimum_of_a_small_world(small):
+    result = train(quick(small, "train.seed=0"), progress=False)
+    random = run_episodes(small, RandomPolicy(0), 50).summary()["optimality"]
+    in_place = run_episodes(small, ScanInPlacePolicy(), 1).summary()["optimality"]
+    assert random < 0.5 and in_place < 0.9
+    # The greedy policy ends at the oracle's optimum (240 on this layout), not at a nearer trap.
+    assert result.final["optimality"] >= 0.99
+    assert result.final["return"] == result.final["optimum"] == 240
+
+
+def test_same_seed_same_run_bit_for_bit(small, tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        cfg = quick(small, "train.seed=3", "train.episodes=64")
+        result = train(cfg, out=tmp_path / name, progress=False)
+        runs.append((result, (tmp_path / name / "metrics.csv").read_text()))
+    (ra, ma), (rb, mb) = runs
+    assert ma == mb and ra.evaluations[-1]["return"] == rb.evaluations[-1]["return"]
+    for pa, pb in zip(ra.agents[0].online.parameters(), rb.agents[0].online.parameters()):
+        assert torch.equal(pa, pb)
+    other = train(quick(small, "train.seed=4", "train.episodes=64"), progress=False)
+    assert any(
+        not torch.equal(pa, pb) for pa, pb in zip(ra.agents[0].online.parameters(), other.agents[0].online.parameters())
+    )
+
+
+def test_run_folder_holds_what_later_tools_read(small, tmp_path):
+    train(quick(small, "train.episodes=32"), out=tmp_path / "run", progress=False)
+    names = {p.name for p in (tmp_path / "run").iterdir()}
+    assert {
+        "config.toml",
+        "metrics.csv",
+        "eval.csv",
+        "checkpoint.pt",
+        "summary.json",
+        "reward.png",
+        "kcoverage.png",
+    } <= names
+    rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("episode,return,k_coverage,mean_k_coverage") and len(rows) == 33
+    assert config.load(tmp_path / "run" / "config.toml").scenario == small
+
+
+def test_several_uavs_train_as_independent_learners():
+    sc = config.build(preset="paper-kcov").scenario.replace(
+        width=8, height=8, base=(4, 4), targets=[[1, 1], [6, 6], [2, 6]], radius=2.0, max_steps=10
+    )
+    result = train(quick(sc, "train.episodes=16"), progress=False)
+    assert len(result.agents) == 4 and result.episodes == 16
+    assert all(a.online is not result.agents[0].online for a in result.agents[1:])
+    assert "optimality" not in result.final  # no single-UAV oracle applies
+
+
+@pytest.mark.slow
+def test_paper_single_finds_the_three_target_cell():
+    cfg = config.build(preset="paper-single", overrides=["train.seed=0", "train.eval_every=20"])
+    result = train(cfg, progress=False)
+    first = result.first_reaching("optimality", 0.99)
+    assert first is not None and first["episode"] <= 600
+    assert result.final["optimality"] >= 0.99
