@@ -47,8 +47,12 @@ def test_existing_run_folder_is_not_overwritten_without_force(run_dir, capsys):
 
 def test_oracle_json(capsys):
     assert main(["oracle", "--preset", "paper-single", "--json"]) == 0
-    plan = json.loads(capsys.readouterr().out)
-    assert plan["value"] == 660 and plan["cells"][-1] == [12, 6]
+    report = json.loads(capsys.readouterr().out)
+    assert report["single"]["value"] == 660 and report["single"]["cells"][-1] == [12, 6]
+    assert report["placement"]["cells"] == [[12, 6]] and report["placement"]["step_reward"] == 40
+    assert main(["oracle", "--preset", "paper-kcov", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["k_coverage_max"] == 1.0 and report["placement"]["step_reward"] == 100 and "single" not in report
 
 
 @pytest.mark.parametrize(
@@ -57,7 +61,7 @@ def test_oracle_json(capsys):
         (["train", "--set", "raduis=3", "--quiet"], "raduis"),
         (["train", "--set", "radius=0", "--quiet"], "radius"),
         (["train", "--preset", "nope", "--quiet"], "unknown preset"),
-        (["oracle", "--preset", "paper-kcov"], "one UAV"),
+        (["oracle", "--set", "k=2"], "k"),
         (["evaluate", "no/such/run"], "does not exist"),
     ],
 )

@@ -5,7 +5,7 @@ from dqtcp.replay import ReplayBuffer
 
 
 def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
-    buf = ReplayBuffer(capacity=rows, width=1, obs_size=1)
+    buf = ReplayBuffer(capacity=rows, width=1, obs_shape=1)
     for t in range(rows):
         end = t in ends_at
         buf.add(
@@ -45,7 +45,7 @@ def test_truncation_without_a_terminal_still_bootstraps():
 
 
 def test_ring_overwrites_the_oldest_rows():
-    buf = ReplayBuffer(capacity=4, width=1, obs_size=1)
+    buf = ReplayBuffer(capacity=4, width=1, obs_shape=1)
     for t in range(7):
         buf.add(
             np.array([[t]], np.float32),

@@ -33,11 +33,11 @@ def test_same_seed_same_run_bit_for_bit(small, tmp_path):
         runs.append((result, (tmp_path / name / "metrics.csv").read_text()))
     (ra, ma), (rb, mb) = runs
     assert ma == mb and ra.evaluations[-1]["return"] == rb.evaluations[-1]["return"]
-    for pa, pb in zip(ra.agents[0].online.parameters(), rb.agents[0].online.parameters()):
+    for pa, pb in zip(ra.learner.agents[0].online.parameters(), rb.learner.agents[0].online.parameters()):
         assert torch.equal(pa, pb)
     other = train(quick(small, "train.seed=4", "train.episodes=64"), progress=False)
     assert any(
-        not torch.equal(pa, pb) for pa, pb in zip(ra.agents[0].online.parameters(), other.agents[0].online.parameters())
+        not torch.equal(pa, pb) for pa, pb in zip(ra.learner.agents[0].online.parameters(), other.learner.agents[0].online.parameters())
     )
 
 
@@ -63,8 +63,8 @@ def test_several_uavs_train_as_independent_learners():
         width=8, height=8, base=(4, 4), targets=[[1, 1], [6, 6], [2, 6]], radius=2.0, max_steps=10
     )
     result = train(quick(sc, "train.episodes=16"), progress=False)
-    assert len(result.agents) == 4 and result.episodes == 16
-    assert all(a.online is not result.agents[0].online for a in result.agents[1:])
+    assert len(result.learner.agents) == 4 and result.episodes == 16
+    assert all(a.online is not result.learner.agents[0].online for a in result.learner.agents[1:])
     assert "optimality" not in result.final  # no single-UAV oracle applies
 
 

@@ -47,6 +47,9 @@ def parser() -> argparse.ArgumentParser:
     _scenario_args(p)
     p.add_argument("--seed", type=int, help="seed of the run (same as --set train.seed=S)")
     p.add_argument("--episodes", type=int, help="training episodes (same as --set train.episodes=N)")
+    p.add_argument(
+        "--learner", choices=("independent", "shared", "vdn"), help="multi-UAV learner (same as --set train.learner=L)"
+    )
     p.add_argument("--out", type=Path, help="run folder to write (default runs/PRESET-seedS)")
     p.add_argument("--force", action="store_true", help="replace the run folder if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -90,6 +93,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         extra.append(f"train.seed={args.seed}")
     if args.episodes is not None:
         extra.append(f"train.episodes={args.episodes}")
+    if args.learner is not None:
+        extra.append(f"train.learner={args.learner}")
     cfg = _load(args, extra)
     out = args.out or Path("runs") / f"{cfg.preset}-seed{cfg.train.seed}"
     if out.exists():
@@ -109,14 +114,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.evaluate import run_episodes
-    from dqtcp.policies import GreedyPolicy
-    from dqtcp.runs import load_agents
+    from dqtcp.runs import load_learner
 
     if args.episodes < 1:
         raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
-    cfg, agents = load_agents(args.run)
+    cfg, learner = load_learner(args.run)
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
-    episodes = run_episodes(scenario, GreedyPolicy(agents), args.episodes, seed=args.seed)
+    episodes = run_episodes(scenario, learner.policy(), args.episodes, seed=args.seed)
     summary = episodes.summary()
     if args.json:
         print(json.dumps({"run": str(args.run), "layouts": args.layouts, **summary}, indent=2))
@@ -129,12 +133,33 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     from dqtcp import oracle
 
     cfg = _load(args)
-    plan = oracle.solve_single(cfg.scenario)
+    sc = cfg.scenario
+    placement = oracle.best_placement(sc)
+    most = oracle.best_placement(sc, objective="k_coverage")
+    report: dict[str, Any] = {
+        "preset": cfg.preset,
+        "placement": placement.to_dict(),
+        "k_coverage_max": most.k_fraction,
+        "k_coverage_placement": most.to_dict(),
+        "return_bound": placement.step_reward * sc.max_steps,
+    }
+    if sc.n_uavs == 1:
+        report["single"] = oracle.solve_single(sc).to_dict()
     if args.json:
-        print(json.dumps({"preset": cfg.preset, **plan.to_dict()}, indent=2))
-    else:
-        print(f"optimal return: {plan.value:g} (never sensing: {cfg.scenario.no_coverage_return:g})")
-        print("plan: " + " ".join(_runs_of(plan.to_dict()["actions"])))  # type: ignore[arg-type]
+        print(json.dumps(report, indent=2))
+        return 0
+    if sc.n_uavs == 1:
+        plan = report["single"]
+        print(f"optimal return: {plan['value']:g} (never sensing: {sc.no_coverage_return:g})")
+        print("plan: " + " ".join(_runs_of(plan["actions"])))
+    cells = " ".join(f"({x},{y})" for x, y in placement.cells)
+    print(
+        f"best static placement of {sc.n_uavs} UAV(s), all sensing: {cells}, team reward {placement.step_reward:g} per step"
+    )
+    print(
+        f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets})"
+    )
+    print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
     return 0
 
 

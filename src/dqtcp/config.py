@@ -9,8 +9,12 @@ A config file is TOML with up to three tables and an optional base preset::
     lr = 0.001
     [train]                      # any field of TrainConfig
     episodes = 2000
+    learner = "independent"
+    [agents.uav_1]               # one UAV's own learning parameters, over [agent]
+    epsilon_decay_episodes = 800
 
-``--set key=value`` overrides use the same names; a key without a table (``radius=5``) is a scenario key.
+``--set key=value`` overrides use the same names (``agents.uav_1.lr=0.01``); a key without a table
+(``radius=5``) is a scenario key.
 """
 
 from __future__ import annotations
@@ -102,6 +106,11 @@ class TrainConfig:
     eval_every: int = setting(40, "episodes between greedy evaluations (0 = only at the end)")
     eval_episodes: int = setting(1, "episodes per greedy evaluation (more help with random layouts)")
     seed: int = setting(0, "seed of every random generator of the run")
+    learner: Literal["independent", "shared", "vdn"] = setting(
+        "independent",
+        "'independent': one DQN per UAV (the paper's DQTCP); 'shared': one network for all UAVs with the "
+        "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
+    )
     threads: int = setting(1, "torch threads (one is fastest for small networks)")
 
     def __post_init__(self) -> None:
@@ -121,10 +130,16 @@ class TrainConfig:
             f"must be in [1, 100000], got {self.eval_episodes}",
         )
         require(self.seed >= 0, "train.seed", f"must be >= 0, got {self.seed}")
+        require(
+            self.learner in ("independent", "shared", "vdn"),
+            "train.learner",
+            f"must be 'independent', 'shared' or 'vdn', got {self.learner!r}",
+        )
         require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
 
 
 SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train": TrainConfig}
+PER_AGENT = "agents"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,6 +150,12 @@ class RunConfig:
     agent: AgentConfig
     train: TrainConfig
     preset: str = "paper-single"
+    agents: tuple[AgentConfig, ...] = ()
+    """Each UAV's own learning parameters (empty: every UAV uses ``agent``)."""
+
+    def agent_for(self, index: int) -> AgentConfig:
+        """The learning parameters of UAV ``index``."""
+        return self.agents[index] if self.agents else self.agent
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML, every value explicit."""
@@ -144,6 +165,13 @@ class RunConfig:
             for key, value in settings.to_mapping(getattr(self, name)).items():
                 lines.append(f"{key} = {_toml_value(value)}")
             lines.append("")
+        default = settings.to_mapping(self.agent)
+        for i, own in enumerate(self.agents):
+            changed = {k: v for k, v in settings.to_mapping(own).items() if default.get(k) != v}
+            if changed:
+                lines.append(f"[{PER_AGENT}.uav_{i}]")
+                lines.extend(f"{key} = {_toml_value(value)}" for key, value in changed.items())
+                lines.append("")
         return "\n".join(lines)
 
 
@@ -182,11 +210,10 @@ def build(
 ) -> RunConfig:
     """Resolve a configuration: preset, then the file's tables, then ``key=value`` overrides."""
     data = dict(data or {})
-    unknown = set(data) - set(SECTIONS) - {"preset"}
+    unknown = set(data) - set(SECTIONS) - {"preset", PER_AGENT}
     if unknown:
-        raise ConfigError(
-            sorted(unknown)[0], f"no such table or key; a config holds 'preset' and the tables {', '.join(SECTIONS)}"
-        )
+        known = ", ".join([*SECTIONS, PER_AGENT])
+        raise ConfigError(sorted(unknown)[0], f"no such table or key; a config holds 'preset' and the tables {known}")
     name = preset or data.get("preset") or "paper-single"
     if not isinstance(name, str):
         raise ConfigError("preset", f"expected a preset name, got {name!r}")
@@ -196,18 +223,41 @@ def build(
         if not isinstance(table, dict):
             raise ConfigError(section, "expected a table of settings")
         tables[section].update(table)
+    per_agent: dict[str, dict[str, Any]] = {}
+    for uav, table in dict(data.get(PER_AGENT, {})).items():
+        if not isinstance(table, dict):
+            raise ConfigError(f"{PER_AGENT}.{uav}", "expected a table of agent settings")
+        per_agent[uav] = dict(table)
     for text in overrides:
         key, value = settings.parse_override(text)
         section, dot, field = key.partition(".")
         if not dot:
             section, field = "scenario", key
+        if section == PER_AGENT:
+            uav, dot, field = field.partition(".")
+            if not dot:
+                raise ConfigError(key, f"a per-UAV setting is written {PER_AGENT}.uav_I.KEY=VALUE")
+            per_agent.setdefault(uav, {})[field] = value
+            continue
         if section not in SECTIONS:
-            raise ConfigError(key, f"unknown table {section!r}; tables are {', '.join(SECTIONS)}")
+            raise ConfigError(key, f"unknown table {section!r}; tables are {', '.join([*SECTIONS, PER_AGENT])}")
         tables[section][field] = value
     scenario = scenario_mod.from_mapping(tables["scenario"], base=scenario_mod.preset(name))
     agent = settings.from_mapping(AgentConfig, tables["agent"], section="agent")
     train = settings.from_mapping(TrainConfig, tables["train"], section="train")
-    return RunConfig(scenario=scenario, agent=agent, train=train, preset=name)
+    agents: tuple[AgentConfig, ...] = ()
+    if per_agent:
+        uavs = [f"uav_{i}" for i in range(scenario.n_uavs)]
+        for key in per_agent:
+            if key not in uavs:
+                raise ConfigError(
+                    f"{PER_AGENT}.{key}", f"no such UAV; this scenario's UAVs are uav_0 ... uav_{scenario.n_uavs - 1}"
+                )
+        agents = tuple(
+            settings.from_mapping(AgentConfig, per_agent.get(u, {}), section=f"{PER_AGENT}.{u}", base=agent)
+            for u in uavs
+        )
+    return RunConfig(scenario=scenario, agent=agent, train=train, preset=name, agents=agents)
 
 
 def load(path: Path | None = None, preset: str | None = None, overrides: Iterable[str] = ()) -> RunConfig:

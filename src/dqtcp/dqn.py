@@ -6,6 +6,7 @@ Replay lives in :mod:`dqtcp.replay`, the loop that feeds both in :mod:`dqtcp.tra
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -42,6 +43,18 @@ def epsilon_ladder(epsilon: float, count: int, spread: float) -> NDArray[np.floa
     if count == 1 or spread == 0:
         return np.full(count, epsilon)
     return epsilon ** (1.0 + spread * np.arange(count) / (count - 1))
+
+
+def sync_targets(online: Sequence[nn.Module], target: Sequence[nn.Module], config: AgentConfig, updates: int) -> None:
+    """Polyak-average the target networks, or copy them every ``target_update`` steps when tau = 1."""
+    if config.tau < 1.0:
+        with torch.no_grad():
+            for net, tgt in zip(online, target):
+                for p_t, p in zip(tgt.parameters(), net.parameters()):
+                    p_t.lerp_(p, config.tau)
+    elif updates % config.target_update == 0:
+        for net, tgt in zip(online, target):
+            tgt.load_state_dict(net.state_dict())
 
 
 class DQNAgent:
@@ -102,12 +115,7 @@ class DQNAgent:
             nn.utils.clip_grad_norm_(self.online.parameters(), cfg.grad_clip)
         self.optimizer.step()
         self.updates += 1
-        if cfg.tau < 1.0:
-            with torch.no_grad():
-                for p_t, p in zip(self.target.parameters(), self.online.parameters()):
-                    p_t.lerp_(p, cfg.tau)
-        elif self.updates % cfg.target_update == 0:
-            self.target.load_state_dict(self.online.state_dict())
+        sync_targets([self.online], [self.target], cfg, self.updates)
         return float(loss.item())
 
     def state_dict(self) -> dict[str, object]:

@@ -169,6 +169,8 @@ class World:
         self.ep_return = np.zeros(batch)
         self.ep_kcov_sum = np.zeros(batch)
         self.ep_blocked = np.zeros(batch, dtype=np.int64)
+        self.ep_agent_return = np.zeros((batch, n))
+        self.ep_agent_blocked = np.zeros((batch, n), dtype=np.int64)
         self.last_kcov = np.zeros(batch)
         self.last_cov1 = np.zeros(batch)
         self.reset()
@@ -188,6 +190,8 @@ class World:
         self.ep_return[idx] = 0.0
         self.ep_kcov_sum[idx] = 0.0
         self.ep_blocked[idx] = 0
+        self.ep_agent_return[idx] = 0.0
+        self.ep_agent_blocked[idx] = 0
         self.last_kcov[idx] = 0.0
         self.last_cov1[idx] = 0.0
 
@@ -213,6 +217,8 @@ class World:
         self.ep_return += reward
         self.ep_kcov_sum += self.last_kcov
         self.ep_blocked += blocked.sum(-1)
+        self.ep_agent_return += agent_rewards
+        self.ep_agent_blocked += blocked
         terminated = k_covered.all(-1) if sc.terminate_on_full_coverage else np.zeros(self.batch, dtype=bool)
         truncated = (self.t >= sc.max_steps) & ~terminated
         return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated)
@@ -244,6 +250,11 @@ class World:
             "blocked_moves": self.ep_blocked.astype(np.float64),
             "steps": self.t.astype(np.float64),
         }
+
+    def agent_metrics(self) -> dict[str, NDArray[np.float64]]:
+        """Each UAV's share of the running episode, shape (B, n): its return under the credit scheme
+        (the team return with team credit) and its blocked moves."""
+        return {"return": self.ep_agent_return.copy(), "blocked_moves": self.ep_agent_blocked.astype(np.float64)}
 
 
 def optimality_score(

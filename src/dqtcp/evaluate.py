@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +25,8 @@ class Episodes:
     """(E, m, 2) the target cells of each episode."""
     optimum: NDArray[np.float64] | None
     """(E,) the oracle's optimal return of each layout, where an oracle applies (one UAV)."""
+    k_max: NDArray[np.float64] | None = None
+    """(E,) the largest fraction of targets the n UAVs can k-cover at once on each layout."""
 
     @property
     def optimality(self) -> NDArray[np.float64] | None:
@@ -39,6 +42,11 @@ class Episodes:
         if self.optimum is not None and score is not None:
             out["optimum"] = float(self.optimum.mean())
             out["optimality"] = float(score.mean())
+        if self.k_max is not None:
+            out["k_coverage_max"] = float(self.k_max.mean())
+            reachable = self.k_max > 0
+            ratio = self.metrics["k_coverage"][reachable] / self.k_max[reachable]
+            out["k_coverage_ratio"] = float(ratio.mean()) if ratio.size else 1.0
         out["episodes"] = float(len(self.layouts))
         return out
 
@@ -61,5 +69,25 @@ def run_episodes(
                 metrics[name][ended] = current[name][ended]
             pending &= ~ended
         obs = observe(world)
-    optimum = oracle.optimal_returns(scenario, layouts) if with_oracle and scenario.n_uavs == 1 else None
-    return Episodes(scenario=scenario, metrics=metrics, layouts=layouts, optimum=optimum)
+    optimum = k_max = None
+    if with_oracle:
+        if scenario.n_uavs == 1:
+            optimum = np.array([_optimal_return(scenario, layout.tobytes()) for layout in layouts])
+        k_max = np.array([_k_max(scenario, layout.tobytes()) for layout in layouts])
+    return Episodes(scenario=scenario, metrics=metrics, layouts=layouts, optimum=optimum, k_max=k_max)
+
+
+def _layout(scenario: Scenario, key: bytes) -> NDArray[np.int64]:
+    return np.frombuffer(key, dtype=np.int64).reshape(scenario.n_targets, 2)
+
+
+@functools.lru_cache(maxsize=4096)
+def _optimal_return(scenario: Scenario, layout: bytes) -> float:
+    """The single-UAV optimum of a layout, kept: evaluations during training meet the same layouts."""
+    return oracle.optimal_return(scenario, _layout(scenario, layout))
+
+
+@functools.lru_cache(maxsize=4096)
+def _k_max(scenario: Scenario, layout: bytes) -> float:
+    """The largest k-coverable fraction of a layout, kept like the optimum."""
+    return oracle.best_placement(scenario, _layout(scenario, layout), objective="k_coverage").k_fraction

@@ -63,3 +63,16 @@ def observe(world: World) -> NDArray[np.float32]:
     out[..., col : col + 4 * m] = per_target.reshape(b, n, 4 * m)
     out[..., -1] = ((sc.max_steps - world.t) / sc.max_steps)[:, None]
     return out
+
+
+def decode(
+    obs: NDArray[np.float32], scenario: Scenario
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Recover from observations (B, n, D) each UAV's cell (B, n, 2), the target cells (B, m, 2) and
+    the fraction of the episode left (B,): what a hand-written policy needs, read from the one layout."""
+    scale = np.array([scenario.width - 1, scenario.height - 1], dtype=np.float64)
+    own = np.rint(obs[..., 0:2] * scale).astype(np.int64)
+    col = 2 + 2 * (scenario.n_uavs - 1)
+    per_target = obs[:, 0, col : col + 4 * scenario.n_targets].reshape(obs.shape[0], scenario.n_targets, 4)
+    targets = own[:, 0, None, :] + np.rint(per_target[..., 0:2] * scale).astype(np.int64)
+    return own, targets, obs[:, 0, -1].astype(np.float64)

@@ -6,15 +6,14 @@ Learned agents, baselines and oracles all answer it, so evaluation never asks wh
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp import engine
-
-if TYPE_CHECKING:
-    from dqtcp.dqn import DQNAgent
+from dqtcp.observation import decode
+from dqtcp.scenario import Scenario
 
 
 class Policy(Protocol):
@@ -25,16 +24,32 @@ class Policy(Protocol):
         ...
 
 
-class GreedyPolicy:
-    """The greedy policy of one DQN agent per UAV (a shared agent may appear several times)."""
+class QFunction(Protocol):
+    """Anything that rates every action of a batch of observations."""
 
-    def __init__(self, agents: Sequence[DQNAgent]) -> None:
-        self.agents = list(agents)
+    def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]: ...
+
+
+class GreedyPolicy:
+    """Each UAV takes its own Q-function's best action (the same Q-function may serve several UAVs)."""
+
+    def __init__(self, q_functions: Sequence[QFunction], index_features: bool = False) -> None:
+        self.q_functions = list(q_functions)
+        self.index_features = index_features
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        return np.stack([agent.q_values(obs[:, i]).argmax(-1) for i, agent in enumerate(self.agents)], axis=1).astype(
+        if self.index_features:
+            obs = with_index(obs)
+        return np.stack([q.q_values(obs[:, i]).argmax(-1) for i, q in enumerate(self.q_functions)], axis=1).astype(
             np.int64
         )
+
+
+def with_index(obs: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Observations (B, n, D) with each UAV's one-hot index appended: (B, n, D + n)."""
+    b, n, _ = obs.shape
+    eye = np.broadcast_to(np.eye(n, dtype=np.float32), (b, n, n))
+    return np.concatenate([obs, eye], axis=-1)
 
 
 class RandomPolicy:
@@ -52,3 +67,50 @@ class ScanInPlacePolicy:
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
         return np.full(obs.shape[:2], engine.SCAN, dtype=np.int64)
+
+
+class PlacementPolicy:
+    """The greedy heuristic: fly each UAV to a cell of the oracle's best static placement, then scan.
+
+    UAVs are matched to placement cells by the shortest total Manhattan distance from their start
+    cells; each then moves along x, then y, stepping aside to the other axis when another UAV holds the
+    next cell, and scans once there. The placement is solved once per layout and kept.
+    """
+
+    def __init__(self, scenario: Scenario, objective: str = "reward") -> None:
+        self.scenario = scenario
+        self.objective = objective
+        self._goals: dict[bytes, NDArray[np.int64]] = {}
+
+    def goals(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Each UAV's goal cell (n, 2) for one layout."""
+        key = targets.tobytes()
+        if key not in self._goals:
+            from scipy.optimize import linear_sum_assignment
+
+            from dqtcp.oracle import best_placement
+
+            cells = np.array(best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64)
+            starts = np.array(self.scenario.start_cells, dtype=np.int64)
+            cost = np.abs(starts[:, None, :] - cells[None, :, :]).sum(-1)
+            rows, cols = linear_sum_assignment(cost)
+            self._goals[key] = cells[cols[np.argsort(rows)]]
+        return self._goals[key]
+
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+        sc = self.scenario
+        own, targets, _ = decode(obs, sc)
+        goals = np.stack([self.goals(t) for t in targets])
+        delta = goals - own
+        actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
+        held = {(b, int(x), int(y)) for b, row in enumerate(own) for x, y in row}
+        for b, i in zip(*np.nonzero(np.abs(delta).sum(-1))):
+            dx, dy = delta[b, i]
+            options = []
+            if dx:
+                options.append(engine.RIGHT if dx > 0 else engine.LEFT)
+            if dy:
+                options.append(engine.UP if dy > 0 else engine.DOWN)
+            free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
+            actions[b, i] = free[0] if free else engine.STAY
+        return actions

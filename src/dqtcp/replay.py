@@ -35,15 +35,19 @@ class ReplayBuffer:
     Args:
         capacity: transitions kept (rounded up to whole rows).
         width: environments per row (the engine's batch times the UAVs learning from it).
-        obs_size: length of an observation vector.
+        obs_shape: shape of one stored observation: (D,) for one agent, (n, D) for a team.
+        action_shape: shape of one stored action: () for one agent, (n,) for a team.
     """
 
-    def __init__(self, capacity: int, width: int, obs_size: int) -> None:
+    def __init__(
+        self, capacity: int, width: int, obs_shape: int | tuple[int, ...], action_shape: tuple[int, ...] = ()
+    ) -> None:
+        obs_shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
         self.rows = max(2, -(-capacity // width))
         self.width = width
-        self.obs = np.zeros((self.rows, width, obs_size), dtype=np.float32)
-        self.next_obs = np.zeros((self.rows, width, obs_size), dtype=np.float32)
-        self.actions = np.zeros((self.rows, width), dtype=np.int64)
+        self.obs = np.zeros((self.rows, width, *obs_shape), dtype=np.float32)
+        self.next_obs = np.zeros((self.rows, width, *obs_shape), dtype=np.float32)
+        self.actions = np.zeros((self.rows, width, *action_shape), dtype=np.int64)
         self.rewards = np.zeros((self.rows, width), dtype=np.float32)
         self.ends = np.zeros((self.rows, width), dtype=bool)
         self.no_bootstrap = np.zeros((self.rows, width), dtype=bool)

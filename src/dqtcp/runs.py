@@ -20,6 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import torch
 
 from dqtcp import config as config_mod
@@ -27,7 +28,7 @@ from dqtcp.config import RunConfig
 from dqtcp.errors import CheckpointError, RunError
 
 if TYPE_CHECKING:
-    from dqtcp.dqn import DQNAgent
+    from dqtcp.learners import Learner
 
 CHECKPOINT_FORMAT = "dqtcp-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -42,6 +43,7 @@ EPISODE_COLUMNS = (
     "epsilon",
     "loss",
 )
+AGENT_COLUMNS = ("return", "blocked_moves", "epsilon", "loss")
 EVAL_COLUMNS = (
     "episode",
     "wall_time",
@@ -79,15 +81,28 @@ class RunWriter:
         atomic_write(self.folder / "config.toml", config.to_toml().encode())
         self._metrics = (self.folder / "metrics.csv").open("w", newline="", encoding="utf-8")
         self._metrics_csv = csv.writer(self._metrics)
-        self._metrics_csv.writerow(EPISODE_COLUMNS)
+        per_uav = [f"uav_{i}/{c}" for i in range(config.scenario.n_uavs) for c in AGENT_COLUMNS]
+        self._metrics_csv.writerow([*EPISODE_COLUMNS, *per_uav])
         self._eval = (self.folder / "eval.csv").open("w", newline="", encoding="utf-8")
         self._eval_csv = csv.writer(self._eval)
         self._eval_csv.writerow(EVAL_COLUMNS)
 
-    def episode(self, episode: int, row: dict[str, float], epsilon: float, loss: float) -> None:
-        """Append one training episode's metrics."""
-        values = {**row, "episode": episode, "epsilon": epsilon, "loss": loss}
-        self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS])
+    def episode(
+        self,
+        episode: int,
+        row: dict[str, float],
+        uavs: dict[str, list[float]],
+        epsilons: list[float],
+        losses: list[float],
+    ) -> None:
+        """Append one training episode's metrics, the team's and each UAV's (columns ``uav_i/...``)."""
+        values = {**row, "episode": episode, "epsilon": float(np.mean(epsilons)), "loss": float(np.mean(losses))}
+        own = [
+            _fmt(v)
+            for i in range(self.config.scenario.n_uavs)
+            for v in (uavs["return"][i], uavs["blocked_moves"][i], epsilons[i], losses[i])
+        ]
+        self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + own)
 
     def evaluation(self, report: dict[str, float]) -> None:
         """Append one greedy evaluation."""
@@ -95,11 +110,11 @@ class RunWriter:
         self._eval.flush()
         self._metrics.flush()
 
-    def finish(self, agents: list[DQNAgent], evaluations: list[dict[str, float]], wall_time: float) -> None:
+    def finish(self, learner: Learner, evaluations: list[dict[str, float]], wall_time: float) -> None:
         """Close the logs and write the checkpoint, the summary and the plots."""
         self._metrics.close()
         self._eval.close()
-        save_checkpoint(self.folder / "checkpoint.pt", agents, self.config)
+        save_checkpoint(self.folder / "checkpoint.pt", learner, self.config)
         summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
         atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
         from dqtcp.plots import plot_run
@@ -113,15 +128,16 @@ def _fmt(value: float | int) -> str:
     return "" if math.isnan(value) else f"{value:.6g}"
 
 
-def save_checkpoint(path: Path, agents: list[DQNAgent], config: RunConfig) -> None:
-    """Save the agents with the config that made them, atomically."""
+def save_checkpoint(path: Path, learner: Learner, config: RunConfig) -> None:
+    """Save the learner with the config that made it, atomically."""
     import io
 
     payload = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
         "config": config.to_toml(),
-        "agents": [agent.state_dict() for agent in agents],
+        "learner": config.train.learner,
+        "state": learner.state_dict(),
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
@@ -153,22 +169,22 @@ def load_config(folder: Path) -> RunConfig:
     return config_mod.load(folder / "config.toml")
 
 
-def load_agents(folder: Path) -> tuple[RunConfig, list[DQNAgent]]:
-    """A run's configuration and its trained agents, ready to act."""
-    from dqtcp.train import make_agents
+def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
+    """A run's configuration and its trained learner, ready to act."""
+    from dqtcp.train import new_learner
 
     config = load_config(folder)
     payload = load_checkpoint(Path(folder) / "checkpoint.pt")
-    agents = make_agents(config)
-    states = payload.get("agents")
-    if not isinstance(states, list) or len(states) != len(agents):
-        raise CheckpointError(f"checkpoint in {str(folder)!r} holds a different number of agents than its config")
-    for agent, state in zip(agents, states):
-        try:
-            agent.load_state_dict(state)
-        except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
-    return config, agents
+    if payload.get("learner") != config.train.learner:
+        raise CheckpointError(
+            f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"
+        )
+    learner = new_learner(config)
+    try:
+        learner.load_state_dict(payload["state"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
+    return config, learner
 
 
 def require_run(folder: Path) -> Path:

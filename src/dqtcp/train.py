@@ -1,8 +1,8 @@
-"""Training DQN agents over the vectorised engine: the whole loop, top to bottom.
+"""Training DQN UAVs over the vectorised engine: the whole loop, top to bottom.
 
-Each UAV is its own DQN learner (the paper's independent DQTCP agents) with its own network, target
-network and replay; B environments are stepped together, and every environment ends its episodes at
-the same rate, so the episode count grows by up to B per step of the batch.
+B environments are stepped together; the learner (:mod:`dqtcp.learners`: independent DQNs, one shared
+DQN, or VDN) picks every UAV's action, stores the step and takes its gradient steps. Episodes are
+counted over the batch, so the count grows by up to B per step.
 """
 
 from __future__ import annotations
@@ -19,11 +19,9 @@ import torch
 
 from dqtcp import engine
 from dqtcp.config import RunConfig
-from dqtcp.dqn import DQNAgent, epsilon_ladder, linear_epsilon
 from dqtcp.evaluate import run_episodes
-from dqtcp.observation import obs_size, observe
-from dqtcp.policies import GreedyPolicy
-from dqtcp.replay import ReplayBuffer
+from dqtcp.learners import Learner, make_learner
+from dqtcp.observation import observe
 from dqtcp.runs import RunWriter
 
 
@@ -31,7 +29,7 @@ from dqtcp.runs import RunWriter
 class TrainResult:
     """What a finished training run hands back (the run folder holds the same, as files)."""
 
-    agents: list[DQNAgent]
+    learner: Learner
     episodes: int
     wall_time: float
     evaluations: list[dict[str, float]]
@@ -54,15 +52,9 @@ def seeds(seed: int) -> dict[str, int]:
     return {name: int(child.generate_state(1)[0]) for name, child in zip(names, children)}
 
 
-def make_agents(config: RunConfig) -> list[DQNAgent]:
-    """One fresh DQN agent per UAV, each with its own initial weights."""
-    sc = config.scenario
-    scale = config.agent.reward_scale or 1.0 / sc.max_abs_step_reward
-    base = seeds(config.train.seed)["agents"]
-    return [
-        DQNAgent(obs_size(sc), engine.N_ACTIONS, config.agent, seed=base + i, reward_scale=scale)
-        for i in range(sc.n_uavs)
-    ]
+def new_learner(config: RunConfig) -> Learner:
+    """The run's learner with its initial weights (the same for the same seed)."""
+    return make_learner(config, seeds(config.train.seed)["agents"])
 
 
 def train(
@@ -71,65 +63,53 @@ def train(
     progress: bool = True,
     stop: Callable[[TrainResult], bool] | None = None,
 ) -> TrainResult:
-    """Train one DQN agent per UAV on ``config``; write a run folder to ``out`` when given.
+    """Train the configured learner on ``config``; write a run folder to ``out`` when given.
 
     ``stop`` is asked after every greedy evaluation and ends training early when it returns true
     (benchmarks use it to time how long a run takes to reach a quality).
     """
-    sc, ac, tc = config.scenario, config.agent, config.train
+    sc, tc = config.scenario, config.train
     torch.set_num_threads(tc.threads)
     seed = seeds(tc.seed)
     act_rng = np.random.default_rng(seed["act"])
     replay_rng = np.random.default_rng(seed["replay"])
     world = engine.World(sc, batch=tc.num_envs, seed=seed["world"])
-    agents = make_agents(config)
-    buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_size(sc)) for _ in agents]
+    learner = new_learner(config)
     writer = RunWriter(out, config) if out is not None else None
-    result = TrainResult(agents=agents, episodes=0, wall_time=0.0, evaluations=[])
+    result = TrainResult(learner=learner, episodes=0, wall_time=0.0, evaluations=[])
     bar = _progress(tc.episodes, progress)
     start = time.perf_counter()
     next_eval = tc.eval_every or tc.episodes
     recent: list[float] = []
-    loss = math.nan
+    losses = [math.nan] * sc.n_uavs
 
     obs = observe(world)
     while result.episodes < tc.episodes:
-        epsilon = linear_epsilon(ac, result.episodes)
-        rates = epsilon_ladder(epsilon, tc.num_envs, ac.epsilon_spread)
-        actions = np.stack([agent.act(obs[:, i], rates, act_rng) for i, agent in enumerate(agents)], axis=1)
+        actions, epsilons = learner.act(obs, result.episodes, act_rng)
         step = world.step(actions)
         next_obs = observe(world)
-        # Time left is in the observation, so the time limit is part of the MDP: no bootstrap past it.
-        ended = step.done
-        for i, buffer in enumerate(buffers):
-            buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], ended, ended)
+        learner.store(obs, actions, step, next_obs)
 
-        if ended.any():
-            finished = world.episode_metrics()
-            for env in np.flatnonzero(ended):
+        if step.done.any():
+            finished, per_uav = world.episode_metrics(), world.agent_metrics()
+            for env in np.flatnonzero(step.done):
                 result.episodes += 1
                 row = {name: float(values[env]) for name, values in finished.items()}
-                recent = ([*recent, row["return"]])[-100:]
+                recent = [*recent, row["return"]][-100:]
                 if writer is not None:
-                    writer.episode(result.episodes, row, epsilon, loss)
-            world.reset(ended)
+                    uavs = {name: values[env].tolist() for name, values in per_uav.items()}
+                    writer.episode(result.episodes, row, uavs, epsilons, losses)
+            world.reset(step.done)
             next_obs = observe(world)
-            bar.update(int(ended.sum()))
-            bar.set_postfix(ret=f"{np.mean(recent):.0f}", eps=f"{epsilon:.2f}", refresh=False)
+            bar.update(int(step.done.sum()))
+            bar.set_postfix(ret=f"{np.mean(recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
         obs = next_obs
 
-        if len(buffers[0]) >= max(tc.learning_starts, ac.batch_size) and buffers[0].filled >= ac.n_step:
-            losses = [
-                agent.update(buffer.sample(ac.batch_size, replay_rng, ac.n_step, ac.gamma))
-                for _ in range(tc.updates_per_step)
-                for agent, buffer in zip(agents, buffers)
-            ]
-            if losses:
-                loss = float(np.mean(losses))
+        losses = learner.update(replay_rng) or losses
 
         if result.episodes >= next_eval or result.episodes >= tc.episodes:
             next_eval = (result.episodes // tc.eval_every + 1) * tc.eval_every if tc.eval_every else tc.episodes
-            report = evaluate_greedy(config, agents, seed["eval"])
+            report = evaluate_greedy(config, learner, seed["eval"])
             report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
             result.evaluations.append(report)
             if writer is not None:
@@ -140,13 +120,13 @@ def train(
     bar.close()
     result.wall_time = time.perf_counter() - start
     if writer is not None:
-        writer.finish(result.agents, result.evaluations, result.wall_time)
+        writer.finish(learner, result.evaluations, result.wall_time)
     return result
 
 
-def evaluate_greedy(config: RunConfig, agents: list[DQNAgent], seed: int) -> dict[str, float]:
-    """Mean metrics of the agents' greedy policy over ``train.eval_episodes`` episodes."""
-    episodes = run_episodes(config.scenario, GreedyPolicy(agents), config.train.eval_episodes, seed=seed)
+def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str, float]:
+    """Mean metrics of the learner's greedy policy over ``train.eval_episodes`` episodes."""
+    episodes = run_episodes(config.scenario, learner.policy(), config.train.eval_episodes, seed=seed)
     return episodes.summary()
 
 

@@ -1,0 +1,336 @@
+"""The multi-UAV learners: how n UAVs' DQNs act, store experience and learn (``train.learner``).
+
+- ``independent``: one DQN per UAV with its own parameters and replay, each learning from its own
+  reward (the paper's DQTCP);
+- ``shared``: one DQN for all UAVs, the UAV's index appended to its observation (parameter sharing);
+- ``vdn``: one Q-network per UAV, trained together so that the sum of the chosen actions' values fits
+  the team return (value decomposition, Sunehag et al. 2018).
+
+Each answers the same small protocol, so the training loop never asks which one it runs.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from dqtcp import engine
+from dqtcp.config import AgentConfig, RunConfig
+from dqtcp.dqn import DQNAgent, epsilon_ladder, linear_epsilon, q_network, sync_targets
+from dqtcp.errors import ConfigError
+from dqtcp.observation import obs_size
+from dqtcp.policies import GreedyPolicy, with_index
+from dqtcp.replay import ReplayBuffer
+
+
+class Learner(Protocol):
+    """What the training loop needs of a learner."""
+
+    def act(
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], list[float]]:
+        """Exploring actions (B, n) and each UAV's exploration rate."""
+        ...
+
+    def store(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        step: engine.StepResult,
+        next_obs: NDArray[np.float32],
+    ) -> None:
+        """Keep one step of the batch."""
+        ...
+
+    def update(self, rng: np.random.Generator) -> list[float] | None:
+        """Gradient steps; each UAV's loss, or None before learning starts."""
+        ...
+
+    def policy(self) -> GreedyPolicy:
+        """The greedy policy of what has been learned."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+def _rates(config: AgentConfig, episode: int, batch: int) -> tuple[NDArray[np.float64], float]:
+    epsilon = linear_epsilon(config, episode)
+    return epsilon_ladder(epsilon, batch, config.epsilon_spread), epsilon
+
+
+def _reward_scale(config: RunConfig) -> float:
+    return config.agent.reward_scale or 1.0 / config.scenario.max_abs_step_reward
+
+
+def _ready(buffer: ReplayBuffer, config: RunConfig, agent: AgentConfig) -> bool:
+    return len(buffer) >= max(config.train.learning_starts, agent.batch_size) and buffer.filled >= agent.n_step
+
+
+class IndependentLearner:
+    """One DQN per UAV, each with its own learning parameters, replay and reward."""
+
+    def __init__(self, config: RunConfig, seed: int) -> None:
+        sc, tc = config.scenario, config.train
+        self.config = config
+        self.agents = [
+            DQNAgent(
+                obs_size(sc), engine.N_ACTIONS, config.agent_for(i), seed=seed + i, reward_scale=_reward_scale(config)
+            )
+            for i in range(sc.n_uavs)
+        ]
+        self.buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_size(sc)) for _ in self.agents]
+
+    def act(
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], list[float]]:
+        actions, epsilons = [], []
+        for i, agent in enumerate(self.agents):
+            rates, epsilon = _rates(agent.config, episode, obs.shape[0])
+            actions.append(agent.act(obs[:, i], rates, rng))
+            epsilons.append(epsilon)
+        return np.stack(actions, axis=1), epsilons
+
+    def store(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        step: engine.StepResult,
+        next_obs: NDArray[np.float32],
+    ) -> None:
+        # Time left is in the observation, so the time limit is part of the MDP: no bootstrap past it.
+        for i, buffer in enumerate(self.buffers):
+            buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], step.done, step.done)
+
+    def update(self, rng: np.random.Generator) -> list[float] | None:
+        if not _ready(self.buffers[0], self.config, self.agents[0].config):
+            return None
+        losses = np.zeros(len(self.agents))
+        for _ in range(self.config.train.updates_per_step):
+            for i, (agent, buffer) in enumerate(zip(self.agents, self.buffers)):
+                cfg = agent.config
+                losses[i] += agent.update(buffer.sample(cfg.batch_size, rng, cfg.n_step, cfg.gamma))
+        return (losses / max(1, self.config.train.updates_per_step)).tolist()
+
+    def policy(self) -> GreedyPolicy:
+        return GreedyPolicy(self.agents)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"agents": [a.state_dict() for a in self.agents]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        _load_list(self.agents, state, "agents")
+
+
+class SharedLearner:
+    """One DQN for every UAV; each UAV's one-hot index is part of its input."""
+
+    def __init__(self, config: RunConfig, seed: int) -> None:
+        sc, tc = config.scenario, config.train
+        if config.agents and any(a != config.agent for a in config.agents):
+            raise ConfigError(
+                "agents",
+                "the shared learner has one network and one set of parameters; per-UAV settings need learner 'independent' (or 'vdn' for exploration)",
+            )
+        self.config = config
+        self.n = sc.n_uavs
+        self.agent = DQNAgent(
+            obs_size(sc) + self.n, engine.N_ACTIONS, config.agent, seed=seed, reward_scale=_reward_scale(config)
+        )
+        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, obs_size(sc) + self.n)
+
+    def act(
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], list[float]]:
+        b = obs.shape[0]
+        rates, epsilon = _rates(self.agent.config, episode, b)
+        flat = with_index(obs).reshape(b * self.n, -1)
+        actions = self.agent.act(flat, np.repeat(rates, self.n), rng).reshape(b, self.n)
+        return actions, [epsilon] * self.n
+
+    def store(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        step: engine.StepResult,
+        next_obs: NDArray[np.float32],
+    ) -> None:
+        b = obs.shape[0]
+        ends = np.repeat(step.done, self.n)
+        self.buffer.add(
+            with_index(obs).reshape(b * self.n, -1),
+            actions.ravel(),
+            step.agent_rewards.ravel(),
+            with_index(next_obs).reshape(b * self.n, -1),
+            ends,
+            ends,
+        )
+
+    def update(self, rng: np.random.Generator) -> list[float] | None:
+        cfg = self.agent.config
+        if not _ready(self.buffer, self.config, cfg):
+            return None
+        steps = self.config.train.updates_per_step
+        loss = sum(
+            self.agent.update(self.buffer.sample(cfg.batch_size, rng, cfg.n_step, cfg.gamma)) for _ in range(steps)
+        )
+        return [loss / max(1, steps)] * self.n
+
+    def policy(self) -> GreedyPolicy:
+        return GreedyPolicy([self.agent] * self.n, index_features=True)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"agents": [self.agent.state_dict()]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        _load_list([self.agent], state, "agents")
+
+
+class _Net:
+    """A Q-network seen as a QFunction."""
+
+    def __init__(self, net: nn.Module) -> None:
+        self.net = net
+
+    @torch.no_grad()
+    def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        return self.net(torch.as_tensor(obs)).numpy()
+
+
+EXPLORATION_KEYS = ("epsilon_start", "epsilon_end", "epsilon_decay_episodes", "epsilon_spread")
+
+
+class VDNLearner:
+    """Per-UAV Q-networks trained jointly: sum_i Q_i(o_i, a_i) fits the team's TD target.
+
+    Each UAV explores with its own epsilon schedule; the joint update (learning rate, discount, batch,
+    target network) uses the ``[agent]`` parameters, as there is one loss for the team.
+    """
+
+    def __init__(self, config: RunConfig, seed: int) -> None:
+        sc, tc, ac = config.scenario, config.train, config.agent
+        for i, own in enumerate(config.agents):
+            changed = [
+                f for f in own.__dataclass_fields__ if getattr(own, f) != getattr(ac, f) and f not in EXPLORATION_KEYS
+            ]
+            if changed:
+                raise ConfigError(
+                    f"agents.uav_{i}.{changed[0]}",
+                    f"the vdn learner has one joint update; per-UAV settings are limited to {', '.join(EXPLORATION_KEYS)}",
+                )
+        self.config = config
+        self.n = sc.n_uavs
+        self.scale = _reward_scale(config)
+        self.online: list[nn.Module] = []
+        with torch.random.fork_rng(devices=[]):
+            for i in range(self.n):
+                torch.manual_seed(seed + i)
+                self.online.append(q_network(obs_size(sc), engine.N_ACTIONS, ac.hidden))
+        self.target = copy.deepcopy(self.online)
+        for net in self.target:
+            net.requires_grad_(False)
+        self.params = [p for net in self.online for p in net.parameters()]
+        self.optimizer = torch.optim.Adam(self.params, lr=ac.lr)
+        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, obs_size(sc)), action_shape=(self.n,))
+        self.updates = 0
+
+    def act(
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], list[float]]:
+        b = obs.shape[0]
+        greedy = self.policy().act(obs)
+        actions, epsilons = np.empty_like(greedy), []
+        for i in range(self.n):
+            rates, epsilon = _rates(self.config.agent_for(i), episode, b)
+            explore = rng.random(b) < rates
+            actions[:, i] = np.where(explore, rng.integers(0, engine.N_ACTIONS, size=b), greedy[:, i])
+            epsilons.append(epsilon)
+        return actions, epsilons
+
+    def store(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        step: engine.StepResult,
+        next_obs: NDArray[np.float32],
+    ) -> None:
+        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done)
+
+    def update(self, rng: np.random.Generator) -> list[float] | None:
+        ac = self.config.agent
+        if not _ready(self.buffer, self.config, ac):
+            return None
+        total = 0.0
+        for _ in range(self.config.train.updates_per_step):
+            batch = self.buffer.sample(ac.batch_size, rng, ac.n_step, ac.gamma)
+            with torch.no_grad():
+                bootstrap = torch.zeros(ac.batch_size)
+                for i in range(self.n):
+                    next_q = self.target[i](batch.next_obs[:, i])
+                    if ac.double:
+                        best = self.online[i](batch.next_obs[:, i]).argmax(-1, keepdim=True)
+                        bootstrap += next_q.gather(1, best).squeeze(1)
+                    else:
+                        bootstrap += next_q.max(-1).values
+                target = batch.returns * self.scale + batch.discount * bootstrap
+            q_total = sum(
+                self.online[i](batch.obs[:, i]).gather(1, batch.actions[:, i, None]).squeeze(1) for i in range(self.n)
+            )
+            loss = (
+                nn.functional.smooth_l1_loss(q_total, target)
+                if ac.loss == "huber"
+                else nn.functional.mse_loss(q_total, target)
+            )
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if ac.grad_clip > 0:
+                nn.utils.clip_grad_norm_(self.params, ac.grad_clip)
+            self.optimizer.step()
+            self.updates += 1
+            sync_targets(self.online, self.target, ac, self.updates)
+            total += float(loss.item())
+        return [total / max(1, self.config.train.updates_per_step)] * self.n
+
+    def policy(self) -> GreedyPolicy:
+        return GreedyPolicy([_Net(net) for net in self.online])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": [net.state_dict() for net in self.online],
+            "target": [net.state_dict() for net in self.target],
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for nets, key in ((self.online, "online"), (self.target, "target")):
+            if len(state[key]) != len(nets):
+                raise ValueError(f"checkpoint holds {len(state[key])} networks, the config {len(nets)}")
+            for net, s in zip(nets, state[key]):
+                net.load_state_dict(s)
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])
+
+
+def _load_list(agents: Sequence[DQNAgent], state: dict[str, Any], key: str) -> None:
+    states = state[key]
+    if len(states) != len(agents):
+        raise ValueError(f"checkpoint holds {len(states)} agents, the config {len(agents)}")
+    for agent, s in zip(agents, states):
+        agent.load_state_dict(s)
+
+
+def make_learner(config: RunConfig, seed: int) -> Learner:
+    """The learner ``train.learner`` names, freshly initialised from ``seed``."""
+    if config.train.learner == "shared":
+        return SharedLearner(config, seed)
+    if config.train.learner == "vdn":
+        return VDNLearner(config, seed)
+    return IndependentLearner(config, seed)

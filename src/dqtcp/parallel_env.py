@@ -1,0 +1,149 @@
+"""The PettingZoo environment of n UAVs, a thin layer over the engine."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from dqtcp import engine, observation
+from dqtcp.errors import DqtcpError
+from dqtcp.gym_env import resolve_scenario, step_info
+from dqtcp.scenario import Scenario
+
+ENV_ID = "dqtcp/TargetCoverage-v0"
+RENDER_MODES = ("rgb_array",)
+
+
+class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
+    """n UAVs k-covering static targets, all acting at once (DQTCP's multi-UAV setting, SPEC.md).
+
+    Agents are ``uav_0`` ... ``uav_{n-1}``; each has ``Discrete(6)`` actions (0 up, 1 down, 2 left,
+    3 right, 4 scan, 5 stay) and the float32 observation of :mod:`dqtcp.observation` (its own cell,
+    the others' offsets, each target's offset, in-range flag and last coverage degree, time left).
+    Moves into the grid's edge, a cell another UAV holds, or a cell another UAV moves into are blocked.
+    Each agent's reward is the team reward, or its difference reward with ``credit = "difference"``.
+    ``state()`` is the global view: every UAV's cell and every target's cell and degree, scaled, and the
+    time left. Every agent's ``info`` carries the world as in the Gymnasium environment
+    (``uav_positions``, ``target_positions``, ``coverage_degree``, ``k_covered``, ``blocked_moves``).
+    All agents finish together: truncated at ``max_steps`` (or terminated by full coverage).
+
+    ``dqtcp.parallel_env(scenario="paper-kcov", **overrides)`` builds one; ``scenario`` is a Scenario
+    or a preset name.
+    """
+
+    metadata = {
+        "name": "dqtcp_target_coverage_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 8,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self, scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        self.scenario = resolve_scenario(scenario, **overrides)
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise DqtcpError(f"render_mode must be one of {list(RENDER_MODES)} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.possible_agents = [f"uav_{i}" for i in range(self.scenario.n_uavs)]
+        self.agents: list[str] = []
+        low, high = observation.obs_bounds(self.scenario)
+        self._obs_space = spaces.Box(low, high, dtype=np.float32)
+        self._act_space = spaces.Discrete(engine.N_ACTIONS)
+        n, m = self.scenario.n_uavs, self.scenario.n_targets
+        self.state_space = spaces.Box(0.0, 1.0, shape=(2 * n + 3 * m + 1,), dtype=np.float32)
+        self._rng = np.random.default_rng()
+        self._world = engine.World(self.scenario, batch=1, rng=self._rng)
+        self._last: engine.StepResult | None = None
+
+    @functools.cache  # noqa: B019 - the same space object on every call, as PettingZoo asks
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._act_space
+
+    @property
+    def world(self) -> engine.World:
+        """The engine batch (of one) behind this environment."""
+        return self._world
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._world.rng = self._rng
+        self._world.reset()
+        self._last = None
+        self.agents = list(self.possible_agents)
+        obs = observation.observe(self._world)[0]
+        info = step_info(self._world, None)
+        return {a: obs[i] for i, a in enumerate(self.agents)}, {a: info for a in self.agents}
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, NDArray[np.float32]], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
+    ]:
+        if not self.agents:
+            raise DqtcpError("step() called on a finished episode; call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise DqtcpError(f"no action for {', '.join(missing)}; every live UAV acts each step")
+        unknown = [a for a in actions if a not in self.agents]
+        if unknown:
+            raise DqtcpError(f"unknown agent {unknown[0]!r}; agents are {', '.join(self.agents)}")
+        for agent in self.agents:
+            if not self._act_space.contains(actions[agent]):
+                raise DqtcpError(
+                    f"action {actions[agent]!r} of {agent} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})"
+                )
+        joint = np.array([[int(actions[a]) for a in self.possible_agents]])
+        result = self._world.step(joint)
+        self._last = result
+        obs = observation.observe(self._world)[0]
+        info = step_info(self._world, result)
+        agents = self.agents
+        rewards = {a: float(result.agent_rewards[0, i]) for i, a in enumerate(agents)}
+        terminated = dict.fromkeys(agents, bool(result.terminated[0]))
+        truncated = dict.fromkeys(agents, bool(result.truncated[0]))
+        observations = {a: obs[i] for i, a in enumerate(agents)}
+        infos = {a: info for a in agents}
+        if result.done[0]:
+            self.agents = []
+        return observations, rewards, terminated, truncated, infos
+
+    def state(self) -> NDArray[np.float32]:
+        sc, w = self.scenario, self._world
+        scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float64)
+        parts = [
+            (w.uav_pos[0] / scale).ravel(),
+            (w.target_pos[0] / scale).ravel(),
+            w.degree[0] / sc.n_uavs,
+            [(sc.max_steps - w.t[0]) / sc.max_steps],
+        ]
+        return np.concatenate(parts).astype(np.float32)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from dqtcp.frames import draw_frame
+
+        return draw_frame(self._world, 0, self._last)
+
+    def close(self) -> None:
+        pass
+
+
+def parallel_env(
+    scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
+) -> TargetCoverageParallelEnv:
+    """The PettingZoo ParallelEnv of a scenario (a Scenario or a preset name, with overrides)."""
+    return TargetCoverageParallelEnv(scenario, render_mode=render_mode, **overrides)
