@@ -18,6 +18,8 @@ import statistics
 import time
 from pathlib import Path
 
+from benchmarks.common import run_jobs, write_report
+
 VARIANTS: dict[str, list[str]] = {
     "default": [],
     "n_step=3": ["agent.n_step=3"],
@@ -85,14 +87,12 @@ def main() -> None:
     args = p.parse_args()
     jobs = [(v, s) for v in args.variants for s in range(args.seeds if v == "default" else max(1, args.seeds // 2))]
     start = time.perf_counter()
-    rows: list[dict[str, object]] = []
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        for row in pool.imap_unordered(one_run, jobs):
-            rows.append(row)
-            print(
-                f"[{len(rows)}/{len(jobs)}] {row['variant']} seed {row['seed']}: 0.99 at {row['episodes_to_099']} episodes, final {row['final']:.3f}",
-                flush=True,
-            )
+    rows = run_jobs(
+        one_run,
+        jobs,
+        args.workers,
+        lambda r: f"{r['variant']} seed {r['seed']}: 0.99 at {r['episodes_to_099']} episodes, final {r['final']:.3f}",
+    )
     rows.sort(key=lambda r: (list(VARIANTS).index(str(r["variant"])), int(r["seed"])))  # type: ignore[call-overload]
     header = (
         f"# paper-single: episodes and seconds until the greedy policy scores >= 0.99\n\n"
@@ -100,20 +100,17 @@ def main() -> None:
         f"{args.workers} run(s) at once; 600 training episodes per run (8 environments), greedy evaluation every 20 episodes. "
         f"Total {time.perf_counter() - start:.0f} s. Command: `python -m benchmarks.paper_single --workers {args.workers}`.\n\n"
     )
-    per_seed = "\n".join(
-        f"| {r['variant']} | {r['seed']} | {r['episodes_to_099']} | {_seconds(r['seconds_to_099'])} | {r['final']:.3f} |"
+    per_seed = [
+        (r["variant"], r["seed"], r["episodes_to_099"], _seconds(r["seconds_to_099"]), f"{r['final']:.3f}")
         for r in rows
+    ]
+    write_report(
+        args.out,
+        header.rstrip(),
+        table(rows),
+        ("variant", "seed", "episodes to 0.99", "s to 0.99", "final score"),
+        per_seed,
     )
-    text = (
-        header
-        + table(rows)
-        + "\n\n## Per seed\n\n| variant | seed | episodes to 0.99 | s to 0.99 | final score |\n|---|---|---|---|---|\n"
-        + per_seed
-        + "\n"
-    )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(text)
 
 
 if __name__ == "__main__":

@@ -68,3 +68,40 @@ def test_oracle_refuses_what_it_cannot_solve():
         oracle.optimal_return(preset("paper-kcov"))
     with pytest.raises(ConfigError, match="random layout"):
         oracle.optimal_return(Scenario(layout="random"))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_placement_program_equals_exhaustive_search(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    sc = Scenario(
+        width=4,
+        height=4,
+        n_uavs=n,
+        k=int(rng.integers(1, n + 1)),
+        n_targets=int(rng.integers(1, 5)),
+        radius=float(rng.choice([1.0, 1.5, 2.0])),
+        layout="random",
+        base=(0, 0),
+        reward_partial=float(rng.choice([10.0, 5.0, -20.0])),
+    )
+    targets = engine.draw_targets(sc, rng, 1)[0]
+    for objective in ("reward", "k_coverage"):
+        ilp = oracle.best_placement(sc, targets, objective)
+        brute = oracle.exhaustive_placement(sc, targets, objective)
+        if objective == "reward":
+            assert ilp.step_reward == brute.step_reward
+        else:
+            assert (ilp.k_covered, ilp.step_reward) == (brute.k_covered, brute.step_reward)
+        assert len(set(ilp.cells)) == n
+        # The placement's own numbers agree with the engine's coverage of its cells.
+        w = World(sc.replace(layout="explicit", targets=[tuple(t) for t in targets.tolist()]), batch=1)
+        w.uav_pos[0] = np.array(ilp.cells)
+        res = w.step(np.full((1, n), engine.SCAN))
+        assert res.reward[0] == ilp.step_reward and tuple(res.degree[0]) == ilp.degree
+
+
+def test_paper_kcov_placement_two_covers_every_target():
+    p = oracle.best_placement(preset("paper-kcov"))
+    assert p.step_reward == 100 and p.k_fraction == 1.0
+    assert oracle.best_placement(preset("paper-single")).cells == ((12, 6),)

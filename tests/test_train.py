@@ -37,7 +37,8 @@ def test_same_seed_same_run_bit_for_bit(small, tmp_path):
         assert torch.equal(pa, pb)
     other = train(quick(small, "train.seed=4", "train.episodes=64"), progress=False)
     assert any(
-        not torch.equal(pa, pb) for pa, pb in zip(ra.learner.agents[0].online.parameters(), other.learner.agents[0].online.parameters())
+        not torch.equal(pa, pb)
+        for pa, pb in zip(ra.learner.agents[0].online.parameters(), other.learner.agents[0].online.parameters())
     )
 
 
@@ -75,3 +76,11 @@ def test_paper_single_finds_the_three_target_cell():
     first = result.first_reaching("optimality", 0.99)
     assert first is not None and first["episode"] <= 600
     assert result.final["optimality"] >= 0.99
+
+
+def test_keep_best_returns_the_best_evaluated_policy(small, tmp_path):
+    result = train(quick(small, "train.episodes=96", "train.keep_best=true"), out=tmp_path / "run", progress=False)
+    during = result.evaluations[:-1]
+    assert result.final["return"] == max(e["return"] for e in during)
+    assert result.final["kept_from"] in [e["episode"] for e in during]
+    assert "kept_from" in (tmp_path / "run" / "eval.csv").read_text().splitlines()[0]

@@ -16,7 +16,7 @@ from dqtcp.errors import CheckpointError, ConfigError, DqtcpError, RunError
 from dqtcp.scenario import PRESETS, Scenario, preset
 
 if TYPE_CHECKING:
-    from dqtcp.parallel_env import TargetCoverageParallelEnv
+    from dqtcp.pettingzoo_env import TargetCoverageParallelEnv
 
 __version__ = "0.1.0"
 
@@ -37,7 +37,7 @@ if "dqtcp/TargetCoverage-v0" not in registry:
 
 if hasattr(pettingzoo, "register") and "dqtcp/TargetCoverage-v0" not in getattr(pettingzoo, "parallel_registry", {}):
     pettingzoo.register(
-        "parallel", "dqtcp/TargetCoverage-v0", entry_point="dqtcp.parallel_env:TargetCoverageParallelEnv"
+        "parallel", "dqtcp/TargetCoverage-v0", entry_point="dqtcp.pettingzoo_env:TargetCoverageParallelEnv"
     )
 
 
@@ -45,6 +45,6 @@ def parallel_env(
     scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
 ) -> TargetCoverageParallelEnv:
     """The PettingZoo ParallelEnv of n UAVs; ``scenario`` is a Scenario or a preset name."""
-    from dqtcp.parallel_env import parallel_env as make
+    from dqtcp.pettingzoo_env import parallel_env as make
 
     return make(scenario, render_mode=render_mode, **overrides)

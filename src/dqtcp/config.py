@@ -112,6 +112,11 @@ class TrainConfig:
         "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
     )
     threads: int = setting(1, "torch threads (one is fastest for small networks)")
+    keep_best: bool = setting(
+        False,
+        "at the end, go back to the weights of the greedy evaluation with the highest return (the objective); "
+        "multi-UAV greedy policies can swing between near-equal placements late in training",
+    )
 
     def __post_init__(self) -> None:
         require(1 <= self.episodes <= 100_000_000, "train.episodes", f"must be in [1, 1e8], got {self.episodes}")

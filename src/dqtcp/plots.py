@@ -37,6 +37,18 @@ def run_optimum(folder: Path) -> float | None:
     return None
 
 
+def run_k_max(folder: Path) -> float | None:
+    """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random)."""
+    config = load_config(folder)
+    if config.scenario.layout != "random":
+        return oracle.best_placement(config.scenario, objective="k_coverage").k_fraction
+    summary = Path(folder) / "summary.json"
+    if summary.is_file():
+        value = json.loads(summary.read_text()).get("final", {}).get("k_coverage_max")
+        return float(value) if value is not None else None
+    return None
+
+
 def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
     """Write ``reward.png`` and ``kcoverage.png`` into a run folder; return their paths."""
     import matplotlib
@@ -55,6 +67,10 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
     optimum = run_optimum(folder)
     line = (optimum, f"oracle optimum ({optimum:g})") if optimum is not None and math.isfinite(optimum) else None
     title = f"{config.preset}, seed {config.train.seed}"
+    evals = read_csv(folder / "eval.csv") if (folder / "eval.csv").is_file() else {}
+    eval_x = np.asarray(evals.get("episode", []))
+    k_max = run_k_max(folder)
+    k_line = (100 * k_max, f"oracle maximum ({100 * k_max:.0f}%)") if k_max is not None else None
     written.append(
         _curve(
             episode,
@@ -66,6 +82,7 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
             title=f"Reward per episode: {title}",
             colours=("#9ab", "#136"),
             line=line,
+            points=(eval_x, np.asarray(evals.get("return", []))),
         )
     )
     written.append(
@@ -79,6 +96,8 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
             title=f"k-coverage achievement: {title}",
             colours=("#9b9", "#263"),
             ylim=(-2, 102),
+            line=k_line,
+            points=(eval_x, 100 * np.asarray(evals.get("k_coverage", []))),
         )
     )
     return written
@@ -96,6 +115,7 @@ def _curve(
     colours: tuple[str, str],
     line: tuple[float, str] | None = None,
     ylim: tuple[float, float] | None = None,
+    points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Path:
     """One per-episode curve with its moving average (and a reference line), saved to ``path``."""
     import matplotlib.pyplot as plt
@@ -103,6 +123,8 @@ def _curve(
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
     ax.plot(episode, values, color=colours[0], lw=0.6, alpha=0.6, label=label)
     ax.plot(episode, moving_average(values, window), color=colours[1], lw=1.8, label=f"moving average ({window})")
+    if points is not None and len(points[0]):
+        ax.plot(*points, "o", color="#e80", ms=3.5, label="greedy policy (evaluation)")
     if line is not None:
         ax.axhline(line[0], color="#c33", ls="--", lw=1.2, label=line[1])
     if ylim is not None:

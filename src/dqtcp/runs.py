@@ -54,6 +54,9 @@ EVAL_COLUMNS = (
     "mean_k_coverage",
     "coverage_1",
     "blocked_moves",
+    "k_coverage_max",
+    "k_coverage_ratio",
+    "kept_from",
 )
 
 

@@ -7,6 +7,7 @@ counted over the batch, so the count grows by up to B per step.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -82,6 +83,7 @@ def train(
     next_eval = tc.eval_every or tc.episodes
     recent: list[float] = []
     losses = [math.nan] * sc.n_uavs
+    best: tuple[float, dict[str, Any]] | None = None
 
     obs = observe(world)
     while result.episodes < tc.episodes:
@@ -114,10 +116,20 @@ def train(
             result.evaluations.append(report)
             if writer is not None:
                 writer.evaluation(report)
+            if tc.keep_best and (best is None or report["return"] >= best[0]):
+                best = (report["return"], copy.deepcopy(learner.state_dict()))
             if stop is not None and stop(result):
                 break
 
     bar.close()
+    if best is not None:
+        learner.load_state_dict(best[1])
+        report = evaluate_greedy(config, learner, seed["eval"])
+        kept = next(e["episode"] for e in reversed(result.evaluations) if e["return"] == best[0])
+        report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
+        result.evaluations.append(report)
+        if writer is not None:
+            writer.evaluation(report)
     result.wall_time = time.perf_counter() - start
     if writer is not None:
         writer.finish(learner, result.evaluations, result.wall_time)

@@ -1,0 +1,83 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from dqtcp import config
+from dqtcp.errors import ConfigError
+from dqtcp.evaluate import run_episodes
+from dqtcp.learners import make_learner
+from dqtcp.policies import PlacementPolicy, RandomPolicy
+from dqtcp.scenario import Scenario, preset
+from dqtcp.train import train
+
+# One target two cells above the base: one UAV reaches it in one move, the other needs three (around
+# it), and only both scanning together earn the k-coverage reward.
+TWO = Scenario(
+    width=6,
+    height=6,
+    n_uavs=2,
+    k=2,
+    n_targets=1,
+    radius=1.5,
+    max_steps=10,
+    base=(3, 3),
+    layout="explicit",
+    targets=((3, 5),),
+)
+
+
+def quick(learner, *overrides):
+    cfg = config.build(
+        overrides=[
+            f"train.learner={learner}",
+            "train.episodes=400",
+            "agent.epsilon_decay_episodes=200",
+            "train.learning_starts=300",
+            "train.eval_every=40",
+            *overrides,
+        ]
+    )
+    return dataclasses.replace(cfg, scenario=TWO)
+
+
+@pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
+def test_each_learner_beats_random_play_at_k_coverage(learner):
+    random = run_episodes(TWO, RandomPolicy(0), 300).summary()
+    result = train(quick(learner), progress=False)
+    assert random["k_coverage"] < 0.02 and random["mean_k_coverage"] < 0.02
+    assert result.final["k_coverage"] == result.final["k_coverage_max"] == 1.0
+    assert result.final["mean_k_coverage"] >= 0.4
+
+
+def test_per_uav_parameters_really_differ():
+    cfg = dataclasses.replace(
+        config.build(preset="paper-kcov", overrides=["agents.uav_2.lr=0.01", "agents.uav_1.epsilon_decay_episodes=5"])
+    )
+    learner = make_learner(cfg, 0)
+    lrs = [a.optimizer.param_groups[0]["lr"] for a in learner.agents]
+    assert lrs == [0.001, 0.001, 0.01, 0.001]
+    obs = np.zeros((64, 4, 29), dtype=np.float32)
+    _, eps = learner.act(obs, episode=10, rng=np.random.default_rng(0))
+    assert eps[1] == pytest.approx(cfg.agent.epsilon_end) and eps[0] > 0.9
+    assert not all(
+        torch.equal(p, q) for p, q in zip(learner.agents[0].online.parameters(), learner.agents[1].online.parameters())
+    )
+
+
+def test_learners_refuse_per_uav_settings_they_cannot_honour():
+    with pytest.raises(ConfigError, match="shared learner"):
+        make_learner(config.build(preset="paper-kcov", overrides=["train.learner=shared", "agents.uav_1.lr=0.01"]), 0)
+    with pytest.raises(ConfigError, match=r"agents\.uav_1\.lr"):
+        make_learner(config.build(preset="paper-kcov", overrides=["train.learner=vdn", "agents.uav_1.lr=0.01"]), 0)
+    make_learner(config.build(preset="paper-kcov", overrides=["train.learner=vdn", "agents.uav_1.epsilon_end=0.2"]), 0)
+    with pytest.raises(ConfigError, match="uav_7"):
+        config.build(preset="paper-kcov", overrides=["agents.uav_7.lr=0.01"])
+
+
+def test_greedy_placement_baseline_reaches_the_oracle_k_coverage():
+    sc = preset("paper-kcov")
+    summary = run_episodes(sc, PlacementPolicy(sc), 1).summary()
+    assert summary["k_coverage"] == summary["k_coverage_max"] == 1.0
+    assert summary["k_coverage_ratio"] == 1.0
