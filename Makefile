@@ -22,8 +22,8 @@ demo: $(STAMP)
 	@echo "Fig. 5-style plot: runs/demo/reward.png"
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts
+	$(BIN)/ruff format --check src tests benchmarks scripts
 	$(BIN)/mypy
 	MPLBACKEND=Agg $(BIN)/pytest -q
 

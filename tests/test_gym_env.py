@@ -6,9 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import dqtcp  # noqa: F401  (registers the environment)
-from dqtcp import engine
 from dqtcp.errors import ConfigError, DqtcpError
-from dqtcp.frames import TARGET_K, TARGET_NONE, draw_frame
 
 INFO_KEYS = {"uav_positions", "target_positions", "coverage_degree", "k_covered", "blocked_moves", "step"}
 
@@ -70,23 +68,3 @@ def test_bad_action_and_bad_scenario_get_clear_errors():
         gym.make("dqtcp/TargetCoverage-v0", scenario="paper-kcov")
     with pytest.raises(ConfigError, match="raduis"):
         gym.make("dqtcp/TargetCoverage-v0", raduis=3)
-
-
-def test_frame_shows_the_uav_and_target_colours_by_coverage():
-    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="rgb_array").unwrapped
-    env.reset(seed=0)
-    px = 16
-    w = env.world
-
-    def pixel(cell):
-        x, y = cell
-        return env.render()[(env.scenario.height - 1 - y) * px + px // 2, x * px + px // 2]
-
-    assert env.render().shape == (320, 320, 3) and env.render().dtype == np.uint8
-    target = tuple(w.target_pos[0, 0])  # (9, 6), 4.1 from the base: out of range
-    assert tuple(pixel(target)) == TARGET_NONE
-    env.step(engine.DOWN)
-    env.step(engine.SCAN)
-    assert tuple(pixel(target)) == TARGET_K
-    frame = draw_frame(w)
-    assert not np.array_equal(frame[:, :, 2], np.full_like(frame[:, :, 2], frame[0, 0, 2]))

@@ -14,7 +14,12 @@ from dqtcp import config as config_mod
 from dqtcp.errors import DqtcpError, RunError
 from dqtcp.scenario import PRESET_NOTES, PRESETS
 
+POLICIES = ("greedy", "random", "placement", "oracle")
 EXAMPLES = {
+    "plot": "examples:\n  dqtcp plot runs/single\n  dqtcp plot runs/seed0 runs/seed1 runs/seed2 --out plots --format svg",
+    "config": "examples:\n  dqtcp config paper-kcov > my.toml\n  dqtcp train --config my.toml",
+    "render": "examples:\n  dqtcp render runs/single --out single.gif\n  dqtcp render runs/kcov --live\n"
+    "  dqtcp render --preset paper-kcov --policy placement --out placement.gif",
     "train": "examples:\n  dqtcp train --preset paper-single --seed 0 --out runs/single\n"
     "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000",
     "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json",
@@ -77,7 +82,46 @@ def parser() -> argparse.ArgumentParser:
     _scenario_args(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
 
+    p = sub.add_parser(
+        "render",
+        help="watch a policy: an episode GIF, or a live window",
+        epilog=EXAMPLES["render"],
+        formatter_class=fmt,
+    )
+    p.add_argument(
+        "run", type=Path, nargs="?", help="run folder (its greedy policy); omit to render a baseline on a preset"
+    )
+    _scenario_args(p)
+    p.add_argument(
+        "--policy", choices=POLICIES, help="greedy (a run's, the default with a run), random, placement or oracle"
+    )
+    p.add_argument("--episodes", type=int, default=1, help="episodes to record (default 1)")
+    p.add_argument(
+        "--layouts", choices=("fixed", "random"), default="fixed", help="the scenario's layout or fresh random ones"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of random layouts and the random policy")
+    p.add_argument("--out", type=Path, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)")
+    p.add_argument("--live", action="store_true", help="also show the episodes in a window")
+    p.add_argument("--fps", type=float, default=6.0, help="frames per second (default 6)")
+
+    p = sub.add_parser(
+        "plot",
+        help="the paper's figures for one run or several seeds, and a heat map",
+        epilog=EXAMPLES["plot"],
+        formatter_class=fmt,
+    )
+    p.add_argument("runs", type=Path, nargs="+", help="run folders (several: mean and 95%% band over them)")
+    p.add_argument("--out", type=Path, help="folder for the figures (default: the run folder, or ./plots for several)")
+    p.add_argument("--format", choices=("png", "svg"), default="png", help="image format (default png)")
+
     sub.add_parser("presets", help="list the built-in scenarios")
+    p = sub.add_parser(
+        "config",
+        help="print a commented TOML config to start a scenario of one's own",
+        epilog=EXAMPLES["config"],
+        formatter_class=fmt,
+    )
+    p.add_argument("preset", nargs="?", default="paper-single", help="preset to start from (default paper-single)")
     return top
 
 
@@ -163,6 +207,60 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from dqtcp import engine, render
+    from dqtcp.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+
+    if args.episodes < 1:
+        raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.fps <= 0:
+        raise DqtcpError(f"--fps must be > 0, got {args.fps}")
+    policy_name = args.policy or ("greedy" if args.run else "placement")
+    if args.run is not None:
+        from dqtcp.runs import load_learner
+
+        cfg, learner = load_learner(args.run)
+        if args.overrides or args.config or args.preset:
+            raise DqtcpError("a run folder brings its own scenario; drop --preset, --config and --set")
+    elif policy_name == "greedy":
+        raise DqtcpError("the greedy policy needs a run folder: dqtcp render RUN")
+    else:
+        cfg = _load(args)
+    scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
+    if policy_name == "greedy":
+        policy: Any = learner.policy()
+    elif policy_name == "random":
+        policy = RandomPolicy(args.seed)
+    elif policy_name == "placement":
+        policy = PlacementPolicy(scenario)
+    else:
+        policy = OraclePolicy(scenario)
+    if not args.live:
+        render.headless()
+    world = engine.World(scenario, batch=1, seed=args.seed)
+    frames = render.record(world, policy, args.episodes, live=args.live, fps=args.fps)
+    out = args.out or ((args.run / "episode.gif") if args.run is not None else Path("episode.gif"))
+    render.write_gif(frames, out, fps=args.fps)
+    print(f"{policy_name} policy, {args.episodes} episode(s), {len(frames)} frames -> {out}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from dqtcp.plots import plot_runs
+    from dqtcp.runs import require_run
+
+    folders = [require_run(f) for f in args.runs]
+    out = args.out or (folders[0] if len(folders) == 1 else Path("plots"))
+    for path in plot_runs(folders, out, args.format):
+        print(path)
+    return 0
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    print(config_mod.commented_toml(config_mod.build(preset=args.preset)), end="")
+    return 0
+
+
 def cmd_presets(args: argparse.Namespace) -> int:
     for name, sc in PRESETS.items():
         print(
@@ -188,7 +286,15 @@ def _print_table(values: dict[str, Any], title: str) -> None:
         print(f"  {key:18s} {value:10.4g}" if isinstance(value, float) else f"  {key:18s} {value}")
 
 
-COMMANDS = {"train": cmd_train, "evaluate": cmd_evaluate, "oracle": cmd_oracle, "presets": cmd_presets}
+COMMANDS = {
+    "train": cmd_train,
+    "evaluate": cmd_evaluate,
+    "oracle": cmd_oracle,
+    "render": cmd_render,
+    "plot": cmd_plot,
+    "presets": cmd_presets,
+    "config": cmd_config,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

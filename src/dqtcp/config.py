@@ -112,6 +112,7 @@ class TrainConfig:
         "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
     )
     threads: int = setting(1, "torch threads (one is fastest for small networks)")
+    tensorboard: bool = setting(False, "also log scalars (charts/, losses/, eval/) to TensorBoard under the run's tb/")
     keep_best: bool = setting(
         False,
         "at the end, go back to the weights of the greedy evaluation with the highest return (the objective); "
@@ -269,3 +270,26 @@ def load(path: Path | None = None, preset: str | None = None, overrides: Iterabl
     """Resolve a configuration from an optional TOML file, an optional preset and overrides."""
     data = read_toml(path) if path is not None else {}
     return build(data, preset=preset, overrides=overrides)
+
+
+def commented_toml(config: RunConfig) -> str:
+    """The configuration as TOML with every setting's help text above it: a start for one's own."""
+    lines = [
+        f"# dqtcp configuration, from the preset {config.preset!r}. Train with: dqtcp train --config FILE",
+        "# Every key is optional; a key that does not exist or a value out of range is refused by name.",
+        f'preset = "{config.preset}"',
+        "",
+    ]
+    for name, cls in SECTIONS.items():
+        lines.append(f"[{name}]")
+        values = settings.to_mapping(getattr(config, name))
+        for f in dataclasses.fields(cls):
+            lines.append(f"# {f.metadata.get('help', '')}")
+            if f.name in values:
+                lines.append(f"{f.name} = {_toml_value(values[f.name])}")
+            else:
+                lines.append(f"# {f.name} =")
+        lines.append("")
+    lines.append(f"# [{PER_AGENT}.uav_1]   one UAV's own [agent] settings, for example:")
+    lines.append("# epsilon_decay_episodes = 800")
+    return "\n".join(lines) + "\n"

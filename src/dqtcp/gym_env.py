@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from dqtcp import engine, observation
 from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.scenario import Scenario, preset
 
 ENV_ID = "dqtcp/TargetCoverage-v0"
@@ -83,7 +84,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     - v0: first version (observation layout 1).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(
         self, scenario: Scenario | str | None = None, render_mode: str | None = None, **overrides: Any
@@ -94,8 +95,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
                 "n_uavs",
                 f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env for several",
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise DqtcpError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self._render = RenderSlot(render_mode, RENDER_FPS)
         self.render_mode = render_mode
         low, high = observation.obs_bounds(self.scenario)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -115,6 +115,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._world.rng = self.np_random
         self._world.reset()
         self._last = None
+        if self.render_mode == "human":
+            self.render()
         return observation.observe(self._world)[0, 0], step_info(self._world, None)
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
@@ -124,11 +126,12 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._last = result
         obs = observation.observe(self._world)[0, 0]
         info = step_info(self._world, result)
+        if self.render_mode == "human":
+            self.render()
         return obs, float(result.reward[0]), bool(result.terminated[0]), bool(result.truncated[0]), info
 
     def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from dqtcp.frames import draw_frame
+        return self._render(self._world, self._last)
 
-        return draw_frame(self._world, 0, self._last)
+    def close(self) -> None:
+        self._render.close()

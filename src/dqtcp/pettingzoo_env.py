@@ -13,10 +13,10 @@ from pettingzoo import ParallelEnv
 from dqtcp import engine, observation
 from dqtcp.errors import DqtcpError
 from dqtcp.gym_env import resolve_scenario, step_info
+from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.scenario import Scenario
 
 ENV_ID = "dqtcp/TargetCoverage-v0"
-RENDER_MODES = ("rgb_array",)
 
 
 class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
@@ -38,8 +38,8 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
 
     metadata = {
         "name": "dqtcp_target_coverage_v0",
-        "render_modes": ["rgb_array"],
-        "render_fps": 8,
+        "render_modes": list(RENDER_MODES),
+        "render_fps": RENDER_FPS,
         "is_parallelizable": True,
     }
 
@@ -47,8 +47,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         self, scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
     ) -> None:
         self.scenario = resolve_scenario(scenario, **overrides)
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise DqtcpError(f"render_mode must be one of {list(RENDER_MODES)} or None, got {render_mode!r}")
+        self._render = RenderSlot(render_mode, RENDER_FPS)
         self.render_mode = render_mode
         self.possible_agents = [f"uav_{i}" for i in range(self.scenario.n_uavs)]
         self.agents: list[str] = []
@@ -132,14 +131,10 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         return np.concatenate(parts).astype(np.float32)
 
     def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from dqtcp.frames import draw_frame
-
-        return draw_frame(self._world, 0, self._last)
+        return self._render(self._world, self._last)
 
     def close(self) -> None:
-        pass
+        self._render.close()
 
 
 def parallel_env(

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import oracle
+from dqtcp import engine, oracle
+from dqtcp.errors import RunError
 from dqtcp.runs import load_config, read_csv
 
 
@@ -49,48 +50,64 @@ def run_k_max(folder: Path) -> float | None:
     return None
 
 
-def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
-    """Write ``reward.png`` and ``kcoverage.png`` into a run folder; return their paths."""
+def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
+    """Write ``reward``, ``kcoverage`` and ``heatmap`` figures for one run or several seeds into ``out``.
+
+    One run: each episode, its moving average, the greedy evaluations and the oracle's line. Several
+    runs: the mean of their moving averages with a 95% confidence band (Student's t over the runs).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
 
-    folder = Path(folder)
-    config = load_config(folder)
-    columns = read_csv(folder / "metrics.csv")
-    if not columns:
-        return []
-    episode = np.asarray(columns["episode"])
-    window = max(10, len(episode) // 50)
-    written = []
-
-    optimum = run_optimum(folder)
-    line = (optimum, f"oracle optimum ({optimum:g})") if optimum is not None and math.isfinite(optimum) else None
-    title = f"{config.preset}, seed {config.train.seed}"
-    evals = read_csv(folder / "eval.csv") if (folder / "eval.csv").is_file() else {}
+    folders = [Path(f) for f in folders]
+    configs = [load_config(f) for f in folders]
+    columns = [read_csv(f / "metrics.csv") for f in folders]
+    if not all(columns):
+        empty = next(f for f, c in zip(folders, columns) if not c)
+        raise RunError(f"run folder {str(empty)!r} has no training episodes in metrics.csv")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    length = min(len(c["episode"]) for c in columns)
+    episode = np.asarray(columns[0]["episode"][:length])
+    window = max(10, length // 50)
+    config = configs[0]
+    several = len(folders) > 1
+    title = f"{config.preset}, {len(folders)} runs" if several else f"{config.preset}, seed {config.train.seed}"
+    optima = [run_optimum(f) for f in folders]
+    line = None
+    if all(o is not None and math.isfinite(o) for o in optima):
+        value = float(np.mean(optima))  # type: ignore[arg-type]
+        line = (value, f"oracle optimum ({value:g})")
+    k_maxima = [run_k_max(f) for f in folders]
+    k_line = None
+    if all(k is not None for k in k_maxima):
+        value = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
+        k_line = (value, f"oracle maximum ({value:.0f}%)")
+    evals = read_csv(folders[0] / "eval.csv") if not several and (folders[0] / "eval.csv").is_file() else {}
     eval_x = np.asarray(evals.get("episode", []))
-    k_max = run_k_max(folder)
-    k_line = (100 * k_max, f"oracle maximum ({100 * k_max:.0f}%)") if k_max is not None else None
-    written.append(
+
+    def series(key: str, scale: float = 1.0) -> NDArray[np.float64]:
+        return scale * np.array([c[key][:length] for c in columns])
+
+    written = [
         _curve(
             episode,
-            np.asarray(columns["return"]),
+            series("return"),
             window,
-            folder / f"reward.{fmt}",
+            out / f"reward.{fmt}",
             label="return per episode",
             ylabel="return (sum of team rewards)",
             title=f"Reward per episode: {title}",
             colours=("#9ab", "#136"),
             line=line,
             points=(eval_x, np.asarray(evals.get("return", []))),
-        )
-    )
-    written.append(
+        ),
         _curve(
             episode,
-            100 * np.asarray(columns["k_coverage"]),
+            series("k_coverage", 100.0),
             window,
-            folder / f"kcoverage.{fmt}",
+            out / f"kcoverage.{fmt}",
             label="k-coverage at the last step",
             ylabel=f"k-coverage achievement (%), k = {config.scenario.k}",
             title=f"k-coverage achievement: {title}",
@@ -98,9 +115,44 @@ def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
             ylim=(-2, 102),
             line=k_line,
             points=(eval_x, 100 * np.asarray(evals.get("k_coverage", []))),
-        )
-    )
+        ),
+    ]
+    heat = _heatmap(folders, out / f"heatmap.{fmt}", title)
+    if heat is not None:
+        written.append(heat)
     return written
+
+
+def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
+    """The figures of one run, written into its folder."""
+    return plot_runs([folder], folder, fmt)
+
+
+def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
+    """Where the UAVs spent their time during training (summed over runs), with the targets drawn in."""
+    import matplotlib.pyplot as plt
+
+    counts = [np.load(f / "visits.npy", allow_pickle=False) for f in folders if (f / "visits.npy").is_file()]
+    if not counts:
+        return None
+    visits = np.sum(counts, axis=0).astype(np.float64)
+    config = load_config(folders[0])
+    fig, ax = plt.subplots(figsize=(5.6, 5), dpi=110)
+    image = ax.imshow(np.log1p(visits.T), origin="lower", cmap="magma")
+    fig.colorbar(image, ax=ax, label="log(1 + UAV-steps on the cell)")
+    if config.scenario.layout != "random":
+        targets = engine.fixed_layout(config.scenario)
+        ax.scatter(
+            targets[:, 0], targets[:, 1], marker="s", s=40, facecolor="none", edgecolor="#3c3", lw=1.5, label="targets"
+        )
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(f"Where the UAVs flew: {title}")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def _curve(
@@ -121,8 +173,22 @@ def _curve(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    ax.plot(episode, values, color=colours[0], lw=0.6, alpha=0.6, label=label)
-    ax.plot(episode, moving_average(values, window), color=colours[1], lw=1.8, label=f"moving average ({window})")
+    values = np.atleast_2d(values)
+    if len(values) == 1:
+        ax.plot(episode, values[0], color=colours[0], lw=0.6, alpha=0.6, label=label)
+        ax.plot(
+            episode, moving_average(values[0], window), color=colours[1], lw=1.8, label=f"moving average ({window})"
+        )
+    else:
+        from scipy import stats
+
+        smooth = np.array([moving_average(v, window) for v in values])
+        mean = smooth.mean(0)
+        half = stats.t.ppf(0.975, len(values) - 1) * smooth.std(0, ddof=1) / np.sqrt(len(values))
+        ax.fill_between(
+            episode, mean - half, mean + half, color=colours[0], alpha=0.5, lw=0, label="95% interval over runs"
+        )
+        ax.plot(episode, mean, color=colours[1], lw=1.8, label=f"mean of moving averages ({window})")
     if points is not None and len(points[0]):
         ax.plot(*points, "o", color="#e80", ms=3.5, label="greedy policy (evaluation)")
     if line is not None:

@@ -114,3 +114,30 @@ class PlacementPolicy:
             free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
             actions[b, i] = free[0] if free else engine.STAY
         return actions
+
+
+class OraclePolicy:
+    """One UAV following the dynamic-programming oracle's optimal plan of its layout, step by step."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        from dqtcp.errors import ConfigError
+
+        if scenario.n_uavs != 1:
+            raise ConfigError("n_uavs", "the oracle's plan is for one UAV; use the placement policy for several")
+        self.scenario = scenario
+        self._plans: dict[bytes, tuple[int, ...]] = {}
+
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+        from dqtcp.oracle import solve_single
+
+        _, targets, left = decode(obs, self.scenario)
+        steps = self.scenario.max_steps
+        out = np.empty((len(obs), 1), dtype=np.int64)
+        for b, layout in enumerate(targets):
+            key = layout.tobytes()
+            if key not in self._plans:
+                self._plans[key] = solve_single(self.scenario, layout).actions
+            t = round((1.0 - left[b]) * steps)
+            plan = self._plans[key]
+            out[b, 0] = plan[t] if t < len(plan) else engine.SCAN
+        return out

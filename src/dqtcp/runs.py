@@ -7,7 +7,11 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     eval.csv        one row per greedy evaluation during training
     checkpoint.pt   the agents' networks and optimiser states (tensors and plain containers)
     summary.json    the final evaluation, the oracle's optimum and the wall time
+    visits.npy      how often a UAV stood on each cell during training, shape (W, H)
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
+    kcoverage.png   k-coverage achievement per episode and the oracle's maximum (the paper's Fig. 6)
+    heatmap.png     where the UAVs spent their time
+    tb/             TensorBoard event files (with train.tensorboard)
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import torch
 
 from dqtcp import config as config_mod
 from dqtcp.config import RunConfig
-from dqtcp.errors import CheckpointError, RunError
+from dqtcp.errors import CheckpointError, DqtcpError, RunError
 
 if TYPE_CHECKING:
     from dqtcp.learners import Learner
@@ -89,6 +93,15 @@ class RunWriter:
         self._eval = (self.folder / "eval.csv").open("w", newline="", encoding="utf-8")
         self._eval_csv = csv.writer(self._eval)
         self._eval_csv.writerow(EVAL_COLUMNS)
+        self._tb: Any = None
+        if config.train.tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                raise DqtcpError(
+                    "train.tensorboard needs the tensorboard package: pip install 'dqtcp[tensorboard]'"
+                ) from None
+            self._tb = SummaryWriter(log_dir=str(self.folder / "tb"))
 
     def episode(
         self,
@@ -106,23 +119,38 @@ class RunWriter:
             for v in (uavs["return"][i], uavs["blocked_moves"][i], epsilons[i], losses[i])
         ]
         self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + own)
+        if self._tb is not None:
+            for name in ("return", "k_coverage", "mean_k_coverage", "blocked_moves", "epsilon"):
+                self._tb.add_scalar(f"charts/{name}", values[name], episode)
+            if math.isfinite(values["loss"]):
+                self._tb.add_scalar("losses/td_loss", values["loss"], episode)
 
     def evaluation(self, report: dict[str, float]) -> None:
         """Append one greedy evaluation."""
         self._eval_csv.writerow([_fmt(report.get(c, math.nan)) for c in EVAL_COLUMNS])
+        if self._tb is not None:
+            for name in ("return", "optimality", "k_coverage", "mean_k_coverage", "k_coverage_ratio"):
+                if name in report:
+                    self._tb.add_scalar(f"eval/{name}", report[name], int(report["episode"]))
+            self._tb.add_scalar("charts/wall_time", report["wall_time"], int(report["episode"]))
         self._eval.flush()
         self._metrics.flush()
 
-    def finish(self, learner: Learner, evaluations: list[dict[str, float]], wall_time: float) -> None:
-        """Close the logs and write the checkpoint, the summary and the plots."""
+    def finish(
+        self, learner: Learner, evaluations: list[dict[str, float]], wall_time: float, visits: np.ndarray
+    ) -> None:
+        """Close the logs and write the checkpoint, the summary, the visit counts and the plots."""
         self._metrics.close()
         self._eval.close()
+        if self._tb is not None:
+            self._tb.close()
+        np.save(self.folder / "visits.npy", visits)
         save_checkpoint(self.folder / "checkpoint.pt", learner, self.config)
         summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
         atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
-        from dqtcp.plots import plot_run
+        from dqtcp.plots import plot_runs
 
-        plot_run(self.folder)
+        plot_runs([self.folder], self.folder)
 
 
 def _fmt(value: float | int) -> str:

@@ -84,11 +84,13 @@ def train(
     recent: list[float] = []
     losses = [math.nan] * sc.n_uavs
     best: tuple[float, dict[str, Any]] | None = None
+    visits = np.zeros((sc.width, sc.height), dtype=np.int64)
 
     obs = observe(world)
     while result.episodes < tc.episodes:
         actions, epsilons = learner.act(obs, result.episodes, act_rng)
         step = world.step(actions)
+        np.add.at(visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
         next_obs = observe(world)
         learner.store(obs, actions, step, next_obs)
 
@@ -132,7 +134,7 @@ def train(
             writer.evaluation(report)
     result.wall_time = time.perf_counter() - start
     if writer is not None:
-        writer.finish(learner, result.evaluations, result.wall_time)
+        writer.finish(learner, result.evaluations, result.wall_time, visits)
     return result
 
 

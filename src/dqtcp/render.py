@@ -1,0 +1,230 @@
+"""One renderer for every environment: the grid, targets by coverage degree, UAVs, sensing disks, trails.
+
+Frames are drawn with pygame on an off-screen surface, so ``rgb_array`` needs no display; ``human``
+opens a window. pygame is imported here only, when a renderer is made.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dqtcp import engine
+from dqtcp.errors import DqtcpError
+
+BACKGROUND = (247, 247, 242)
+GRID = (222, 222, 214)
+HEADER = (40, 44, 52)
+HEADER_TEXT = (240, 240, 240)
+TARGET_NONE = (205, 55, 45)
+TARGET_PARTIAL = (235, 165, 30)
+TARGET_K = (40, 160, 80)
+DISK_SCAN = (70, 120, 220, 70)
+DISK_IDLE = (120, 120, 120)
+UAV_COLOURS = ((30, 70, 170), (150, 40, 150), (10, 130, 140), (120, 80, 30), (60, 60, 60), (190, 60, 110))
+HEADER_PX = 30
+
+
+def _pygame() -> Any:
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import pygame
+    except ImportError:
+        raise DqtcpError("rendering needs pygame: pip install 'dqtcp[render]' (or pip install pygame)") from None
+    return pygame
+
+
+def target_colour(degree: int, k: int) -> tuple[int, int, int]:
+    """A target's colour: k-covered, covered by fewer than k, or not covered."""
+    return TARGET_K if degree >= k else TARGET_PARTIAL if degree >= 1 else TARGET_NONE
+
+
+class Renderer:
+    """Draws environment ``index`` of an engine batch; keeps each UAV's last cells as a trail.
+
+    Args:
+        cell_px: pixels per cell.
+        trail: how many past cells of each UAV to draw.
+    """
+
+    def __init__(self, cell_px: int = 24, trail: int = 8) -> None:
+        pg = _pygame()
+        if not pg.font.get_init():
+            pg.font.init()
+        self.cell_px = cell_px
+        self.trail = trail
+        self.font = pg.font.Font(None, 20)
+        self.small = pg.font.Font(None, max(12, cell_px * 2 // 3))
+        self.trails: list[deque[tuple[int, int]]] = []
+        self._seen: tuple[int, int] | None = None
+        self._window: Any = None
+        self._clock: Any = None
+
+    def size(self, world: engine.World) -> tuple[int, int]:
+        """Frame width and height in pixels."""
+        return world.scenario.width * self.cell_px, world.scenario.height * self.cell_px + HEADER_PX
+
+    def _centre(self, cell: NDArray[np.int64] | tuple[int, int], height: int) -> tuple[int, int]:
+        c = self.cell_px
+        return int(cell[0]) * c + c // 2, HEADER_PX + (height - 1 - int(cell[1])) * c + c // 2
+
+    def _track(self, world: engine.World, index: int) -> None:
+        t = int(world.t[index])
+        if t == 0 or len(self.trails) != world.scenario.n_uavs or (self._seen is not None and t < self._seen[1]):
+            self.trails = [deque(maxlen=self.trail) for _ in range(world.scenario.n_uavs)]
+        if self._seen != (index, t):
+            for trail, cell in zip(self.trails, world.uav_pos[index]):
+                trail.append((int(cell[0]), int(cell[1])))
+        self._seen = (index, t)
+
+    def draw(self, world: engine.World, index: int = 0, last: engine.StepResult | None = None) -> NDArray[np.uint8]:
+        """An (H, W, 3) uint8 frame of environment ``index``; ``last`` says who sensed this step."""
+        pg = _pygame()
+        sc = world.scenario
+        self._track(world, index)
+        w, h = self.size(world)
+        c = self.cell_px
+        surface = pg.Surface((w, h))
+        surface.fill(BACKGROUND)
+        for x in range(sc.width + 1):
+            pg.draw.line(surface, GRID, (x * c, HEADER_PX), (x * c, h))
+        for y in range(sc.height + 1):
+            pg.draw.line(surface, GRID, (0, HEADER_PX + y * c), (w, HEADER_PX + y * c))
+
+        sensing = last.sensing[index] if last is not None else np.zeros(sc.n_uavs, dtype=bool)
+        disks = pg.Surface((w, h), pg.SRCALPHA)
+        radius = round(sc.radius * c)
+        for cell, senses in zip(world.uav_pos[index], sensing):
+            centre = self._centre(cell, sc.height)
+            if senses:
+                pg.draw.circle(disks, DISK_SCAN, centre, radius)
+            else:
+                pg.draw.circle(disks, (*DISK_IDLE, 110), centre, radius, width=1)
+        surface.blit(disks, (0, 0))
+
+        for i, trail in enumerate(self.trails):
+            colour = UAV_COLOURS[i % len(UAV_COLOURS)]
+            points = [self._centre(cell, sc.height) for cell in trail]
+            if len(points) > 1:
+                pg.draw.lines(surface, colour, False, points, width=max(1, c // 8))
+
+        for cell, degree in zip(world.target_pos[index], world.degree[index]):
+            x0, y0 = self._centre(cell, sc.height)
+            half = c // 3
+            pg.draw.rect(surface, target_colour(int(degree), sc.k), (x0 - half, y0 - half, 2 * half, 2 * half))
+            if sc.k > 1 and degree > 0:
+                label = self.small.render(str(int(degree)), True, (255, 255, 255))
+                surface.blit(label, label.get_rect(center=(x0, y0)))
+
+        for i, cell in enumerate(world.uav_pos[index]):
+            centre = self._centre(cell, sc.height)
+            pg.draw.circle(surface, UAV_COLOURS[i % len(UAV_COLOURS)], centre, c // 2 - 2)
+            if sc.n_uavs > 1:
+                label = self.small.render(str(i), True, (255, 255, 255))
+                surface.blit(label, label.get_rect(center=centre))
+
+        pg.draw.rect(surface, HEADER, (0, 0, w, HEADER_PX))
+        text = (
+            f"step {int(world.t[index])}/{sc.max_steps}   return {world.ep_return[index]:g}   "
+            f"{sc.k}-coverage {100 * world.last_kcov[index]:.0f}%"
+        )
+        surface.blit(self.font.render(text, True, HEADER_TEXT), (8, 8))
+        return np.ascontiguousarray(pg.surfarray.array3d(surface).transpose(1, 0, 2))
+
+    def show(self, frame: NDArray[np.uint8], fps: float) -> None:
+        """Put a frame in a window (opened on first use) and keep it at ``fps``."""
+        pg = _pygame()
+        if self._window is None:
+            pg.display.init()
+            self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            pg.display.set_caption("dqtcp")
+            self._clock = pg.time.Clock()
+        pg.event.pump()
+        self._window.blit(pg.surfarray.make_surface(frame.transpose(1, 0, 2)), (0, 0))
+        pg.display.flip()
+        self._clock.tick(fps)
+
+    def close(self) -> None:
+        """Close the window, if one was opened."""
+        if self._window is not None:
+            _pygame().display.quit()
+            self._window = None
+
+
+RENDER_MODES = ("human", "rgb_array")
+RENDER_FPS = 6
+
+
+class RenderSlot:
+    """What an environment needs to render: its mode, a renderer made on first use, and a window."""
+
+    def __init__(self, mode: str | None, fps: float) -> None:
+        if mode is not None and mode not in RENDER_MODES:
+            raise DqtcpError(f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got {mode!r}")
+        self.mode = mode
+        self.fps = fps
+        self._renderer: Renderer | None = None
+
+    def __call__(self, world: engine.World, last: engine.StepResult | None) -> NDArray[np.uint8] | None:
+        """The frame (``rgb_array``), or None after showing it (``human``) or with no mode."""
+        if self.mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer()
+        frame = self._renderer.draw(world, 0, last)
+        if self.mode == "human":
+            self._renderer.show(frame, self.fps)
+            return None
+        return frame
+
+    def close(self) -> None:
+        """Close any window."""
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def headless() -> None:
+    """Let pygame draw with no screen (tests, CI, servers)."""
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+
+def record(
+    world: engine.World,
+    policy: Any,
+    episodes: int,
+    renderer: Renderer | None = None,
+    live: bool = False,
+    fps: float = RENDER_FPS,
+) -> list[NDArray[np.uint8]]:
+    """Frames of ``episodes`` whole episodes of ``policy`` in a batch-of-one world (shown live if asked)."""
+    from dqtcp.observation import observe
+
+    if world.batch != 1:
+        raise ValueError("record takes a world of one environment")
+    renderer = renderer or Renderer()
+    frames: list[NDArray[np.uint8]] = []
+    for _ in range(episodes):
+        world.reset()
+        last: engine.StepResult | None = None
+        while True:
+            frame = renderer.draw(world, 0, last)
+            frames.append(frame)
+            if live:
+                renderer.show(frame, fps)
+            if last is not None and last.done[0]:
+                break
+            last = world.step(policy.act(observe(world)))
+    return frames
+
+
+def write_gif(frames: list[NDArray[np.uint8]], path: os.PathLike[str] | str, fps: float = RENDER_FPS) -> None:
+    """Write frames as a looping GIF (Pillow, which matplotlib already brings)."""
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=True)

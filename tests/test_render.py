@@ -1,0 +1,143 @@
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from PIL import Image
+
+import dqtcp
+from dqtcp import engine
+from dqtcp.cli import main
+from dqtcp.render import HEADER_PX, TARGET_K, TARGET_NONE, TARGET_PARTIAL, UAV_COLOURS
+
+PX = 24
+
+
+def pixel(frame, cell, height=20, inset=-6):
+    """The colour near the centre of a cell (off the centre, where a degree label may be drawn)."""
+    x, y = cell
+    return tuple(int(v) for v in frame[HEADER_PX + (height - 1 - y) * PX + PX // 2 + inset, x * PX + PX // 2 + inset])
+
+
+def test_gym_frames_follow_the_uav_and_colour_targets_by_coverage():
+    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="rgb_array").unwrapped
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (20 * PX + HEADER_PX, 20 * PX, 3) and frame.dtype == np.uint8
+    assert pixel(frame, (10, 10)) == UAV_COLOURS[0]
+    assert pixel(frame, (9, 6)) == TARGET_NONE  # 4.1 from the base: out of range
+    env.step(engine.DOWN)
+    env.step(engine.SCAN)
+    frame = env.render()
+    assert pixel(frame, (10, 9)) == UAV_COLOURS[0] and pixel(frame, (10, 10)) != UAV_COLOURS[0]
+    assert pixel(frame, (9, 6)) == TARGET_K
+
+
+def test_parallel_frames_show_partial_and_k_coverage():
+    env = dqtcp.parallel_env("paper-kcov", render_mode="rgb_array")
+    env.reset(seed=0)
+    target = (10, 4)
+    # UAV 1 starts at (10, 9); three moves down bring it within R of (10, 4).
+    for _ in range(3):
+        env.step({"uav_0": 5, "uav_1": 1, "uav_2": 5, "uav_3": 5})
+    env.step({"uav_0": 5, "uav_1": 4, "uav_2": 5, "uav_3": 5})
+    assert pixel(env.render(), target) == TARGET_PARTIAL
+    env.step({"uav_0": 5, "uav_1": 4, "uav_2": 5, "uav_3": 1})
+    env.step({"uav_0": 5, "uav_1": 4, "uav_2": 5, "uav_3": 1})
+    env.step({"uav_0": 5, "uav_1": 4, "uav_2": 5, "uav_3": 1})
+    env.step({"uav_0": 5, "uav_1": 4, "uav_2": 5, "uav_3": 4})  # (11, 7) and (10, 6) both scan
+    assert pixel(env.render(), target) == TARGET_K
+
+
+def test_human_mode_runs_headless():
+    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="human")
+    env.reset(seed=0)
+    env.step(0)
+    assert env.render() is None
+    env.close()
+
+
+def test_unknown_render_mode_is_refused():
+    with pytest.raises(dqtcp.DqtcpError, match="render_mode"), pytest.warns(UserWarning, match="render_mode"):
+        gym.make("dqtcp/TargetCoverage-v0", render_mode="ascii")
+
+
+@pytest.mark.parametrize("policy", ["placement", "random"])
+def test_render_command_writes_a_gif_with_every_step(policy, tmp_path):
+    out = tmp_path / "ep.gif"
+    assert main(["render", "--preset", "paper-kcov", "--policy", policy, "--episodes", "2", "--out", str(out)]) == 0
+    gif = Image.open(out)
+    assert gif.n_frames == 2 * 31 and gif.size == (20 * PX, 20 * PX + HEADER_PX)
+
+
+def test_render_oracle_policy_earns_the_optimum(tmp_path, capsys):
+    out = tmp_path / "oracle.gif"
+    assert main(["render", "--preset", "paper-single", "--policy", "oracle", "--out", str(out)]) == 0
+    from dqtcp.evaluate import run_episodes
+    from dqtcp.policies import OraclePolicy
+
+    sc = dqtcp.preset("paper-single")
+    assert run_episodes(sc, OraclePolicy(sc), 1).summary()["optimality"] == 1.0
+
+
+def test_render_needs_a_run_for_the_greedy_policy(capsys):
+    assert main(["render", "--preset", "paper-single", "--policy", "greedy"]) == 2
+    assert "run folder" in capsys.readouterr().err
+
+
+@pytest.fixture
+def two_runs(tmp_path):
+    runs = []
+    for seed in (0, 1):
+        out = tmp_path / f"seed{seed}"
+        assert (
+            main(
+                [
+                    "train",
+                    "--episodes",
+                    "24",
+                    "--seed",
+                    str(seed),
+                    "--quiet",
+                    "--out",
+                    str(out),
+                    "--set",
+                    "train.tensorboard=true",
+                ]
+            )
+            == 0
+        )
+        runs.append(out)
+    return runs
+
+
+def test_plots_for_one_and_several_runs(two_runs, tmp_path):
+    assert {"reward.png", "kcoverage.png", "heatmap.png"} <= {p.name for p in two_runs[0].iterdir()}
+    visits = np.load(two_runs[0] / "visits.npy")
+    assert visits.shape == (20, 20) and visits.sum() == 24 * 30
+    out = tmp_path / "plots"
+    assert main(["plot", *map(str, two_runs), "--out", str(out), "--format", "svg"]) == 0
+    assert {p.name for p in out.iterdir()} == {"reward.svg", "kcoverage.svg", "heatmap.svg"}
+    assert "95% interval" in (out / "reward.svg").read_text()
+
+
+def test_tensorboard_event_files_hold_the_scalars(two_runs):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(two_runs[0] / "tb"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    assert {"charts/return", "charts/k_coverage", "charts/epsilon", "eval/return", "eval/optimality"} <= tags
+    returns = [e.value for e in acc.Scalars("charts/return")]
+    assert len(returns) == 24 and all(-1500 <= r <= 660 for r in returns)
+
+
+def test_config_command_prints_a_config_that_loads_back(tmp_path, capsys):
+    assert main(["config", "paper-kcov"]) == 0
+    path = tmp_path / "mine.toml"
+    path.write_text(capsys.readouterr().out)
+    from dqtcp import config
+
+    assert config.load(path) == config.build(preset="paper-kcov")
+    assert "# sensing radius R in cells" in path.read_text()
+    json.dumps(config.load(path).to_toml())
