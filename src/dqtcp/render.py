@@ -139,8 +139,11 @@ class Renderer:
         """Put a frame in a window (opened on first use) and keep it at ``fps``."""
         pg = _pygame()
         if self._window is None:
-            pg.display.init()
-            self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            try:
+                pg.display.init()
+                self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            except pg.error as exc:
+                raise DqtcpError(f"no display for a window ({exc}); write a GIF instead (rgb_array, or drop --live)") from None
             pg.display.set_caption("dqtcp")
             self._clock = pg.time.Clock()
         pg.event.pump()
