@@ -1,0 +1,173 @@
+"""Engine throughput: UAV-steps per second under random actions, against the loops users would write.
+
+Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
+B = 1, 64, 1024 and 8192 environments for n = 1 and n = 4 UAVs, beside one environment at a time
+through our Gymnasium environment (n = 1) or our PettingZoo environment (n = 4), and beside the
+pure-Python reference implementation of the same rules (``benchmarks/reference.py``). Writes
+``benchmarks/results/engine.md`` and ``engine.png``.
+
+    python -m benchmarks.engine_throughput            # about half a minute
+    python -m benchmarks.engine_throughput --seconds 0.2
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+BATCHES = (1, 64, 1024, 8192)
+
+
+def rate(step: Callable[[], int], seconds: float) -> float:
+    """UAV-steps per second of ``step`` (which returns how many it made), over about ``seconds``."""
+    done, start = 0, time.perf_counter()
+    while True:
+        done += step()
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return done / elapsed
+
+
+def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> float:
+    from dqtcp.engine import World
+    from dqtcp.observation import observe
+    from dqtcp.scenario import preset
+
+    sc = preset("paper-single" if n == 1 else "paper-kcov")
+    world = World(sc, batch=batch, seed=0)
+    rng = np.random.default_rng(0)
+
+    def step() -> int:
+        res = world.step(rng.integers(0, 6, size=(batch, n)))
+        if with_obs:
+            observe(world)
+        if res.done.any():
+            world.reset(res.done)
+        return batch * n
+
+    return rate(step, seconds)
+
+
+def gym_rate(seconds: float) -> float:
+    import gymnasium as gym
+
+    import dqtcp  # noqa: F401
+
+    env = gym.make("dqtcp/TargetCoverage-v0")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+
+    def step() -> int:
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+        return 1
+
+    return rate(step, seconds)
+
+
+def pettingzoo_rate(seconds: float) -> float:
+    import dqtcp
+
+    env = dqtcp.parallel_env("paper-kcov")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def step() -> int:
+        env.step({a: int(rng.integers(6)) for a in env.agents})
+        if not env.agents:
+            env.reset()
+        return 4
+
+    return rate(step, seconds)
+
+
+def reference_rate(n: int, seconds: float) -> float:
+    from benchmarks.reference import ReferenceWorld
+    from dqtcp.scenario import preset
+
+    sc = preset("paper-single" if n == 1 else "paper-kcov")
+    world = ReferenceWorld(sc, list(sc.targets))
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 6, size=(4096, n)).tolist()
+    i = 0
+
+    def step() -> int:
+        nonlocal i
+        _, _, _, done = world.step(actions[i % 4096])
+        i += 1
+        if done:
+            world.reset()
+        return n
+
+    return rate(step, seconds)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    p.add_argument("--out", type=Path, default=RESULTS)
+    args = p.parse_args()
+    rows: dict[str, dict[int, float]] = {}
+    for n in (1, 4):
+        rows[f"one environment at a time ({'Gymnasium' if n == 1 else 'PettingZoo'}), n = {n}"] = {
+            1: gym_rate(args.seconds) if n == 1 else pettingzoo_rate(args.seconds)
+        }
+        rows[f"pure-Python reference, n = {n}"] = {1: reference_rate(n, args.seconds)}
+        rows[f"engine step, n = {n}"] = {b: engine_rate(n, b, args.seconds, with_obs=False) for b in BATCHES}
+        rows[f"engine step + observations, n = {n}"] = {
+            b: engine_rate(n, b, args.seconds, with_obs=True) for b in BATCHES
+        }
+        for name, values in rows.items():
+            if name.endswith(f"n = {n}"):
+                print(name, {b: f"{v:,.0f}" for b, v in values.items()}, flush=True)
+    lines = [
+        "| implementation | " + " | ".join(f"B = {b}" for b in BATCHES) + " | x one-at-a-time loop at B = 8192 |",
+        "|---|" + "---|" * (len(BATCHES) + 1),
+    ]
+    for name, values in rows.items():
+        n = 1 if name.endswith("n = 1") else 4
+        base = next(v[1] for k, v in rows.items() if k.startswith("one environment") and k.endswith(f"n = {n}"))
+        cells = [f"{values[b]:,.0f}" if b in values else "" for b in BATCHES]
+        ratio = f"{values[8192] / base:,.0f}x" if 8192 in values else ""
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {ratio} |")
+    header = (
+        "# Engine throughput: UAV-steps per second, random actions\n\n"
+        f"One process on one core ({platform.machine()}, numpy {np.__version__}); paper-single for n = 1, "
+        f"paper-kcov for n = 4; about {args.seconds:g} s per cell. "
+        "Command: `python -m benchmarks.engine_throughput`.\n"
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = header + "\n" + "\n".join(lines) + "\n"
+    (args.out / "engine.md").write_text(text)
+    print(text)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    for name, values in rows.items():
+        xs = sorted(values)
+        style = "o-" if len(xs) > 1 else "s"
+        ax.plot(xs, [values[x] for x in xs], style, label=name, ms=5)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("environments stepped together (B)")
+    ax.set_ylabel("UAV-steps per second")
+    ax.set_title("Engine throughput on one core")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(args.out / "engine.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+from benchmarks.reference import ReferenceWorld
+
+from dqtcp.engine import World
+from dqtcp.scenario import Scenario
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize(("n", "k", "sensing"), [(1, 1, "scan"), (4, 2, "scan"), (6, 3, "always")])
+def test_a_second_reading_of_the_rules_agrees_with_the_engine(seed, n, k, sensing):
+    sc = Scenario(
+        width=7, height=6, n_uavs=n, k=k, n_targets=5, radius=2.3, max_steps=40, layout="random", sensing=sensing
+    )
+    world = World(sc, batch=1, seed=seed)
+    ref = ReferenceWorld(sc, [tuple(c) for c in world.target_pos[0].tolist()])
+    rng = np.random.default_rng(seed)
+    for _ in range(sc.max_steps):
+        actions = rng.integers(0, 6, size=(1, n))
+        res = world.step(actions)
+        reward, degree, blocked, done = ref.step(actions[0].tolist())
+        assert [tuple(c) for c in world.uav_pos[0].tolist()] == ref.uavs
+        assert res.reward[0] == reward and res.degree[0].tolist() == degree
+        assert res.blocked[0].tolist() == blocked and bool(res.done[0]) == done
+
+
+def test_throughput_benchmark_runs_on_a_tiny_budget(tmp_path, monkeypatch):
+    import sys
+
+    from benchmarks import engine_throughput
+
+    monkeypatch.setattr(sys, "argv", ["engine_throughput", "--seconds", "0.005", "--out", str(tmp_path)])
+    engine_throughput.main()
+    table = (tmp_path / "engine.md").read_text()
+    assert "engine step + observations, n = 4" in table and (tmp_path / "engine.png").stat().st_size > 0
