@@ -212,8 +212,8 @@ class World:
         self.t += 1
         self.degree = degree
         k_covered = degree >= sc.k
-        self.last_kcov = k_covered.mean(-1)
-        self.last_cov1 = (degree >= 1).mean(-1)
+        self.last_kcov = k_covered.sum(-1) / sc.n_targets
+        self.last_cov1 = (degree >= 1).sum(-1) / sc.n_targets
         self.ep_return += reward
         self.ep_kcov_sum += self.last_kcov
         self.ep_blocked += blocked.sum(-1)
