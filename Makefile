@@ -31,7 +31,8 @@ test-fast: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/pytest -q -m "not slow"
 
 bench: $(STAMP)
-	$(BIN)/python -m benchmarks.paper_single
+	$(BIN)/python -m pip install -q -e '.[bench]'
+	$(BIN)/python -m benchmarks
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

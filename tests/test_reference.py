@@ -7,7 +7,7 @@ from dqtcp.scenario import Scenario
 
 
 @pytest.mark.parametrize("seed", range(5))
-@pytest.mark.parametrize(("n", "k", "sensing"), [(1, 1, "scan"), (4, 2, "scan"), (6, 3, "always")])
+@pytest.mark.parametrize(("n", "k", "sensing"), [(1, 1, "scan"), (4, 2, "scan"), (6, 3, "always"), (24, 3, "scan")])
 def test_a_second_reading_of_the_rules_agrees_with_the_engine(seed, n, k, sensing):
     sc = Scenario(
         width=7, height=6, n_uavs=n, k=k, n_targets=5, radius=2.3, max_steps=40, layout="random", sensing=sensing
@@ -33,3 +33,14 @@ def test_throughput_benchmark_runs_on_a_tiny_budget(tmp_path, monkeypatch):
     engine_throughput.main()
     table = (tmp_path / "engine.md").read_text()
     assert "engine step + observations, n = 4" in table and (tmp_path / "engine.png").stat().st_size > 0
+
+
+def test_scaling_benchmark_runs_on_a_tiny_budget(tmp_path, monkeypatch):
+    import sys
+
+    from benchmarks import scaling
+
+    monkeypatch.setattr(sys, "argv", ["scaling", "--seconds", "0.001", "--out", str(tmp_path)])
+    scaling.main()
+    table = (tmp_path / "scaling.md").read_text()
+    assert "growth order" in table and "placement oracle" in table.lower()

@@ -6,7 +6,7 @@ Replay lives in :mod:`dqtcp.replay`, the loop that feeds both in :mod:`dqtcp.tra
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import torch
@@ -26,6 +26,16 @@ def q_network(obs_size: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequ
         width = h
     layers.append(nn.Linear(width, n_actions))
     return nn.Sequential(*layers)
+
+
+def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
+    """Adam, fused into one kernel where this torch has it on the CPU (about a quarter faster for
+    small networks, and as deterministic); the plain loop elsewhere."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
 
 
 def linear_epsilon(config: AgentConfig, episode: float) -> float:
@@ -79,7 +89,7 @@ class DQNAgent:
             self.online = q_network(obs_size, n_actions, config.hidden)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.optimizer = adam(self.online.parameters(), config.lr)
         self.updates = 0
 
     @torch.no_grad()

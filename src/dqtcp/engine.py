@@ -23,6 +23,9 @@ N_ACTIONS = len(ACTIONS)
 MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0], [0, 0]], dtype=np.int64)
 """Cell offset (dx, dy) of each action; up is y + 1."""
 
+PAIRWISE_UP_TO = 16
+"""Up to this many UAVs, conflicts are found by comparing every pair (fastest for small n)."""
+
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -48,14 +51,22 @@ def move(pos: IntArray, actions: IntArray, width: int, height: int) -> tuple[Int
     moving = actions < SCAN
     inside = (dest[..., 0] >= 0) & (dest[..., 0] < width) & (dest[..., 1] >= 0) & (dest[..., 1] < height)
     ok = moving & inside
-    if pos.shape[-2] > 1:
+    n = pos.shape[-2]
+    if n > 1:
         here = pos[..., 0] + width * pos[..., 1]
         there = np.where(ok, dest[..., 0] + width * dest[..., 1], -1)
-        onto_held = (there[..., :, None] == here[..., None, :]).any(-1)
-        same = there[..., :, None] == there[..., None, :]
-        n = pos.shape[-2]
-        same &= ~np.eye(n, dtype=bool)
-        contested = same.any(-1)
+        if n <= PAIRWISE_UP_TO:
+            onto_held = (there[..., :, None] == here[..., None, :]).any(-1)
+            same = there[..., :, None] == there[..., None, :]
+            same &= ~np.eye(n, dtype=bool)
+            contested = same.any(-1)
+        else:
+            # Many UAVs: sort-based membership, O(n log n) per environment instead of n^2 pairs.
+            offset = (np.arange(here.shape[0]) * (width * height))[:, None]
+            moving_to = np.where(ok, there + offset, -1)
+            onto_held = np.isin(moving_to, here + offset)
+            targets, counts = np.unique(moving_to[ok], return_counts=True)
+            contested = np.isin(moving_to, targets[counts > 1])
         ok &= ~onto_held & ~contested
     new_pos = np.where(ok[..., None], dest, pos)
     return new_pos, moving & ~ok

@@ -22,7 +22,7 @@ from torch import nn
 
 from dqtcp import engine
 from dqtcp.config import AgentConfig, RunConfig
-from dqtcp.dqn import DQNAgent, epsilon_ladder, linear_epsilon, q_network, sync_targets
+from dqtcp.dqn import DQNAgent, adam, epsilon_ladder, linear_epsilon, q_network, sync_targets
 from dqtcp.errors import ConfigError
 from dqtcp.observation import obs_size
 from dqtcp.policies import GreedyPolicy, with_index
@@ -237,7 +237,7 @@ class VDNLearner:
         for net in self.target:
             net.requires_grad_(False)
         self.params = [p for net in self.online for p in net.parameters()]
-        self.optimizer = torch.optim.Adam(self.params, lr=ac.lr)
+        self.optimizer = adam(self.params, ac.lr)
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, obs_size(sc)), action_shape=(self.n,))
         self.updates = 0
 

@@ -143,7 +143,9 @@ class Renderer:
                 pg.display.init()
                 self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
             except pg.error as exc:
-                raise DqtcpError(f"no display for a window ({exc}); write a GIF instead (rgb_array, or drop --live)") from None
+                raise DqtcpError(
+                    f"no display for a window ({exc}); write a GIF instead (rgb_array, or drop --live)"
+                ) from None
             pg.display.set_caption("dqtcp")
             self._clock = pg.time.Clock()
         pg.event.pump()

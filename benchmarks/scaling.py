@@ -1,0 +1,134 @@
+"""Scaling: engine cost per environment-step as n, m and the grid grow, and oracle time as n grows.
+
+The engine is timed at B = 1024 environments (a step alone, and a step with every UAV's observation,
+whose size grows with n + m per UAV). The growth order is the slope of log(time) against log(size)
+fitted over the larger half of the sizes. Writes ``benchmarks/results/scaling.md`` and ``scaling.png``.
+
+    python -m benchmarks.scaling                 # about a minute
+    python -m benchmarks.scaling --seconds 0.05
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+BATCH = 1024
+N_VALUES = (1, 2, 4, 8, 16, 32, 64)
+M_VALUES = (5, 20, 50, 100, 200, 500)
+GRIDS = (20, 50, 100, 200)
+ORACLE_N = (1, 2, 4, 8, 16)
+
+
+def step_cost(seconds: float, with_obs: bool, **scenario: object) -> float:
+    """Microseconds per environment-step at B = 1024 for a scenario with random layouts."""
+    from dqtcp.engine import World
+    from dqtcp.observation import observe
+    from dqtcp.scenario import Scenario
+
+    sc = Scenario(layout="random", **scenario)  # type: ignore[arg-type]
+    world = World(sc, batch=BATCH, seed=0)
+    rng = np.random.default_rng(0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        res = world.step(rng.integers(0, 6, size=(BATCH, sc.n_uavs)))
+        if with_obs:
+            observe(world)
+        if res.done.any():
+            world.reset(res.done)
+        steps += 1
+    return 1e6 * (time.perf_counter() - start) / (steps * BATCH)
+
+
+def oracle_cost(n: int) -> float:
+    """Seconds to solve the exact placement of n UAVs on paper-kcov's targets."""
+    from dqtcp import oracle
+    from dqtcp.scenario import preset
+
+    sc = preset("paper-kcov").replace(n_uavs=n, k=min(2, n))
+    start = time.perf_counter()
+    oracle.best_placement(sc, objective="k_coverage")
+    return time.perf_counter() - start
+
+
+def growth(xs: tuple[int, ...], ys: list[float]) -> float:
+    """Slope of log(y) against log(x) over the larger half of the points."""
+    half = len(xs) // 2
+    return float(np.polyfit(np.log(xs[half:]), np.log(ys[half:]), 1)[0])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
+    p.add_argument("--out", type=Path, default=RESULTS)
+    args = p.parse_args()
+    t = args.seconds
+    sweeps = {
+        "n (UAVs; m = 5, 20 x 20, k = 1)": (N_VALUES, lambda v, o: step_cost(t, o, n_uavs=v, k=1)),
+        "m (targets; n = 4, 40 x 40, k = 2)": (
+            M_VALUES,
+            lambda v, o: step_cost(t, o, n_uavs=4, k=2, n_targets=v, width=40, height=40),
+        ),
+        "grid side (n = 4, m = 5, k = 2)": (GRIDS, lambda v, o: step_cost(t, o, n_uavs=4, k=2, width=v, height=v)),
+    }
+    results: dict[str, dict[str, list[float]]] = {}
+    for name, (values, fn) in sweeps.items():
+        results[name] = {"step": [fn(v, False) for v in values], "step + observations": [fn(v, True) for v in values]}
+        print(name, {k: [f"{x:.2f}" for x in v] for k, v in results[name].items()}, flush=True)
+    oracle_cost(1)  # the first call pays for importing SciPy's solver
+    oracle_times = [oracle_cost(n) for n in ORACLE_N]
+
+    lines = [
+        "# Scaling of the engine and the oracle\n",
+        f"One core; engine timed at B = {BATCH} environments with random layouts and random actions, about "
+        f"{t:g} s per point. Cost is microseconds per environment-step. Command: `python -m benchmarks.scaling`.\n",
+    ]
+    for name, (values, _) in sweeps.items():
+        lines.append(f"## Cost against {name}\n")
+        lines.append("| size | " + " | ".join(str(v) for v in values) + " | growth order |")
+        lines.append("|---|" + "---|" * (len(values) + 1))
+        for kind, ys in results[name].items():
+            lines.append(f"| {kind} (us) | " + " | ".join(f"{y:.2f}" for y in ys) + f" | {growth(values, ys):.2f} |")
+        lines.append("")
+    lines.append("## Exact placement oracle (integer program, HiGHS) against n, paper-kcov's targets\n")
+    lines.append("| n | " + " | ".join(str(n) for n in ORACLE_N) + " | growth order |")
+    lines.append("|---|" + "---|" * (len(ORACLE_N) + 1))
+    lines.append(
+        "| seconds | " + " | ".join(f"{s:.3f}" for s in oracle_times) + f" | {growth(ORACLE_N, oracle_times):.2f} |"
+    )
+    text = "\n".join(lines) + "\n"
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scaling.md").write_text(text)
+    print(text)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), dpi=100)
+    for ax, (name, (values, _)) in zip(axes, sweeps.items()):
+        for kind, ys in results[name].items():
+            ax.plot(values, ys, "o-", label=kind, ms=4)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(name)
+        ax.set_ylabel("us per environment-step")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    axes[-1].plot(ORACLE_N, oracle_times, "o-", color="#c33", ms=4)
+    axes[-1].set_xscale("log")
+    axes[-1].set_yscale("log")
+    axes[-1].set_xlabel("n (UAVs placed)")
+    axes[-1].set_ylabel("placement oracle, seconds")
+    axes[-1].grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(args.out / "scaling.png")
+
+
+if __name__ == "__main__":
+    main()

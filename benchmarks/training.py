@@ -1,0 +1,196 @@
+"""Training throughput and time to quality on paper-single: dqtcp's trainer against Stable-Baselines3 DQN.
+
+Every run uses one torch thread and the same seeds, and is evaluated greedily on the preset's layout
+as it trains. A run stops once its greedy policy scores >= 0.99 (the optimality score of SPEC.md), or
+at its cap, when a failure is reported as a failure. Runs:
+
+- ``dqtcp default``: the trainer's defaults (8 environments, 4 gradient steps per batch step);
+- ``dqtcp throughput``: 256 environments and 2 gradient steps of 256 per batch step, which trades
+  samples for wall time;
+- ``SB3 DQN``: Stable-Baselines3's DQN on our Gymnasium environment, rewards scaled by 0.01,
+  ``train_freq=4``, ``gradient_steps=1``, capped at ``--sb3-steps`` steps.
+
+Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3`` for the SB3 rows.
+
+    python -m benchmarks.training --workers 2
+    python -m benchmarks.training --seeds 1 --sb3-steps 20000
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from benchmarks.common import run_jobs, write_report
+
+RESULTS = Path(__file__).parent / "results" / "training.md"
+OURS = {
+    "dqtcp default": ["train.episodes=3000", "train.eval_every=20"],
+    "dqtcp throughput": [
+        "train.num_envs=256",
+        "train.updates_per_step=2",
+        "agent.batch_size=256",
+        "agent.epsilon_decay_episodes=8000",
+        "train.episodes=60000",
+        "train.eval_every=512",
+    ],
+}
+
+
+def ours(job: tuple[str, int, int]) -> dict[str, object]:
+    from dqtcp import config
+    from dqtcp.train import train
+
+    name, seed, _ = job
+    cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])
+    result = train(cfg, progress=False, stop=lambda r: r.final.get("optimality", 0.0) >= 0.99)
+    steps = result.episodes * cfg.scenario.max_steps
+    updates = sum(getattr(a, "updates", 0) for a in getattr(result.learner, "agents", []))
+    hit95, hit99 = result.first_reaching("optimality", 0.95), result.first_reaching("optimality", 0.99)
+    return {
+        "runner": name,
+        "seed": seed,
+        "env_sps": steps / result.wall_time,
+        "grad_sps": updates / result.wall_time,
+        "episodes_95": hit95 and hit95["episode"],
+        "episodes_99": hit99 and hit99["episode"],
+        "seconds_95": hit95 and hit95["wall_time"],
+        "seconds_99": hit99 and hit99["wall_time"],
+        "final": result.final["optimality"],
+        "wall": result.wall_time,
+    }
+
+
+def sb3(job: tuple[str, int, int]) -> dict[str, object]:
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    import dqtcp
+    from dqtcp import oracle
+    from dqtcp.engine import optimality_score
+
+    _, seed, cap = job
+    torch.set_num_threads(1)
+    scenario = dqtcp.preset("paper-single")
+    optimum = oracle.optimal_return(scenario)
+    env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v0", scenario=scenario), lambda r: 0.01 * r)
+    probe = gym.make("dqtcp/TargetCoverage-v0", scenario=scenario)
+    marks: dict[float, tuple[float, float]] = {}
+    start = time.perf_counter()
+
+    class Probe(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % 2000:
+                return True
+            obs, _ = probe.reset(seed=0)
+            total, done = 0.0, False
+            while not done:
+                action, _ = self.model.predict(obs, deterministic=True)
+                obs, reward, term, trunc, _ = probe.step(int(action))
+                total += float(reward)
+                done = term or trunc
+            score = float(optimality_score(total, optimum, scenario))
+            for level in (0.95, 0.99):
+                if score >= level and level not in marks:
+                    marks[level] = (self.num_timesteps / scenario.max_steps, time.perf_counter() - start)
+            self.last_score = score
+            return score < 0.99
+
+    model = DQN(
+        "MlpPolicy",
+        env,
+        learning_starts=1000,
+        train_freq=4,
+        gradient_steps=1,
+        target_update_interval=1000,
+        seed=seed,
+        verbose=0,
+    )
+    probe_cb = Probe()
+    model.learn(total_timesteps=cap, callback=probe_cb)
+    wall = time.perf_counter() - start
+    steps = model.num_timesteps
+    return {
+        "runner": "SB3 DQN",
+        "seed": seed,
+        "env_sps": steps / wall,
+        "grad_sps": max(0, steps - 1000) / 4 / wall,
+        "episodes_95": marks.get(0.95, (None, None))[0],
+        "episodes_99": marks.get(0.99, (None, None))[0],
+        "seconds_95": marks.get(0.95, (None, None))[1],
+        "seconds_99": marks.get(0.99, (None, None))[1],
+        "final": getattr(probe_cb, "last_score", float("nan")),
+        "wall": wall,
+    }
+
+
+def one_run(job: tuple[str, int, int]) -> dict[str, object]:
+    return sb3(job) if job[0] == "SB3 DQN" else ours(job)
+
+
+def _median(values: list[object]) -> str:
+    hits = [float(v) for v in values if v is not None]  # type: ignore[arg-type]
+    if not hits:
+        return "never"
+    text = f"{statistics.median(hits):.1f}" if max(hits) < 100 else f"{statistics.median(hits):.0f}"
+    return text + (f" ({len(values) - len(hits)} never)" if len(hits) < len(values) else "")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--out", type=Path, default=RESULTS)
+    args = p.parse_args()
+    runners = [*OURS, "SB3 DQN"]
+    jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]
+    start = time.perf_counter()
+    rows = run_jobs(
+        one_run,
+        jobs,
+        args.workers,
+        lambda r: f"{r['runner']} seed {r['seed']}: {r['env_sps']:,.0f} env steps/s, 0.99 after {r['seconds_99']} s",
+    )
+    lines = [
+        "| runner | env steps/s | gradient steps/s | episodes to 0.95 | episodes to 0.99 | s to 0.95 | s to 0.99 | final score | x SB3 env steps/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    sb3_rows = [r for r in rows if r["runner"] == "SB3 DQN"]
+    sb3_sps = statistics.mean(float(r["env_sps"]) for r in sb3_rows) if sb3_rows else float("nan")  # type: ignore[arg-type]
+    for runner in runners:
+        rs = [r for r in rows if r["runner"] == runner]
+        sps = statistics.mean(float(r["env_sps"]) for r in rs)  # type: ignore[arg-type]
+        lines.append(
+            f"| {runner} | {sps:,.0f} | {statistics.mean(float(r['grad_sps']) for r in rs):,.0f} "  # type: ignore[arg-type]
+            f"| {_median([r['episodes_95'] for r in rs])} | {_median([r['episodes_99'] for r in rs])} "
+            f"| {_median([r['seconds_95'] for r in rs])} | {_median([r['seconds_99'] for r in rs])} "
+            f"| {statistics.mean(float(r['final']) for r in rs):.3f} | {sps / sb3_sps:.1f}x |"  # type: ignore[arg-type]
+        )
+    header = (
+        "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
+        f"{args.seeds} seeds per runner, {args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
+        f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps. Total {time.perf_counter() - start:.0f} s. "
+        f"Command: `python -m benchmarks.training --workers {args.workers}`."
+    )
+    columns = ("runner", "seed", "env steps/s", "s to 0.99", "episodes to 0.99", "final score")
+    per_run = [
+        (
+            r["runner"],
+            r["seed"],
+            f"{float(r['env_sps']):,.0f}",
+            "never" if r["seconds_99"] is None else f"{float(r['seconds_99']):.1f}",
+            r["episodes_99"] or "never",
+            f"{float(r['final']):.3f}",
+        )  # type: ignore[arg-type]
+        for r in sorted(rows, key=lambda r: (runners.index(str(r["runner"])), str(r["seed"])))
+    ]
+    write_report(args.out, header, "\n".join(lines), columns, per_run)
+
+
+if __name__ == "__main__":
+    main()
