@@ -190,6 +190,33 @@ def main() -> None:
         for r in sorted(rows, key=lambda r: (runners.index(str(r["runner"])), str(r["seed"])))
     ]
     write_report(args.out, header, "\n".join(lines), columns, per_run)
+    plot(rows, runners, args.out.with_suffix(".png"))
+
+
+def plot(rows: list[dict[str, object]], runners: list[str], path: Path) -> None:
+    """Two bar charts: environment steps per second, and seconds until the greedy policy scores 0.99."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), dpi=100)
+    for ax, key, label in (
+        (axes[0], "env_sps", "environment steps per second"),
+        (axes[1], "seconds_99", "seconds to an optimality score of 0.99"),
+    ):
+        for i, runner in enumerate(runners):
+            values = [float(r[key]) for r in rows if r["runner"] == runner and r[key] is not None]  # type: ignore[arg-type]
+            ax.bar(i, statistics.mean(values) if values else 0.0, color=("#136", "#38a", "#c63")[i % 3])
+            ax.plot([i] * len(values), values, "k.", ms=5)
+        ax.set_xticks(range(len(runners)), runners, fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_yscale("log")
+    fig.suptitle("paper-single: dqtcp against Stable-Baselines3 DQN (one torch thread each)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
