@@ -32,7 +32,7 @@ def test_whole_episodes_stay_in_the_observation_space_and_report_the_world():
         assert set(info) >= INFO_KEYS
         pos, targets = info["uav_positions"][0], info["target_positions"]
         d = np.sqrt(((targets - pos) ** 2).sum(-1))
-        assert obs[2 + 2] == 0 or d[0] <= 4  # in-range flag of target 0 agrees with the cells
+        assert obs[2 + 2] == float(d[0] <= 4)  # in-range flag of target 0 agrees with the cells
         steps, total = steps + 1, total + reward
         if terminated or truncated:
             break

@@ -1,5 +1,3 @@
-import json
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -140,4 +138,3 @@ def test_config_command_prints_a_config_that_loads_back(tmp_path, capsys):
 
     assert config.load(path) == config.build(preset="paper-kcov")
     assert "# sensing radius R in cells" in path.read_text()
-    json.dumps(config.load(path).to_toml())

@@ -19,8 +19,11 @@ if TYPE_CHECKING:
     from dqtcp.pettingzoo_env import TargetCoverageParallelEnv
 
 __version__ = "0.1.0"
+ENV_ID = "dqtcp/TargetCoverage-v0"
+"""The id of both environments: Gymnasium's (one UAV) and PettingZoo's parallel registry (n UAVs)."""
 
 __all__ = [
+    "ENV_ID",
     "PRESETS",
     "CheckpointError",
     "ConfigError",
@@ -32,13 +35,11 @@ __all__ = [
     "preset",
 ]
 
-if "dqtcp/TargetCoverage-v0" not in registry:
-    register(id="dqtcp/TargetCoverage-v0", entry_point="dqtcp.gym_env:TargetCoverageEnv")
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="dqtcp.gym_env:TargetCoverageEnv")
 
-if hasattr(pettingzoo, "register") and "dqtcp/TargetCoverage-v0" not in getattr(pettingzoo, "parallel_registry", {}):
-    pettingzoo.register(
-        "parallel", "dqtcp/TargetCoverage-v0", entry_point="dqtcp.pettingzoo_env:TargetCoverageParallelEnv"
-    )
+if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
+    pettingzoo.register("parallel", ENV_ID, entry_point="dqtcp.pettingzoo_env:TargetCoverageParallelEnv")
 
 
 def parallel_env(

@@ -44,6 +44,15 @@ def linear_epsilon(config: AgentConfig, episode: float) -> float:
     return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
 
 
+def epsilon_greedy(
+    greedy: NDArray[np.integer], epsilon: NDArray[np.float64] | float, n_actions: int, rng: np.random.Generator
+) -> NDArray[np.int64]:
+    """Each greedy action, replaced by a uniformly random one with probability epsilon (per row)."""
+    explore = rng.random(len(greedy)) < epsilon
+    random_actions = rng.integers(0, n_actions, size=len(greedy))
+    return np.where(explore, random_actions, greedy).astype(np.int64)
+
+
 def epsilon_ladder(epsilon: float, count: int, spread: float) -> NDArray[np.float64]:
     """Per-environment rates epsilon ** (1 + spread * i / (count - 1)): from epsilon down to near zero.
 
@@ -101,10 +110,7 @@ class DQNAgent:
         self, obs: NDArray[np.float32], epsilon: NDArray[np.float64] | float, rng: np.random.Generator
     ) -> NDArray[np.int64]:
         """Epsilon-greedy actions for a batch of observations (one rate per row, or one for all)."""
-        greedy = self.q_values(obs).argmax(-1)
-        explore = rng.random(len(obs)) < epsilon
-        random_actions = rng.integers(0, self.n_actions, size=len(obs))
-        return np.where(explore, random_actions, greedy).astype(np.int64)
+        return epsilon_greedy(self.q_values(obs).argmax(-1), epsilon, self.n_actions, rng)
 
     def update(self, batch: Batch) -> float:
         """One gradient step on the TD error of ``batch``; returns the loss."""

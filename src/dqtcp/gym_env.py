@@ -14,8 +14,6 @@ from dqtcp.errors import ConfigError, DqtcpError
 from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.scenario import Scenario, preset
 
-ENV_ID = "dqtcp/TargetCoverage-v0"
-
 
 def resolve_scenario(scenario: Scenario | str | None, **overrides: Any) -> Scenario:
     """A scenario from a Scenario, a preset name or None (``paper-single``), with overrides applied."""

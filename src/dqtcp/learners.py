@@ -22,7 +22,7 @@ from torch import nn
 
 from dqtcp import engine
 from dqtcp.config import AgentConfig, RunConfig
-from dqtcp.dqn import DQNAgent, adam, epsilon_ladder, linear_epsilon, q_network, sync_targets
+from dqtcp.dqn import DQNAgent, adam, epsilon_greedy, epsilon_ladder, linear_epsilon, q_network, sync_targets
 from dqtcp.errors import ConfigError
 from dqtcp.observation import obs_size
 from dqtcp.policies import GreedyPolicy, with_index
@@ -249,8 +249,7 @@ class VDNLearner:
         actions, epsilons = np.empty_like(greedy), []
         for i in range(self.n):
             rates, epsilon = _rates(self.config.agent_for(i), episode, b)
-            explore = rng.random(b) < rates
-            actions[:, i] = np.where(explore, rng.integers(0, engine.N_ACTIONS, size=b), greedy[:, i])
+            actions[:, i] = epsilon_greedy(greedy[:, i], rates, engine.N_ACTIONS, rng)
             epsilons.append(epsilon)
         return actions, epsilons
 

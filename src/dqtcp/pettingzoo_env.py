@@ -16,8 +16,6 @@ from dqtcp.gym_env import resolve_scenario, step_info
 from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.scenario import Scenario
 
-ENV_ID = "dqtcp/TargetCoverage-v0"
-
 
 class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     """n UAVs k-covering static targets, all acting at once (DQTCP's multi-UAV setting, SPEC.md).

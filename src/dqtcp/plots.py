@@ -123,11 +123,6 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     return written
 
 
-def plot_run(folder: Path, fmt: str = "png") -> list[Path]:
-    """The figures of one run, written into its folder."""
-    return plot_runs([folder], folder, fmt)
-
-
 def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
     """Where the UAVs spent their time during training (summed over runs), with the targets drawn in."""
     import matplotlib.pyplot as plt

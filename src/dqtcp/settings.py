@@ -32,14 +32,6 @@ def setting(default: Any, help: str) -> Any:
     return dataclasses.field(default=default, metadata={"help": help})
 
 
-def help_of(cls: type, name: str) -> str:
-    """The help text of field ``name`` of settings class ``cls``."""
-    for f in dataclasses.fields(cls):
-        if f.name == name:
-            return str(f.metadata.get("help", ""))
-    raise KeyError(name)
-
-
 def _type_name(tp: Any) -> str:
     origin = typing.get_origin(tp)
     if origin is None:
