@@ -8,11 +8,14 @@ import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dqtcp import config as config_mod
-from dqtcp.errors import DqtcpError, RunError
+from dqtcp.errors import DqtcpError, RunError, TrainingInterrupted
 from dqtcp.scenario import PRESET_NOTES, PRESETS
+
+if TYPE_CHECKING:
+    from dqtcp.train import TrainResult
 
 POLICIES = ("greedy", "random", "placement", "oracle")
 EXAMPLES = {
@@ -21,7 +24,8 @@ EXAMPLES = {
     "render": "examples:\n  dqtcp render runs/single --out single.gif\n  dqtcp render runs/kcov --live\n"
     "  dqtcp render --preset paper-kcov --policy placement --out placement.gif",
     "train": "examples:\n  dqtcp train --preset paper-single --seed 0 --out runs/single\n"
-    "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000",
+    "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000\n"
+    "  dqtcp train --resume runs/single",
     "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json",
     "oracle": "examples:\n  dqtcp oracle --preset paper-single --json\n  dqtcp oracle --preset paper-single --set radius=3",
 }
@@ -57,6 +61,12 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, help="run folder to write (default runs/PRESET-seedS)")
     p.add_argument("--force", action="store_true", help="replace the run folder if it exists")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="go on with the run in DIR from its last checkpoint, exactly (its settings come from DIR)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser(
@@ -130,8 +140,26 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.Run
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from dqtcp.train import train
+    from dqtcp.train import resume, train
 
+    if args.resume is not None:
+        given = [
+            flag
+            for flag, value in (
+                ("--preset", args.preset),
+                ("--config", args.config),
+                ("--set", args.overrides),
+                ("--seed", args.seed),
+                ("--episodes", args.episodes),
+                ("--learner", args.learner),
+                ("--out", args.out),
+                ("--force", args.force),
+            )
+            if value
+        ]
+        if given:
+            raise DqtcpError(f"--resume takes every setting from the run folder; drop {', '.join(given)}")
+        return _report(resume(args.resume, progress=not args.quiet), args.resume)
     extra = []
     if args.seed is not None:
         extra.append(f"train.seed={args.seed}")
@@ -145,7 +173,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not args.force:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
         shutil.rmtree(out)
-    result = train(cfg, out=out, progress=not args.quiet)
+    return _report(train(cfg, out=out, progress=not args.quiet), out)
+
+
+def _report(result: TrainResult, out: Path) -> int:
     final = result.final
     print(f"trained {result.episodes} episodes in {result.wall_time:.1f} s -> {out}")
     _print_table(
@@ -302,6 +333,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
+    except TrainingInterrupted as exc:
+        print(f"dqtcp: {exc}", file=sys.stderr)
+        return 130
     except DqtcpError as exc:
         print(f"dqtcp: error: {exc}", file=sys.stderr)
         return 2

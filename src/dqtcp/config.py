@@ -118,6 +118,12 @@ class TrainConfig:
         "at the end, go back to the weights of the greedy evaluation with the highest return (the objective); "
         "multi-UAV greedy policies can swing between near-equal placements late in training",
     )
+    checkpoint_every: int = setting(
+        100, "episodes between checkpoints that `dqtcp train --resume` continues from exactly (0 = only at the end)"
+    )
+    checkpoint_replay: bool = setting(
+        True, "keep the replay buffers in checkpoints (without them a resumed run is close, not identical)"
+    )
 
     def __post_init__(self) -> None:
         require(1 <= self.episodes <= 100_000_000, "train.episodes", f"must be in [1, 1e8], got {self.episodes}")
@@ -141,6 +147,7 @@ class TrainConfig:
             "train.learner",
             f"must be 'independent', 'shared' or 'vdn', got {self.learner!r}",
         )
+        require(self.checkpoint_every >= 0, "train.checkpoint_every", f"must be >= 0, got {self.checkpoint_every}")
         require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
 
 
@@ -168,7 +175,11 @@ class RunConfig:
         lines = [f'preset = "{self.preset}"', ""]
         for name in SECTIONS:
             lines.append(f"[{name}]")
-            for key, value in settings.to_mapping(getattr(self, name)).items():
+            table = settings.to_mapping(getattr(self, name))
+            if name == "scenario":
+                # An unset base means the centre; written out, so a preset's own base cannot replace it.
+                table["base"] = list(self.scenario.base_cell)
+            for key, value in table.items():
                 lines.append(f"{key} = {_toml_value(value)}")
             lines.append("")
         default = settings.to_mapping(self.agent)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -185,6 +186,38 @@ class World:
         self.last_kcov = np.zeros(batch)
         self.last_cov1 = np.zeros(batch)
         self.reset()
+
+    STATE = (
+        "uav_pos",
+        "target_pos",
+        "t",
+        "degree",
+        "ep_return",
+        "ep_kcov_sum",
+        "ep_blocked",
+        "ep_agent_return",
+        "ep_agent_blocked",
+        "last_kcov",
+        "last_cov1",
+    )
+    """The arrays that, with the generator, are the whole state of the batch."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """Copies of every array and the generator's state, so a run can go on exactly from here."""
+        return {
+            "arrays": {name: getattr(self, name).copy() for name in self.STATE},
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved (the scenario and batch must be the same)."""
+        for name in self.STATE:
+            value = np.asarray(state["arrays"][name])
+            current = getattr(self, name)
+            if value.shape != current.shape:
+                raise ValueError(f"world state {name!r} has shape {value.shape}, this world {current.shape}")
+            setattr(self, name, value.astype(current.dtype, copy=True))
+        self.rng.bit_generator.state = state["rng"]
 
     def reset(self, mask: BoolArray | None = None) -> None:
         """Start new episodes in the environments where ``mask`` is true (all when None)."""

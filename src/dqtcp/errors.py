@@ -22,3 +22,11 @@ class RunError(DqtcpError):
 
 class CheckpointError(DqtcpError):
     """A checkpoint that is truncated, corrupt, foreign or of another version."""
+
+
+class TrainingDiverged(DqtcpError):
+    """Training produced a non-finite loss or weight; the last good checkpoint is kept."""
+
+
+class TrainingInterrupted(DqtcpError):
+    """Training was stopped by Ctrl-C after writing a checkpoint to resume from."""

@@ -56,7 +56,13 @@ class Learner(Protocol):
         """The greedy policy of what has been learned."""
         ...
 
-    def state_dict(self) -> dict[str, Any]: ...
+    def replays(self) -> list[ReplayBuffer]:
+        """The replay buffers, in a fixed order (checkpoints save and restore them)."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, target networks, optimiser states and update counters."""
+        ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
@@ -122,6 +128,9 @@ class IndependentLearner:
     def policy(self) -> GreedyPolicy:
         return GreedyPolicy(self.agents)
 
+    def replays(self) -> list[ReplayBuffer]:
+        return self.buffers
+
     def state_dict(self) -> dict[str, Any]:
         return {"agents": [a.state_dict() for a in self.agents]}
 
@@ -185,6 +194,9 @@ class SharedLearner:
 
     def policy(self) -> GreedyPolicy:
         return GreedyPolicy([self.agent] * self.n, index_features=True)
+
+    def replays(self) -> list[ReplayBuffer]:
+        return [self.buffer]
 
     def state_dict(self) -> dict[str, Any]:
         return {"agents": [self.agent.state_dict()]}
@@ -299,6 +311,9 @@ class VDNLearner:
 
     def policy(self) -> GreedyPolicy:
         return GreedyPolicy([_Net(net) for net in self.online])
+
+    def replays(self) -> list[ReplayBuffer]:
+        return [self.buffer]
 
     def state_dict(self) -> dict[str, Any]:
         return {

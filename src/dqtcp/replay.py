@@ -9,6 +9,7 @@ an episode. A ``no_bootstrap`` flag keeps "the episode ended here and its value 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import torch
@@ -76,6 +77,32 @@ class ReplayBuffer:
         self.no_bootstrap[i] = no_bootstrap
         self.cursor = (i + 1) % self.rows
         self.filled = min(self.filled + 1, self.rows)
+
+    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap")
+
+    def state_dict(self) -> dict[str, Any]:
+        """The stored rows (only the filled ones), cursor and count, for an exact resume."""
+        return {
+            "fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS},
+            "cursor": self.cursor,
+            "filled": self.filled,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` saved into a buffer of the same shape."""
+        filled, cursor = int(state["filled"]), int(state["cursor"])
+        if not (0 <= filled <= self.rows and 0 <= cursor < self.rows):
+            raise ValueError(f"replay state holds {filled} rows at cursor {cursor}; this buffer has {self.rows} rows")
+        for name in self.FIELDS:
+            value = np.asarray(state["fields"][name])
+            target = getattr(self, name)
+            if value.shape != (filled, *target.shape[1:]):
+                raise ValueError(
+                    f"replay state {name!r} has shape {value.shape}, expected {(filled, *target.shape[1:])}"
+                )
+            target[:filled] = value
+            target[filled:] = 0
+        self.filled, self.cursor = filled, cursor
 
     def sample(self, size: int, rng: np.random.Generator, n_step: int, gamma: float) -> Batch:
         """``size`` transitions drawn uniformly, each with its n-step return."""

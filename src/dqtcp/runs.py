@@ -5,7 +5,7 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     config.toml     the resolved configuration, every value explicit
     metrics.csv     one row per training episode
     eval.csv        one row per greedy evaluation during training
-    checkpoint.pt   the agents' networks and optimiser states (tensors and plain containers)
+    checkpoint.pt   weights, and while training the whole state to resume from (dqtcp.checkpoints)
     summary.json    the final evaluation, the oracle's optimum and the wall time
     visits.npy      how often a UAV stood on each cell during training, shape (W, H)
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from dqtcp import config as config_mod
 from dqtcp.config import RunConfig
@@ -34,8 +33,6 @@ from dqtcp.errors import CheckpointError, DqtcpError, RunError
 if TYPE_CHECKING:
     from dqtcp.learners import Learner
 
-CHECKPOINT_FORMAT = "dqtcp-checkpoint"
-CHECKPOINT_VERSION = 1
 EPISODE_COLUMNS = (
     "episode",
     "return",
@@ -47,6 +44,7 @@ EPISODE_COLUMNS = (
     "epsilon",
     "loss",
 )
+TEMPORARY_PREFIX = ".tmp-"
 AGENT_COLUMNS = ("return", "blocked_moves", "epsilon", "loss")
 EVAL_COLUMNS = (
     "episode",
@@ -64,10 +62,20 @@ EVAL_COLUMNS = (
 )
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+FILE_MODE = 0o666 & ~_umask()
+
+
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename, so no reader sees half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{TEMPORARY_PREFIX}{path.name}.")
     try:
+        os.chmod(tmp, FILE_MODE)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -78,21 +86,40 @@ def atomic_write(path: Path, data: bytes) -> None:
         raise
 
 
-class RunWriter:
-    """Writes a run folder while training goes on."""
+def remove_temporaries(folder: Path) -> None:
+    """Delete what a write cut short by a crash left behind (the files it was replacing are whole)."""
+    for leftover in Path(folder).glob(f"{TEMPORARY_PREFIX}*"):
+        leftover.unlink(missing_ok=True)
 
-    def __init__(self, folder: Path, config: RunConfig) -> None:
+
+class RunWriter:
+    """Writes a run folder while training goes on.
+
+    ``resume_from`` holds the metrics files' lengths saved in a checkpoint: the files are cut back to
+    them and appended to, so rows written after that checkpoint (and a half-written last row) go.
+    """
+
+    FILES = ("metrics.csv", "eval.csv")
+
+    def __init__(self, folder: Path, config: RunConfig, resume_from: dict[str, int] | None = None) -> None:
         self.folder = Path(folder)
         self.config = config
         self.folder.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.folder / "config.toml", config.to_toml().encode())
-        self._metrics = (self.folder / "metrics.csv").open("w", newline="", encoding="utf-8")
+        if resume_from is None:
+            atomic_write(self.folder / "config.toml", config.to_toml().encode())
+        else:
+            for name in self.FILES:
+                with (self.folder / name).open("r+b") as fh:
+                    fh.truncate(int(resume_from[name]))
+        mode = "w" if resume_from is None else "a"
+        self._metrics = (self.folder / "metrics.csv").open(mode, newline="", encoding="utf-8")
         self._metrics_csv = csv.writer(self._metrics)
-        per_uav = [f"uav_{i}/{c}" for i in range(config.scenario.n_uavs) for c in AGENT_COLUMNS]
-        self._metrics_csv.writerow([*EPISODE_COLUMNS, *per_uav])
-        self._eval = (self.folder / "eval.csv").open("w", newline="", encoding="utf-8")
+        self._eval = (self.folder / "eval.csv").open(mode, newline="", encoding="utf-8")
         self._eval_csv = csv.writer(self._eval)
-        self._eval_csv.writerow(EVAL_COLUMNS)
+        if resume_from is None:
+            per_uav = [f"uav_{i}/{c}" for i in range(config.scenario.n_uavs) for c in AGENT_COLUMNS]
+            self._metrics_csv.writerow([*EPISODE_COLUMNS, *per_uav])
+            self._eval_csv.writerow(EVAL_COLUMNS)
         self._tb: Any = None
         if config.train.tensorboard:
             try:
@@ -101,7 +128,9 @@ class RunWriter:
                 raise DqtcpError(
                     "train.tensorboard needs the tensorboard package: pip install 'dqtcp[tensorboard]'"
                 ) from None
-            self._tb = SummaryWriter(log_dir=str(self.folder / "tb"))
+            # purge_step hides events a killed run logged after the checkpoint it resumes from.
+            purge = int(resume_from["episode"]) + 1 if resume_from is not None else None
+            self._tb = SummaryWriter(log_dir=str(self.folder / "tb"), purge_step=purge)
 
     def episode(
         self,
@@ -136,16 +165,28 @@ class RunWriter:
         self._eval.flush()
         self._metrics.flush()
 
-    def finish(
-        self, learner: Learner, evaluations: list[dict[str, float]], wall_time: float, visits: np.ndarray
-    ) -> None:
-        """Close the logs and write the checkpoint, the summary, the visit counts and the plots."""
+    def sync(self, episode: int) -> dict[str, int]:
+        """Put every row written so far on disk; the files' lengths, for a checkpoint to hold."""
+        lengths: dict[str, int] = {"episode": episode}
+        for name, fh in zip(self.FILES, (self._metrics, self._eval)):
+            fh.flush()
+            os.fsync(fh.fileno())
+            lengths[name] = os.fstat(fh.fileno()).st_size
+        if self._tb is not None:
+            self._tb.flush()
+        return lengths
+
+    def close(self) -> None:
+        """Close the logs (what was written stays)."""
         self._metrics.close()
         self._eval.close()
         if self._tb is not None:
             self._tb.close()
+
+    def finish(self, evaluations: list[dict[str, float]], wall_time: float, visits: np.ndarray) -> None:
+        """Close the logs and write the summary, the visit counts and the plots."""
+        self.close()
         np.save(self.folder / "visits.npy", visits)
-        save_checkpoint(self.folder / "checkpoint.pt", learner, self.config)
         summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
         atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
         from dqtcp.plots import plot_runs
@@ -159,41 +200,6 @@ def _fmt(value: float | int) -> str:
     return "" if math.isnan(value) else f"{value:.6g}"
 
 
-def save_checkpoint(path: Path, learner: Learner, config: RunConfig) -> None:
-    """Save the learner with the config that made it, atomically."""
-    import io
-
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "config": config.to_toml(),
-        "learner": config.train.learner,
-        "state": learner.state_dict(),
-    }
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    atomic_write(Path(path), buffer.getvalue())
-
-
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """A checkpoint's contents, read as data only (``weights_only=True``), or a CheckpointError."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
-    except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
-        raise CheckpointError(
-            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): it is truncated, corrupt or not a dqtcp checkpoint"
-        ) from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{str(path)!r} is not a dqtcp checkpoint")
-    if payload.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(
-            f"checkpoint {str(path)!r} has version {payload.get('version')!r}; this dqtcp reads version {CHECKPOINT_VERSION}"
-        )
-    return payload
-
-
 def load_config(folder: Path) -> RunConfig:
     """The resolved configuration of a run folder."""
     folder = require_run(folder)
@@ -202,10 +208,11 @@ def load_config(folder: Path) -> RunConfig:
 
 def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
     """A run's configuration and its trained learner, ready to act."""
+    from dqtcp import checkpoints
     from dqtcp.train import new_learner
 
     config = load_config(folder)
-    payload = load_checkpoint(Path(folder) / "checkpoint.pt")
+    payload = checkpoints.load(Path(folder) / checkpoints.NAME)
     if payload.get("learner") != config.train.learner:
         raise CheckpointError(
             f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"

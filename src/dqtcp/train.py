@@ -10,6 +10,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,13 +19,15 @@ from typing import Any
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
-from dqtcp import engine
+from dqtcp import checkpoints, engine
 from dqtcp.config import RunConfig
+from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingInterrupted
 from dqtcp.evaluate import run_episodes
 from dqtcp.learners import Learner, make_learner
 from dqtcp.observation import observe
-from dqtcp.runs import RunWriter
+from dqtcp.runs import RunWriter, load_config, remove_temporaries
 
 
 @dataclasses.dataclass
@@ -69,73 +73,275 @@ def train(
     ``stop`` is asked after every greedy evaluation and ends training early when it returns true
     (benchmarks use it to time how long a run takes to reach a quality).
     """
-    sc, tc = config.scenario, config.train
-    torch.set_num_threads(tc.threads)
-    seed = seeds(tc.seed)
-    act_rng = np.random.default_rng(seed["act"])
-    replay_rng = np.random.default_rng(seed["replay"])
-    world = engine.World(sc, batch=tc.num_envs, seed=seed["world"])
-    learner = new_learner(config)
-    writer = RunWriter(out, config) if out is not None else None
-    result = TrainResult(learner=learner, episodes=0, wall_time=0.0, evaluations=[])
-    bar = _progress(tc.episodes, progress)
-    start = time.perf_counter()
-    next_eval = tc.eval_every or tc.episodes
-    recent: list[float] = []
-    losses = [math.nan] * sc.n_uavs
-    best: tuple[float, dict[str, Any]] | None = None
-    visits = np.zeros((sc.width, sc.height), dtype=np.int64)
+    return Trainer(config, out).run(progress, stop)
 
-    obs = observe(world)
-    while result.episodes < tc.episodes:
-        actions, epsilons = learner.act(obs, result.episodes, act_rng)
-        step = world.step(actions)
-        np.add.at(visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
-        next_obs = observe(world)
-        learner.store(obs, actions, step, next_obs)
 
-        if step.done.any():
-            finished, per_uav = world.episode_metrics(), world.agent_metrics()
-            for env in np.flatnonzero(step.done):
-                result.episodes += 1
-                row = {name: float(values[env]) for name, values in finished.items()}
-                recent = [*recent, row["return"]][-100:]
-                if writer is not None:
-                    uavs = {name: values[env].tolist() for name, values in per_uav.items()}
-                    writer.episode(result.episodes, row, uavs, epsilons, losses)
-            world.reset(step.done)
-            next_obs = observe(world)
-            bar.update(int(step.done.sum()))
-            bar.set_postfix(ret=f"{np.mean(recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
-        obs = next_obs
+def resume(out: Path, progress: bool = True) -> TrainResult:
+    """Go on with the run in ``out`` from its last checkpoint, exactly as if it had never stopped.
 
-        losses = learner.update(replay_rng) or losses
+    A run killed before its first checkpoint starts again from the beginning. The checkpoint is read
+    and checked before any file of the run changes, so a bad one leaves the folder as it was.
+    """
+    out = Path(out)
+    config = load_config(out)
+    path = out / checkpoints.NAME
+    if not path.exists():
+        return Trainer(config, out).run(progress)
+    payload = checkpoints.load(path)
+    if payload.get("complete"):
+        raise RunError(f"run {str(out)!r} has finished; there is nothing to resume")
+    if payload["config"] != (out / "config.toml").read_text(encoding="utf-8"):
+        raise CheckpointError(f"checkpoint in {str(out)!r} was written by another configuration than its config.toml")
+    if not isinstance(payload.get("training"), dict):
+        raise CheckpointError(f"checkpoint in {str(out)!r} holds no training state to resume from")
+    trainer = Trainer(config, None)
+    try:
+        trainer.load_state_dict(payload["state"], payload["training"])
+    except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint in {str(out)!r} does not fit its config: {exc}") from None
+    files = payload["training"].get("files", {})
+    for name in RunWriter.FILES:
+        have = (out / name).stat().st_size if (out / name).is_file() else -1
+        if not isinstance(files.get(name), int) or have < files[name]:
+            raise CheckpointError(f"{name} in {str(out)!r} is shorter than its checkpoint says; it was changed by hand")
+    remove_temporaries(out)
+    trainer.attach(out, files)
+    return trainer.run(progress)
 
-        if result.episodes >= next_eval or result.episodes >= tc.episodes:
-            next_eval = (result.episodes // tc.eval_every + 1) * tc.eval_every if tc.eval_every else tc.episodes
-            report = evaluate_greedy(config, learner, seed["eval"])
-            report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
-            result.evaluations.append(report)
-            if writer is not None:
-                writer.evaluation(report)
-            if tc.keep_best and (best is None or report["return"] >= best[0]):
-                best = (report["return"], copy.deepcopy(learner.state_dict()))
-            if stop is not None and stop(result):
-                break
 
-    bar.close()
-    if best is not None:
-        learner.load_state_dict(best[1])
-        report = evaluate_greedy(config, learner, seed["eval"])
-        kept = next(e["episode"] for e in reversed(result.evaluations) if e["return"] == best[0])
+class Trainer:
+    """One training run: the batch of worlds, the learner, the random streams and the loop's counters.
+
+    Everything here is saved by :meth:`training_state` and restored by :meth:`load_state_dict`, which
+    is what makes a resumed run the same, episode for episode and weight for weight.
+    """
+
+    def __init__(self, config: RunConfig, out: Path | None) -> None:
+        sc, tc = config.scenario, config.train
+        torch.set_num_threads(tc.threads)
+        self.config = config
+        self.seed = seeds(tc.seed)
+        self.act_rng = np.random.default_rng(self.seed["act"])
+        self.replay_rng = np.random.default_rng(self.seed["replay"])
+        self.world = engine.World(sc, batch=tc.num_envs, seed=self.seed["world"])
+        self.learner = new_learner(config)
+        self.result = TrainResult(learner=self.learner, episodes=0, wall_time=0.0, evaluations=[])
+        self.next_eval = tc.eval_every or tc.episodes
+        self.next_checkpoint = tc.checkpoint_every or tc.episodes
+        self.recent: list[float] = []
+        self.losses = [math.nan] * sc.n_uavs
+        self.best: tuple[float, dict[str, Any]] | None = None
+        self.visits = np.zeros((sc.width, sc.height), dtype=np.int64)
+        self.elapsed = 0.0
+        self.out: Path | None = None
+        self.writer: RunWriter | None = None
+        if out is not None:
+            self.attach(Path(out), None)
+
+    def attach(self, out: Path, files: dict[str, int] | None) -> None:
+        """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths)."""
+        self.out = out
+        self.writer = RunWriter(out, self.config, resume_from=files)
+
+    def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
+        tc, learner, world, result = self.config.train, self.learner, self.world, self.result
+        bar = _progress(tc.episodes, progress, initial=result.episodes)
+        start = time.perf_counter() - self.elapsed
+        interrupted = _Interrupt()
+        try:
+            obs = observe(world)
+            while result.episodes < tc.episodes:
+                actions, epsilons = learner.act(obs, result.episodes, self.act_rng)
+                step = world.step(actions)
+                np.add.at(self.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
+                next_obs = observe(world)
+                learner.store(obs, actions, step, next_obs)
+
+                if step.done.any():
+                    self._log_episodes(step.done, epsilons)
+                    world.reset(step.done)
+                    next_obs = observe(world)
+                    bar.update(int(step.done.sum()))
+                    bar.set_postfix(ret=f"{np.mean(self.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
+                obs = next_obs
+
+                losses = learner.update(self.replay_rng)
+                if losses is not None:
+                    self._check_finite(losses)
+                    self.losses = losses
+
+                if result.episodes >= self.next_eval or result.episodes >= tc.episodes:
+                    self._evaluate(start)
+                    if stop is not None and stop(result):
+                        break
+                if result.episodes >= self.next_checkpoint or interrupted:
+                    if result.episodes >= self.next_checkpoint:
+                        self.next_checkpoint = _next(result.episodes, tc.checkpoint_every, tc.episodes)
+                    self.elapsed = time.perf_counter() - start
+                    self._checkpoint()
+                    if interrupted:
+                        where = f"; go on with: dqtcp train --resume {self.out}" if self.out is not None else ""
+                        raise TrainingInterrupted(f"interrupted at episode {result.episodes}{where}")
+        except BaseException:
+            if self.writer is not None:
+                self.writer.close()
+            raise
+        finally:
+            interrupted.restore()
+            bar.close()
+
+        if self.best is not None:
+            self._restore_best(start)
+        result.wall_time = time.perf_counter() - start
+        if self.writer is not None and self.out is not None:
+            self.writer.finish(result.evaluations, result.wall_time, self.visits)
+            checkpoints.save(
+                self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
+            )
+        return result
+
+    def _log_episodes(self, done: NDArray[np.bool_], epsilons: list[float]) -> None:
+        finished, per_uav = self.world.episode_metrics(), self.world.agent_metrics()
+        for env in np.flatnonzero(done):
+            self.result.episodes += 1
+            row = {name: float(values[env]) for name, values in finished.items()}
+            self.recent = [*self.recent, row["return"]][-100:]
+            if self.writer is not None:
+                uavs = {name: values[env].tolist() for name, values in per_uav.items()}
+                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.losses)
+
+    def _check_finite(self, losses: list[float]) -> None:
+        bad = next(((i, v) for i, v in enumerate(losses) if not math.isfinite(v)), None)
+        if bad is None:
+            return
+        kept = (
+            f"; the last good checkpoint in {str(self.out)!r} is kept (dqtcp train --resume {self.out})"
+            if self.out is not None and (self.out / checkpoints.NAME).exists()
+            else ""
+        )
+        raise TrainingDiverged(
+            f"training diverged at episode {self.result.episodes}: UAV {bad[0]}'s TD loss is {bad[1]}{kept}; "
+            "try a smaller agent.lr, agent.reward_scale or agent.grad_clip"
+        )
+
+    def _evaluate(self, start: float) -> None:
+        tc, result = self.config.train, self.result
+        self.next_eval = _next(result.episodes, tc.eval_every, tc.episodes)
+        report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
+        report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
+        result.evaluations.append(report)
+        if self.writer is not None:
+            self.writer.evaluation(report)
+        if tc.keep_best and (self.best is None or report["return"] >= self.best[0]):
+            self.best = (report["return"], copy.deepcopy(self.learner.state_dict()))
+
+    def _restore_best(self, start: float) -> None:
+        assert self.best is not None
+        result = self.result
+        self.learner.load_state_dict(self.best[1])
+        report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
+        kept = next(e["episode"] for e in reversed(result.evaluations) if e["return"] == self.best[0])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
         result.evaluations.append(report)
-        if writer is not None:
-            writer.evaluation(report)
-    result.wall_time = time.perf_counter() - start
-    if writer is not None:
-        writer.finish(learner, result.evaluations, result.wall_time, visits)
-    return result
+        if self.writer is not None:
+            self.writer.evaluation(report)
+
+    def _checkpoint(self) -> None:
+        if self.writer is None or self.out is None:
+            return
+        state = self.learner.state_dict()
+        if not checkpoints.finite(state):
+            raise TrainingDiverged(
+                f"training diverged by episode {self.result.episodes}: the networks hold NaN or infinite weights; "
+                f"the last good checkpoint in {str(self.out)!r} is kept"
+            )
+        training = self.training_state()
+        training["files"] = self.writer.sync(self.result.episodes)
+        checkpoints.save(self.out / checkpoints.NAME, self.config.to_toml(), self.config.train.learner, state, training)
+
+    def training_state(self) -> dict[str, Any]:
+        """Everything but the learner's weights that the run needs to go on exactly."""
+        keep_replay = self.config.train.checkpoint_replay
+        return {
+            "loop": {
+                "episodes": self.result.episodes,
+                "evaluations": [dict(e) for e in self.result.evaluations],
+                "next_eval": self.next_eval,
+                "next_checkpoint": self.next_checkpoint,
+                "recent": list(self.recent),
+                "losses": list(self.losses),
+                "elapsed": self.elapsed,
+            },
+            "best": None if self.best is None else {"return": self.best[0], "state": self.best[1]},
+            "visits": self.visits,
+            "world": self.world.state_dict(),
+            "replay": [b.state_dict() for b in self.learner.replays()] if keep_replay else None,
+            "rngs": {
+                "act": self.act_rng.bit_generator.state,
+                "replay": self.replay_rng.bit_generator.state,
+                "torch": torch.get_rng_state(),
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any], training: dict[str, Any]) -> None:
+        """Restore the learner's ``state`` and the ``training`` state of :meth:`training_state`."""
+        self.learner.load_state_dict(state)
+        loop = training["loop"]
+        self.result.episodes = int(loop["episodes"])
+        self.result.evaluations = [{k: float(v) for k, v in e.items()} for e in loop["evaluations"]]
+        self.next_eval, self.next_checkpoint = int(loop["next_eval"]), int(loop["next_checkpoint"])
+        self.recent = [float(v) for v in loop["recent"]]
+        self.losses = [float(v) for v in loop["losses"]]
+        if len(self.losses) != self.config.scenario.n_uavs:
+            raise ValueError(
+                f"checkpoint holds losses for {len(self.losses)} UAVs, the config has {self.config.scenario.n_uavs}"
+            )
+        self.elapsed = float(loop["elapsed"])
+        best = training["best"]
+        self.best = None if best is None else (float(best["return"]), best["state"])
+        visits = np.asarray(training["visits"])
+        if visits.shape != self.visits.shape:
+            raise ValueError(f"checkpoint's visit counts have shape {visits.shape}, the grid {self.visits.shape}")
+        self.visits = visits.astype(np.int64)
+        self.world.load_state_dict(training["world"])
+        replays = self.learner.replays()
+        if training["replay"] is not None:
+            if len(training["replay"]) != len(replays):
+                raise ValueError(
+                    f"checkpoint holds {len(training['replay'])} replay buffers, the learner {len(replays)}"
+                )
+            for buffer, saved in zip(replays, training["replay"]):
+                buffer.load_state_dict(saved)
+        rngs = training["rngs"]
+        self.act_rng.bit_generator.state = rngs["act"]
+        self.replay_rng.bit_generator.state = rngs["replay"]
+        torch.set_rng_state(rngs["torch"])
+
+
+def _next(episodes: int, every: int, total: int) -> int:
+    return (episodes // every + 1) * every if every else total
+
+
+class _Interrupt:
+    """Turns the first Ctrl-C into a flag the loop checks between steps, so it can checkpoint first."""
+
+    def __init__(self) -> None:
+        self.raised = False
+        self._previous: Any = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.raised = True
+        self.restore()
+
+    def __bool__(self) -> bool:
+        return self.raised
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str, float]:
@@ -150,9 +356,9 @@ class _Quiet:
     def close(self) -> None: ...
 
 
-def _progress(total: int, show: bool) -> Any:
+def _progress(total: int, show: bool, initial: int = 0) -> Any:
     if not show:
         return _Quiet()
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, unit="ep", desc="train", dynamic_ncols=True, mininterval=0.5)
+    return tqdm(total=total, initial=initial, unit="ep", desc="train", dynamic_ncols=True, mininterval=0.5)

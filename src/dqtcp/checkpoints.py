@@ -1,0 +1,104 @@
+"""Checkpoints: a run's weights, and while it trains everything needed to go on exactly.
+
+A checkpoint is a ``torch.save`` of tensors and plain containers only (numpy arrays become tensors),
+written atomically, and read back with ``torch.load(weights_only=True)``: a checkpoint from anyone can
+be opened without running their code. Its keys::
+
+    format, version   "dqtcp-checkpoint", 2
+    config            the run's config.toml, as text (a checkpoint from another run is refused)
+    learner           the learner's name (train.learner)
+    state             the learner's networks, target networks, optimiser states and counters
+    complete          true once training has finished (``state`` is then the final policy)
+    training          while training, the rest of the run: loop counters, evaluations so far, the
+                      replay buffers, the world, every random generator and the lengths of the
+                      metrics files at that moment (resume cuts them back to these lengths)
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dqtcp.errors import CheckpointError
+from dqtcp.runs import atomic_write
+
+FORMAT = "dqtcp-checkpoint"
+VERSION = 2
+READABLE = (1, 2)
+"""Versions whose weights this dqtcp reads (version 1 had no training state, so it cannot resume)."""
+NAME = "checkpoint.pt"
+
+
+def tensors(value: Any) -> Any:
+    """``value`` with every numpy array turned into a tensor, so ``weights_only`` loading accepts it."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, dict):
+        return {k: tensors(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [tensors(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def save(
+    path: Path,
+    config_toml: str,
+    learner: str,
+    state: dict[str, Any],
+    training: dict[str, Any] | None = None,
+) -> None:
+    """Write a checkpoint atomically: a reader (or a crash) sees the old file or the new one, whole."""
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": config_toml,
+        "learner": learner,
+        "state": state,
+        "complete": training is None,
+        "training": tensors(training),
+    }
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    atomic_write(Path(path), buffer.getvalue())
+
+
+def load(path: Path) -> dict[str, Any]:
+    """A checkpoint's contents, read as data only, or one CheckpointError saying what is wrong."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
+    except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): "
+            "it is truncated, corrupt or not a dqtcp checkpoint"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a dqtcp checkpoint")
+    if payload.get("version") not in READABLE:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has version {payload.get('version')!r}; "
+            f"this dqtcp reads versions {', '.join(map(str, READABLE))}"
+        )
+    for key, kind in (("config", str), ("learner", str), ("state", dict)):
+        if not isinstance(payload.get(key), kind):
+            raise CheckpointError(f"checkpoint {str(path)!r} has no valid {key!r} entry")
+    return payload
+
+
+def finite(state: Any) -> bool:
+    """Whether every floating tensor in a (nested) state is free of NaN and infinity."""
+    if isinstance(state, torch.Tensor):
+        return not state.is_floating_point() or bool(torch.isfinite(state).all())
+    if isinstance(state, dict):
+        return all(finite(v) for v in state.values())
+    if isinstance(state, list | tuple):
+        return all(finite(v) for v in state)
+    return True
