@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-fast bench clean
+.PHONY: install demo test test-fast fuzz soak bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,13 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/pytest -q -m "not slow"
+
+# The fuzz tests with 20,000 examples each instead of the test command's 500 (a few minutes).
+fuzz: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/pytest -q tests/test_fuzz.py --hypothesis-profile=long --hypothesis-show-statistics
+
+soak: $(STAMP)
+	$(BIN)/python -m benchmarks.soak
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'

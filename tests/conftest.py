@@ -6,8 +6,16 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from dqtcp.scenario import Scenario
+
+# Fuzz budgets: a fixed number of examples from a fixed seed in the test command, more with
+# --hypothesis-profile=long.
+_fuzz = {"deadline": None, "suppress_health_check": [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]}
+settings.register_profile("ci", max_examples=500, derandomize=True, **_fuzz)
+settings.register_profile("long", max_examples=20000, **_fuzz)
+settings.load_profile("ci")
 
 
 @pytest.fixture

@@ -149,6 +149,21 @@ def test_killed_from_outside_at_an_unplanned_moment_still_resumes_exactly(single
     assert_same_run(whole, run)
 
 
+def test_ctrl_c_checkpoints_between_steps_and_says_how_to_go_on(single, tmp_path):
+    cfg, whole = single
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "dqtcp.cli", "train", "--config", str(cfg), "--out", str(run), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (run / checkpoints.NAME).exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and f"dqtcp train --resume {run}" in err
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    assert_same_run(whole, run)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
 def test_multi_uav_learners_resume_exactly(learner, tmp_path):

@@ -241,7 +241,9 @@ def build(
             raise ConfigError(section, "expected a table of settings")
         tables[section].update(table)
     per_agent: dict[str, dict[str, Any]] = {}
-    for uav, table in dict(data.get(PER_AGENT, {})).items():
+    if not isinstance(data.get(PER_AGENT, {}), dict):
+        raise ConfigError(PER_AGENT, "expected tables [agents.uav_I] of agent settings")
+    for uav, table in data.get(PER_AGENT, {}).items():
         if not isinstance(table, dict):
             raise ConfigError(f"{PER_AGENT}.{uav}", "expected a table of agent settings")
         per_agent[uav] = dict(table)

@@ -269,7 +269,12 @@ class World:
 
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
         """Actions as an int array of shape (B, n), or a DqtcpError naming what is wrong."""
-        arr = np.asarray(actions)
+        try:
+            arr = np.asarray(actions)
+        except (TypeError, ValueError):
+            raise DqtcpError(
+                f"actions must be an integer array of shape ({self.batch}, {self.scenario.n_uavs})"
+            ) from None
         n = self.scenario.n_uavs
         if arr.shape == (self.batch,) and n == 1:
             arr = arr[:, None]
