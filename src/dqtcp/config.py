@@ -180,25 +180,26 @@ class RunConfig:
                 # An unset base means the centre; written out, so a preset's own base cannot replace it.
                 table["base"] = list(self.scenario.base_cell)
             for key, value in table.items():
-                lines.append(f"{key} = {_toml_value(value)}")
+                lines.append(f"{key} = {toml_value(value)}")
             lines.append("")
         default = settings.to_mapping(self.agent)
         for i, own in enumerate(self.agents):
             changed = {k: v for k, v in settings.to_mapping(own).items() if default.get(k) != v}
             if changed:
                 lines.append(f"[{PER_AGENT}.uav_{i}]")
-                lines.extend(f"{key} = {_toml_value(value)}" for key, value in changed.items())
+                lines.extend(f"{key} = {toml_value(value)}" for key, value in changed.items())
                 lines.append("")
         return "\n".join(lines)
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """A value as TOML text (the right-hand side of ``key = value`` or of ``--set key=value``)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, float):
         return (
             repr(value)
@@ -299,7 +300,7 @@ def commented_toml(config: RunConfig) -> str:
         for f in dataclasses.fields(cls):
             lines.append(f"# {f.metadata.get('help', '')}")
             if f.name in values:
-                lines.append(f"{f.name} = {_toml_value(values[f.name])}")
+                lines.append(f"{f.name} = {toml_value(values[f.name])}")
             else:
                 lines.append(f"# {f.name} =")
         lines.append("")
