@@ -18,16 +18,19 @@ settings.register_profile("long", max_examples=20000, **_fuzz)
 settings.load_profile("ci")
 
 
+SMALL = Scenario(
+    width=9,
+    height=9,
+    n_targets=3,
+    radius=2.0,
+    max_steps=16,
+    layout="explicit",
+    targets=((7, 7), (8, 5), (1, 1)),
+    base=(4, 4),
+)
+"""A small single-UAV world whose optimum needs a few moves: quick to learn, not trivial."""
+
+
 @pytest.fixture
 def small() -> Scenario:
-    """A small single-UAV world whose optimum needs a few moves: quick to learn, not trivial."""
-    return Scenario(
-        width=9,
-        height=9,
-        n_targets=3,
-        radius=2.0,
-        max_steps=16,
-        layout="explicit",
-        targets=((7, 7), (8, 5), (1, 1)),
-        base=(4, 4),
-    )
+    return SMALL

@@ -27,11 +27,14 @@ finite = st.floats(min_value=-100, max_value=100, allow_nan=False)
 def scenarios(draw: st.DrawFn) -> Scenario:
     width, height = draw(st.integers(2, 12)), draw(st.integers(2, 12))
     n = draw(st.integers(1, min(6, width * height - 1)))
+    m = draw(st.integers(1, min(8, width * height - n)))
+    # A held-out share needs layouts to spare: with a handful of layouts, all may be held out.
+    holdout = draw(st.sampled_from([0.0, 0.05, 0.5])) if math.comb(width * height - n, m) >= 100 else 0.0
     return Scenario(
         width=width,
         height=height,
         n_uavs=n,
-        n_targets=draw(st.integers(1, min(8, width * height - n))),
+        n_targets=m,
         radius=draw(st.floats(0.1, 8.0)),
         k=draw(st.integers(1, n)),
         reward_k=draw(finite),
@@ -44,6 +47,8 @@ def scenarios(draw: st.DrawFn) -> Scenario:
         terminate_on_full_coverage=draw(st.booleans()),
         credit=draw(st.sampled_from(["team", "difference"])),
         seed=draw(st.integers(0, 2**32 - 1)),
+        observation=draw(st.sampled_from(["vector", "grid"])),
+        holdout=holdout,
     )
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import SMALL
 from dqtcp import checkpoints, config
 from dqtcp.cli import main
 from dqtcp.errors import CheckpointError, RunError, TrainingDiverged
@@ -53,9 +54,6 @@ elif mode == "write":
 raise SystemExit(cli.main(sys.argv[2:]))
 """
 
-SMALL = Scenario(
-    width=9, height=9, n_targets=3, radius=2.0, max_steps=16, layout="explicit", targets=((7, 7), (8, 5), (1, 1))
-)
 TWO = dataclasses.replace(SMALL, n_uavs=2, k=2)
 QUICK = [
     "train.episodes=200",

@@ -26,7 +26,12 @@ EXAMPLES = {
     "train": "examples:\n  dqtcp train --preset paper-single --seed 0 --out runs/single\n"
     "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000\n"
     "  dqtcp train --resume runs/single",
-    "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json",
+    "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json\n"
+    "  dqtcp evaluate runs/any --layouts heldout --count 1000 --layout-seed 7\n"
+    "  dqtcp evaluate runs/any --layouts-file my-targets.toml",
+    "sweep": "examples:\n  dqtcp sweep examples/sweep-radius.toml --workers 2\n"
+    "  dqtcp sweep examples/sweep-radius.toml --backend ray --address ray://head:10001",
+    "sweep-report": "examples:\n  dqtcp sweep-report sweeps/sweep-radius",
     "oracle": "examples:\n  dqtcp oracle --preset paper-single --json\n  dqtcp oracle --preset paper-single --set radius=3",
 }
 
@@ -76,11 +81,27 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("run", type=Path, help="run folder written by dqtcp train")
-    p.add_argument("--episodes", type=int, default=10, help="episodes to run (default 10)")
+    p.add_argument("--episodes", "--count", type=int, default=10, help="episodes, or layouts with heldout (default 10)")
     p.add_argument(
-        "--layouts", choices=("fixed", "random"), default="fixed", help="the run's own layout, or fresh random layouts"
+        "--layouts",
+        choices=("fixed", "random", "heldout"),
+        default="fixed",
+        help="the run's own layout; fresh random layouts; or held-out layouts that training never meets, "
+        "each scored against its oracle (with a histogram)",
     )
-    p.add_argument("--seed", type=int, default=12345, help="seed of the random layouts (default 12345)")
+    p.add_argument(
+        "--layouts-file",
+        type=Path,
+        help="score the layouts of a file instead (TOML layouts = [[[x, y], ...], ...] or JSON)",
+    )
+    p.add_argument(
+        "--seed",
+        "--layout-seed",
+        type=int,
+        default=12345,
+        help="seed of the random or held-out layouts (default 12345)",
+    )
+    p.add_argument("--out", type=Path, help="folder for heldout.png and heldout.csv (default: the run folder)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     p = sub.add_parser(
@@ -123,6 +144,28 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("runs", type=Path, nargs="+", help="run folders (several: mean and 95%% band over them)")
     p.add_argument("--out", type=Path, help="folder for the figures (default: the run folder, or ./plots for several)")
     p.add_argument("--format", choices=("png", "svg"), default="png", help="image format (default png)")
+
+    p = sub.add_parser(
+        "sweep",
+        help="run many trials (seeds x settings) from a sweep file, locally or on Ray",
+        epilog=EXAMPLES["sweep"],
+        formatter_class=fmt,
+    )
+    p.add_argument("file", type=Path, help="sweep file (TOML: preset/config, seeds, [set], [grid])")
+    p.add_argument("--backend", choices=("local", "ray"), default="local", help="process pool (default) or Ray tasks")
+    p.add_argument("--address", help="Ray cluster to join (with --backend ray); default: start a local Ray")
+    p.add_argument("--workers", type=int, help="trials at once (default: the CPUs of this machine)")
+    p.add_argument("--out", type=Path, help="sweep folder (default sweeps/FILE-STEM)")
+    p.add_argument("--retry", action="store_true", help="also run again the trials that failed last time")
+
+    p = sub.add_parser(
+        "sweep-report",
+        help="a sweep's table (mean and 95%% interval over seeds per setting) and plot",
+        epilog=EXAMPLES["sweep-report"],
+        formatter_class=fmt,
+    )
+    p.add_argument("sweep", type=Path, help="sweep folder written by dqtcp sweep")
+    p.add_argument("--out", type=Path, help="folder for report.md, report.csv and sweep.png (default: the sweep's)")
 
     sub.add_parser("presets", help="list the built-in scenarios")
     p = sub.add_parser(
@@ -194,6 +237,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
     cfg, learner = load_learner(args.run)
+    if args.layouts == "heldout" or args.layouts_file is not None:
+        return _evaluate_layouts(args, cfg.scenario, learner.policy())
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
     episodes = run_episodes(scenario, learner.policy(), args.episodes, seed=args.seed)
     summary = episodes.summary()
@@ -201,6 +246,40 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps({"run": str(args.run), "layouts": args.layouts, **summary}, indent=2))
     else:
         _print_table(summary, f"greedy policy of {args.run} on {args.layouts} layouts")
+    return 0
+
+
+def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> int:
+    from dqtcp import heldout
+
+    if args.layouts_file is not None:
+        layouts, source = heldout.read_layouts(args.layouts_file, scenario), str(args.layouts_file)
+    else:
+        layouts, source = heldout.heldout_layouts(scenario, args.episodes, args.seed), f"held-out seed {args.seed}"
+    episodes = heldout.run(scenario, policy, layouts, seed=args.seed)
+    name, values = heldout.scores(episodes)
+    summary = {"score": name, **heldout.summarize(values)}
+    out = args.out or args.run
+    title = f"{args.run.name}: {len(values)} layouts ({source})"
+    plot = heldout.histogram(values, name, Path(out) / "heldout.png", title)
+    rows = [
+        ",".join(["layout", name, "return", "k_coverage", "targets"]),
+        *(
+            f"{i},{v:.6g},{r:.6g},{k:.6g},{' '.join(f'{x}:{y}' for x, y in layout)}"
+            for i, (v, r, k, layout) in enumerate(
+                zip(values, episodes.metrics["return"], episodes.metrics["k_coverage"], layouts)
+            )
+        ),
+    ]
+    (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps({"run": str(args.run), "layouts": source, **summary}, indent=2))
+    else:
+        _print_table(
+            {k: v for k, v in summary.items() if k != "score"},
+            f"{name} of {args.run} on {len(values)} layouts ({source})",
+        )
+        print(f"histogram: {plot}  per layout: {Path(out) / 'heldout.csv'}")
     return 0
 
 
@@ -287,6 +366,41 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dqtcp import sweep, sweep_report
+
+    plan = sweep.load(args.file, out=args.out)
+    width = max(len(t.name) for t in plan.trials)
+    print(f"sweep {args.file}: {len(plan.trials)} trials -> {plan.folder} ({args.backend} backend)")
+
+    def report(outcome: sweep.Outcome, done: int, total: int) -> None:
+        detail = f"{outcome.seconds:6.1f} s" if outcome.status != "failed" else outcome.error
+        print(f"[{done}/{total}] {outcome.trial:{width}s} {outcome.status:7s} {detail}", flush=True)
+
+    outcomes = sweep.run(plan, args.backend, args.workers, args.address, retry=args.retry, report=report)
+    sweep_report.write(plan.folder)
+    print(sweep_report.table(plan.folder), end="")
+    counts = {s: sum(o.status == s for o in outcomes) for s in ("done", "skipped", "failed")}
+    print(f"{counts['done']} trained, {counts['skipped']} already finished, {counts['failed']} failed")
+    for o in outcomes:
+        if o.status == "failed":
+            print(f"  failed: {o.trial}: {o.error} (see {plan.folder / 'trials' / o.trial / sweep.ERROR_FILE})")
+    if counts["failed"]:
+        print("run again with --retry to retry the failed trials")
+        return 1
+    return 0
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from dqtcp import sweep_report
+
+    paths = sweep_report.write(args.sweep, args.out)
+    print(sweep_report.table(paths[0].parent), end="")
+    for path in paths:
+        print(path)
+    return 0
+
+
 def cmd_config(args: argparse.Namespace) -> int:
     print(config_mod.commented_toml(config_mod.build(preset=args.preset)), end="")
     return 0
@@ -323,6 +437,8 @@ COMMANDS = {
     "oracle": cmd_oracle,
     "render": cmd_render,
     "plot": cmd_plot,
+    "sweep": cmd_sweep,
+    "sweep-report": cmd_sweep_report,
     "presets": cmd_presets,
     "config": cmd_config,
 }

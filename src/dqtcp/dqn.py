@@ -16,11 +16,26 @@ from torch import nn
 from dqtcp.config import AgentConfig
 from dqtcp.replay import Batch
 
+CONV_CHANNELS = (16, 32, 32)
 
-def q_network(obs_size: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
-    """An MLP from an observation vector to one Q-value per action."""
+
+def q_network(obs_shape: int | tuple[int, ...], n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    """A Q-network: an MLP for an observation vector (D,), or for planes (C, W, H) a small CNN (3x3
+    convolutions, the last two of stride 2) under the same MLP head."""
+    shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
     layers: list[nn.Module] = []
-    width = obs_size
+    if len(shape) == 3:
+        channels, w, h = shape
+        for i, out in enumerate(CONV_CHANNELS):
+            stride = 1 if i == 0 else 2
+            layers += [nn.Conv2d(channels, out, 3, stride=stride, padding=1), nn.ReLU()]
+            channels = out
+            if stride == 2:
+                w, h = (w + 1) // 2, (h + 1) // 2
+        layers.append(nn.Flatten())
+        width = channels * w * h
+    else:
+        width = shape[0]
     for h in hidden:
         layers += [nn.Linear(width, h), nn.ReLU()]
         width = h
@@ -80,7 +95,7 @@ class DQNAgent:
     """One DQN learner with its own parameters.
 
     Args:
-        obs_size: length of the observation vector.
+        obs_shape: shape of one observation, (D,) or (C, W, H).
         n_actions: number of discrete actions.
         config: learning parameters.
         seed: seed of the network's initial weights.
@@ -88,14 +103,19 @@ class DQNAgent:
     """
 
     def __init__(
-        self, obs_size: int, n_actions: int, config: AgentConfig, seed: int, reward_scale: float = 1.0
+        self,
+        obs_shape: int | tuple[int, ...],
+        n_actions: int,
+        config: AgentConfig,
+        seed: int,
+        reward_scale: float = 1.0,
     ) -> None:
         self.config = config
         self.n_actions = n_actions
         self.reward_scale = reward_scale
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = q_network(obs_size, n_actions, config.hidden)
+            self.online = q_network(obs_shape, n_actions, config.hidden)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = adam(self.online.parameters(), config.lr)

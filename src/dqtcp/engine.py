@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,10 +96,57 @@ def sensing_mask(actions: IntArray, scenario: Scenario) -> BoolArray:
     return actions == SCAN
 
 
-def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
-    """Target cells for ``batch`` layouts: distinct cells, none on a UAV start cell."""
-    w, h, m = scenario.width, scenario.height, scenario.n_targets
-    blocked = np.zeros(w * h, dtype=bool)
+Pool = Literal["train", "heldout", "any"]
+"""Which layouts a draw may give: those training meets, the held-out ones, or all."""
+_HOLDOUT_SALT = np.uint64(0x9E3779B97F4A7C15)
+_HOLDOUT_BITS = 20
+_MAX_REDRAWS = 2000
+
+
+def _mix(x: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """SplitMix64's finaliser: a fixed, well-spread hash of each 64-bit value."""
+    with np.errstate(over="ignore"):
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def is_heldout(layouts: IntArray, scenario: Scenario) -> BoolArray:
+    """Whether each layout (..., m, 2) is one of the reserved held-out layouts.
+
+    A layout's hash is the XOR of its cells' hashes, so it does not depend on the targets' order; the
+    share ``scenario.holdout`` of all hash values is reserved. The reservation is a fixed function of
+    the cells, the same for every run, seed and machine: training and held-out sets cannot meet.
+    """
+    with np.errstate(over="ignore"):
+        ids = (layouts[..., 0] + scenario.width * layouts[..., 1]).astype(np.uint64) + _HOLDOUT_SALT
+    digest = np.bitwise_xor.reduce(_mix(ids), axis=-1)
+    cut = np.uint64(round(scenario.holdout * (1 << _HOLDOUT_BITS)))
+    return (digest & np.uint64((1 << _HOLDOUT_BITS) - 1)) < cut
+
+
+def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int, pool: Pool = "any") -> IntArray:
+    """Target cells for ``batch`` layouts: distinct cells, none on a UAV start cell, from ``pool``."""
+    out = _draw(scenario, rng, batch)
+    if pool == "any" or (pool == "train" and scenario.holdout == 0):
+        return out
+    if pool == "heldout" and scenario.holdout == 0:
+        raise DqtcpError("this scenario reserves no held-out layouts (holdout = 0)")
+    for _ in range(_MAX_REDRAWS):
+        wrong = is_heldout(out, scenario) != (pool == "heldout")
+        if not wrong.any():
+            return out
+        out[wrong] = _draw(scenario, rng, int(wrong.sum()))
+    which = "held-out" if pool == "heldout" else "training"
+    raise DqtcpError(
+        f"no {which} layout found in {_MAX_REDRAWS} draws: this grid has too few distinct target layouts to "
+        f"hold a share of {scenario.holdout} out; set holdout = 0"
+    )
+
+
+def _draw(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
+    w, m = scenario.width, scenario.n_targets
+    blocked = np.zeros(w * scenario.height, dtype=bool)
     for x, y in scenario.start_cells:
         blocked[x + w * y] = True
     free = np.flatnonzero(~blocked)
@@ -156,6 +203,7 @@ class World:
         batch: number of environments B.
         rng: generator for random layouts (layout 'random'); one is made from ``seed`` if not given.
         seed: seed for that generator.
+        pool: the layouts 'random' draws from: 'train' (all but the held-out ones) or 'heldout'.
     """
 
     def __init__(
@@ -164,12 +212,14 @@ class World:
         batch: int = 1,
         rng: np.random.Generator | None = None,
         seed: int | None = None,
+        pool: Pool = "train",
     ) -> None:
         if batch < 1:
             raise DqtcpError(f"batch must be >= 1, got {batch}")
         self.scenario = scenario
         self.batch = batch
         self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.pool = pool
         self.radius_sq = radius_sq_cells(scenario.radius)
         n, m = scenario.n_uavs, scenario.n_targets
         self._start = np.array(scenario.start_cells, dtype=np.int64)
@@ -226,7 +276,7 @@ class World:
             return
         self.uav_pos[idx] = self._start
         if self._layout is None:
-            self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size)
+            self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size, self.pool)
         else:
             self.target_pos[idx] = self._layout
         self.t[idx] = 0

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp import engine, oracle
+from dqtcp.errors import DqtcpError
 from dqtcp.observation import observe
 from dqtcp.policies import Policy
 from dqtcp.scenario import Scenario
@@ -52,10 +53,24 @@ class Episodes:
 
 
 def run_episodes(
-    scenario: Scenario, policy: Policy, episodes: int, seed: int = 0, with_oracle: bool = True
+    scenario: Scenario,
+    policy: Policy,
+    episodes: int,
+    seed: int = 0,
+    with_oracle: bool = True,
+    pool: engine.Pool = "train",
+    layouts: NDArray[np.int64] | None = None,
 ) -> Episodes:
-    """Run ``episodes`` episodes of ``policy`` side by side; layouts come from ``seed`` when random."""
-    world = engine.World(scenario, batch=episodes, seed=seed)
+    """Run ``episodes`` episodes of ``policy`` side by side.
+
+    With a random layout, each episode's targets come from ``seed`` and ``pool`` ('heldout': only
+    layouts training never meets); ``layouts`` (E, m, 2) gives each episode's targets instead.
+    """
+    world = engine.World(scenario, batch=episodes, seed=seed, pool=pool)
+    if layouts is not None:
+        if layouts.shape != world.target_pos.shape:
+            raise DqtcpError(f"expected {episodes} layouts of {scenario.n_targets} targets, got shape {layouts.shape}")
+        world.target_pos[:] = layouts
     layouts = world.target_pos.copy()
     metrics = {name: np.zeros(episodes) for name in engine.METRICS}
     pending = np.ones(episodes, dtype=bool)

@@ -24,8 +24,8 @@ from dqtcp import engine
 from dqtcp.config import AgentConfig, RunConfig
 from dqtcp.dqn import DQNAgent, adam, epsilon_greedy, epsilon_ladder, linear_epsilon, q_network, sync_targets
 from dqtcp.errors import ConfigError
-from dqtcp.observation import obs_size
-from dqtcp.policies import GreedyPolicy, with_index
+from dqtcp.observation import obs_shape
+from dqtcp.policies import GreedyPolicy, index_shape, with_index
 from dqtcp.replay import ReplayBuffer
 
 
@@ -88,11 +88,11 @@ class IndependentLearner:
         self.config = config
         self.agents = [
             DQNAgent(
-                obs_size(sc), engine.N_ACTIONS, config.agent_for(i), seed=seed + i, reward_scale=_reward_scale(config)
+                obs_shape(sc), engine.N_ACTIONS, config.agent_for(i), seed=seed + i, reward_scale=_reward_scale(config)
             )
             for i in range(sc.n_uavs)
         ]
-        self.buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_size(sc)) for _ in self.agents]
+        self.buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_shape(sc)) for _ in self.agents]
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
@@ -151,16 +151,20 @@ class SharedLearner:
         self.config = config
         self.n = sc.n_uavs
         self.agent = DQNAgent(
-            obs_size(sc) + self.n, engine.N_ACTIONS, config.agent, seed=seed, reward_scale=_reward_scale(config)
+            index_shape(obs_shape(sc), self.n),
+            engine.N_ACTIONS,
+            config.agent,
+            seed=seed,
+            reward_scale=_reward_scale(config),
         )
-        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, obs_size(sc) + self.n)
+        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, index_shape(obs_shape(sc), self.n))
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
         rates, epsilon = _rates(self.agent.config, episode, b)
-        flat = with_index(obs).reshape(b * self.n, -1)
+        flat = _per_uav(obs)
         actions = self.agent.act(flat, np.repeat(rates, self.n), rng).reshape(b, self.n)
         return actions, [epsilon] * self.n
 
@@ -171,13 +175,12 @@ class SharedLearner:
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
     ) -> None:
-        b = obs.shape[0]
         ends = np.repeat(step.done, self.n)
         self.buffer.add(
-            with_index(obs).reshape(b * self.n, -1),
+            _per_uav(obs),
             actions.ravel(),
             step.agent_rewards.ravel(),
-            with_index(next_obs).reshape(b * self.n, -1),
+            _per_uav(next_obs),
             ends,
             ends,
         )
@@ -244,13 +247,13 @@ class VDNLearner:
         with torch.random.fork_rng(devices=[]):
             for i in range(self.n):
                 torch.manual_seed(seed + i)
-                self.online.append(q_network(obs_size(sc), engine.N_ACTIONS, ac.hidden))
+                self.online.append(q_network(obs_shape(sc), engine.N_ACTIONS, ac.hidden))
         self.target = copy.deepcopy(self.online)
         for net in self.target:
             net.requires_grad_(False)
         self.params = [p for net in self.online for p in net.parameters()]
         self.optimizer = adam(self.params, ac.lr)
-        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, obs_size(sc)), action_shape=(self.n,))
+        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, *obs_shape(sc)), action_shape=(self.n,))
         self.updates = 0
 
     def act(
@@ -331,6 +334,12 @@ class VDNLearner:
                 net.load_state_dict(s)
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
+
+
+def _per_uav(obs: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(B, n, ...) observations as B * n rows, each with its UAV's index, for the shared network."""
+    indexed = with_index(obs)
+    return indexed.reshape(obs.shape[0] * obs.shape[1], *indexed.shape[2:])
 
 
 def _load_list(agents: Sequence[DQNAgent], state: dict[str, Any], key: str) -> None:

@@ -13,6 +13,10 @@ each target j              4m     (x_j - x_i) / (W - 1), (y_j - y_i) / (H - 1), 
 time left                  1      (max_steps - t) / max_steps, in [0, 1]
 =========================  =====  =====================================================
 
+With ``scenario.observation = "grid"`` each UAV sees instead GRID_CHANNELS planes of W x H cells, all
+in [0, 1]: its own cell, the other UAVs, the targets, each target's coverage degree / n, the cells its
+sensor reaches, and the time left (a constant plane); a convolutional Q-network reads them.
+
 Offsets rather than absolute target cells make the code of "where to go" the same wherever the layout
 lies, and the in-range flag gives the agent its sensor's footprint, so what a scan would earn is a
 simple function of the input. Everything is a function of the cells, the degrees and the time, so the
@@ -34,15 +38,30 @@ def obs_size(scenario: Scenario) -> int:
     return 2 + 2 * (scenario.n_uavs - 1) + 4 * scenario.n_targets + 1
 
 
+GRID_CHANNELS = 6
+
+
+def obs_shape(scenario: Scenario) -> tuple[int, ...]:
+    """Shape of one UAV's observation: (D,) for the vector, (channels, W, H) for the grid."""
+    if scenario.observation == "grid":
+        return (GRID_CHANNELS, scenario.width, scenario.height)
+    return (obs_size(scenario),)
+
+
 def obs_bounds(scenario: Scenario) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Lower and upper bounds of the observation vector, for a Gymnasium Box."""
+    """Lower and upper bounds of the observation, for a Gymnasium Box."""
+    if scenario.observation == "grid":
+        shape = obs_shape(scenario)
+        return np.zeros(shape, dtype=np.float32), np.ones(shape, dtype=np.float32)
     n, m = scenario.n_uavs, scenario.n_targets
     low = np.concatenate([np.zeros(2), -np.ones(2 * (n - 1)), np.tile([-1.0, -1.0, 0.0, 0.0], m), [0.0]])
     return low.astype(np.float32), np.ones(obs_size(scenario), dtype=np.float32)
 
 
 def observe(world: World) -> NDArray[np.float32]:
-    """Observations of every UAV in every environment, shape (B, n, obs_size)."""
+    """Observations of every UAV in every environment, shape (B, n, *obs_shape)."""
+    if world.scenario.observation == "grid":
+        return observe_grid(world)
     sc = world.scenario
     b, n, m = world.batch, sc.n_uavs, sc.n_targets
     scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float64)
@@ -65,11 +84,46 @@ def observe(world: World) -> NDArray[np.float32]:
     return out
 
 
+def observe_grid(world: World) -> NDArray[np.float32]:
+    """The grid observation of every UAV, shape (B, n, GRID_CHANNELS, W, H)."""
+    sc = world.scenario
+    b, n = world.batch, sc.n_uavs
+    out = np.zeros((b, n, GRID_CHANNELS, sc.width, sc.height), dtype=np.float32)
+    bi, ui = np.arange(b)[:, None], np.arange(n)[None, :]
+    x, y = world.uav_pos[..., 0], world.uav_pos[..., 1]
+    out[bi, ui, 0, x, y] = 1.0
+    everyone = np.zeros((b, sc.width, sc.height), dtype=np.float32)
+    everyone[bi, x, y] = 1.0
+    out[:, :, 1] = everyone[:, None] - out[:, :, 0]
+    tx, ty = world.target_pos[..., 0], world.target_pos[..., 1]
+    bt = np.arange(b)[:, None]
+    targets = np.zeros((b, sc.width, sc.height), dtype=np.float32)
+    targets[bt, tx, ty] = 1.0
+    degree = np.zeros((b, sc.width, sc.height), dtype=np.float32)
+    degree[bt, tx, ty] = world.degree / n
+    out[:, :, 2] = targets[:, None]
+    out[:, :, 3] = degree[:, None]
+    gx = np.arange(sc.width)[None, None, :, None] - x[..., None, None]
+    gy = np.arange(sc.height)[None, None, None, :] - y[..., None, None]
+    out[:, :, 4] = gx * gx + gy * gy <= world.radius_sq
+    out[:, :, 5] = ((sc.max_steps - world.t) / sc.max_steps)[:, None, None, None]
+    return out
+
+
 def decode(
     obs: NDArray[np.float32], scenario: Scenario
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-    """Recover from observations (B, n, D) each UAV's cell (B, n, 2), the target cells (B, m, 2) and
-    the fraction of the episode left (B,): what a hand-written policy needs, read from the one layout."""
+    """Recover from observations (B, n, ...) each UAV's cell (B, n, 2), the target cells (B, m, 2) and
+    the fraction of the episode left (B,): what a hand-written policy needs, read from the one layout.
+    (From the grid, targets come in cell order rather than the scenario's.)"""
+    if scenario.observation == "grid":
+        b, n = obs.shape[:2]
+        flat_own = obs[:, :, 0].reshape(b, n, -1).argmax(-1)
+        own = np.stack([flat_own // scenario.height, flat_own % scenario.height], axis=-1).astype(np.int64)
+        cells = np.argsort(-obs[:, 0, 2].reshape(b, -1), axis=-1, kind="stable")[:, : scenario.n_targets]
+        cells = np.sort(cells, axis=-1)
+        targets = np.stack([cells // scenario.height, cells % scenario.height], axis=-1).astype(np.int64)
+        return own, targets, obs[:, 0, 5, 0, 0].astype(np.float64)
     scale = np.array([scenario.width - 1, scenario.height - 1], dtype=np.float64)
     own = np.rint(obs[..., 0:2] * scale).astype(np.int64)
     col = 2 + 2 * (scenario.n_uavs - 1)

@@ -46,10 +46,19 @@ class GreedyPolicy:
 
 
 def with_index(obs: NDArray[np.float32]) -> NDArray[np.float32]:
-    """Observations (B, n, D) with each UAV's one-hot index appended: (B, n, D + n)."""
-    b, n, _ = obs.shape
-    eye = np.broadcast_to(np.eye(n, dtype=np.float32), (b, n, n))
-    return np.concatenate([obs, eye], axis=-1)
+    """Observations (B, n, D) with each UAV's one-hot index appended: (B, n, D + n); grid observations
+    (B, n, C, W, H) get n constant planes instead: (B, n, C + n, W, H)."""
+    b, n = obs.shape[:2]
+    eye = np.eye(n, dtype=np.float32)
+    if obs.ndim == 5:
+        planes = np.broadcast_to(eye[None, :, :, None, None], (b, n, n, *obs.shape[3:]))
+        return np.concatenate([obs, planes], axis=2)
+    return np.concatenate([obs, np.broadcast_to(eye, (b, n, n))], axis=-1)
+
+
+def index_shape(shape: tuple[int, ...], n: int) -> tuple[int, ...]:
+    """The shape of one observation after :func:`with_index`."""
+    return (shape[0] + n, *shape[1:])
 
 
 class RandomPolicy:

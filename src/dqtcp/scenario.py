@@ -16,6 +16,7 @@ Cell = tuple[int, int]
 
 LAYOUTS = ("fixed", "random", "explicit")
 SENSING = ("scan", "always")
+OBSERVATIONS = ("vector", "grid")
 CREDITS = ("team", "difference")
 
 
@@ -50,6 +51,16 @@ class Scenario:
         "team", "per-UAV reward: the team reward, or the difference reward (team minus team without it)"
     )
     seed: int = setting(0, "seed of the fixed layout")
+    observation: Literal["vector", "grid"] = setting(
+        "vector",
+        "each UAV's observation: 'vector' (SPEC.md's offsets and flags, for an MLP) or 'grid' (image-like "
+        "planes: own cell, other UAVs, targets, their coverage, own sensor footprint, time left; for a CNN)",
+    )
+    holdout: float = setting(
+        0.05,
+        "share of all target layouts reserved for held-out evaluation (dqtcp evaluate --layouts heldout); "
+        "layout 'random' never meets them in training",
+    )
 
     def __post_init__(self) -> None:
         require(2 <= self.width <= 4096, "width", f"must be an integer in [2, 4096], got {self.width}")
@@ -73,6 +84,12 @@ class Scenario:
         for key in ("reward_k", "reward_partial", "penalty_uncovered"):
             value = getattr(self, key)
             require(math.isfinite(value), key, f"must be a finite number, got {value}")
+        require(
+            self.observation in OBSERVATIONS,
+            "observation",
+            f"must be one of {', '.join(OBSERVATIONS)}, got {self.observation!r}",
+        )
+        require(0 <= self.holdout <= 0.5, "holdout", f"must be in [0, 0.5], got {self.holdout}")
         require(1 <= self.max_steps <= 100_000, "max_steps", f"must be in [1, 100000], got {self.max_steps}")
         if self.base is not None:
             require(

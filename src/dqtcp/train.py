@@ -345,8 +345,11 @@ class _Interrupt:
 
 
 def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str, float]:
-    """Mean metrics of the learner's greedy policy over ``train.eval_episodes`` episodes."""
-    episodes = run_episodes(config.scenario, learner.policy(), config.train.eval_episodes, seed=seed)
+    """Mean metrics of the learner's greedy policy over ``train.eval_episodes`` episodes (on held-out
+    layouts when training draws random ones, so the curve shows generalisation, not memory)."""
+    sc = config.scenario
+    pool: engine.Pool = "heldout" if sc.layout == "random" and sc.holdout > 0 else "train"
+    episodes = run_episodes(sc, learner.policy(), config.train.eval_episodes, seed=seed, pool=pool)
     return episodes.summary()
 
 
