@@ -114,3 +114,31 @@ def test_a_world_too_small_to_hold_layouts_out_says_so():
         make = lambda: heldout.heldout_layouts(tiny, 5, seed=0)  # noqa: E731
     with pytest.raises(DqtcpError, match="too few distinct target layouts"):
         make()
+
+
+@pytest.mark.slow
+def test_a_policy_trained_on_random_layouts_beats_the_baselines_on_heldout_layouts():
+    import dataclasses
+
+    from dqtcp import config
+    from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
+    from dqtcp.train import train
+
+    overrides = [
+        "train.episodes=3000",
+        "train.num_envs=16",
+        "train.updates_per_step=2",
+        "train.eval_every=0",
+        "agent.epsilon_decay_episodes=1500",
+        "agent.epsilon_end=0.05",
+        "train.learning_starts=500",
+    ]
+    cfg = dataclasses.replace(config.build(overrides=overrides), scenario=RANDOM)
+    result = train(cfg, progress=False)
+    layouts = heldout.heldout_layouts(RANDOM, 300, seed=11)
+
+    def mean(policy) -> float:
+        return heldout.summarize(heldout.scores(heldout.run(RANDOM, policy, layouts))[1])["mean"]
+
+    learned, in_place, random = mean(result.learner.policy()), mean(ScanInPlacePolicy()), mean(RandomPolicy(0))
+    assert learned >= 0.8 and learned >= in_place + 0.2 and learned >= random + 0.4, (learned, in_place, random)

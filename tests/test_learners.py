@@ -81,3 +81,31 @@ def test_greedy_placement_baseline_reaches_the_oracle_k_coverage():
     summary = run_episodes(sc, PlacementPolicy(sc), 1).summary()
     assert summary["k_coverage"] == summary["k_coverage_max"] == 1.0
     assert summary["k_coverage_ratio"] == 1.0
+
+
+def test_set_network_does_not_depend_on_the_order_of_the_targets():
+    from dqtcp.dqn import q_network
+    from dqtcp.observation import obs_size, target_slice
+
+    sc = Scenario(n_uavs=2, k=2, n_targets=4)
+    start, m = target_slice(sc)
+    net = q_network(obs_size(sc), 6, (32,), targets=(start, m))
+    x = torch.rand(7, obs_size(sc))
+    perm = torch.tensor([2, 0, 3, 1])
+    shuffled = x.clone()
+    shuffled[:, start : start + 4 * m] = x[:, start : start + 4 * m].reshape(7, m, 4)[:, perm].reshape(7, -1)
+    torch.testing.assert_close(net(x), net(shuffled))
+    other = x.clone()
+    other[:, start] += 0.5
+    assert not torch.allclose(net(x), net(other))
+
+
+def test_grid_observation_gets_a_cnn_and_every_learner_trains_on_it(small):
+    for learner in ("independent", "shared", "vdn"):
+        sc = small.replace(observation="grid", n_uavs=2, k=2)
+        overrides = ["train.episodes=24", "train.learning_starts=64", "train.eval_every=0", f"train.learner={learner}"]
+        cfg = dataclasses.replace(config.build(overrides=overrides), scenario=sc)
+        result = train(cfg, progress=False)
+        assert result.episodes >= 24 and 0 <= result.final["k_coverage"] <= 1
+    with pytest.raises(ConfigError, match="'set' reads the vector observation"):
+        train(dataclasses.replace(config.build(overrides=["agent.network='set'"]), scenario=sc), progress=False)

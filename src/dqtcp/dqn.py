@@ -17,12 +17,49 @@ from dqtcp.config import AgentConfig
 from dqtcp.replay import Batch
 
 CONV_CHANNELS = (16, 32, 32)
+SET_WIDTH = 128
 
 
-def q_network(obs_shape: int | tuple[int, ...], n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
-    """A Q-network: an MLP for an observation vector (D,), or for planes (C, W, H) a small CNN (3x3
-    convolutions, the last two of stride 2) under the same MLP head."""
+class TargetSetQNetwork(nn.Module):
+    """Q-values from the vector observation with its targets read as a set (Deep Sets): each target's
+    features go through one shared encoder and the sum joins the rest of the vector. The sum of rich
+    per-target codes is a density of targets around the UAV, which is what "where to go" depends on,
+    and no order of the targets has to be learned."""
+
+    def __init__(self, obs_size: int, targets: tuple[int, int], n_actions: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.start, self.m = targets
+        self.encode = nn.Sequential(nn.Linear(4, SET_WIDTH), nn.ReLU(), nn.Linear(SET_WIDTH, SET_WIDTH), nn.ReLU())
+        self.head = _mlp(obs_size - 4 * self.m + SET_WIDTH, n_actions, hidden)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        end = self.start + 4 * self.m
+        per_target = x[..., self.start : end].reshape(*x.shape[:-1], self.m, 4)
+        pooled = self.encode(per_target).sum(-2)
+        return self.head(torch.cat([x[..., : self.start], x[..., end:], pooled], dim=-1))
+
+
+def _mlp(width: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.ReLU()]
+        width = h
+    layers.append(nn.Linear(width, n_actions))
+    return nn.Sequential(*layers)
+
+
+def q_network(
+    obs_shape: int | tuple[int, ...],
+    n_actions: int,
+    hidden: tuple[int, ...],
+    targets: tuple[int, int] | None = None,
+) -> nn.Module:
+    """A Q-network: an MLP for an observation vector (D,), a :class:`TargetSetQNetwork` when
+    ``targets`` (where the targets start in the vector, and m) is given, or for planes (C, W, H) a small
+    CNN (3x3 convolutions, the last two of stride 2) under the same MLP head."""
     shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
+    if targets is not None and len(shape) == 1:
+        return TargetSetQNetwork(shape[0], targets, n_actions, hidden)
     layers: list[nn.Module] = []
     if len(shape) == 3:
         channels, w, h = shape
@@ -33,14 +70,8 @@ def q_network(obs_shape: int | tuple[int, ...], n_actions: int, hidden: tuple[in
             if stride == 2:
                 w, h = (w + 1) // 2, (h + 1) // 2
         layers.append(nn.Flatten())
-        width = channels * w * h
-    else:
-        width = shape[0]
-    for h in hidden:
-        layers += [nn.Linear(width, h), nn.ReLU()]
-        width = h
-    layers.append(nn.Linear(width, n_actions))
-    return nn.Sequential(*layers)
+        return nn.Sequential(*layers, *_mlp(channels * w * h, n_actions, hidden))
+    return _mlp(shape[0], n_actions, hidden)
 
 
 def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
@@ -109,13 +140,14 @@ class DQNAgent:
         config: AgentConfig,
         seed: int,
         reward_scale: float = 1.0,
+        targets: tuple[int, int] | None = None,
     ) -> None:
         self.config = config
         self.n_actions = n_actions
         self.reward_scale = reward_scale
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = q_network(obs_shape, n_actions, config.hidden)
+            self.online = q_network(obs_shape, n_actions, config.hidden, targets)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = adam(self.online.parameters(), config.lr)

@@ -24,9 +24,10 @@ from dqtcp import engine
 from dqtcp.config import AgentConfig, RunConfig
 from dqtcp.dqn import DQNAgent, adam, epsilon_greedy, epsilon_ladder, linear_epsilon, q_network, sync_targets
 from dqtcp.errors import ConfigError
-from dqtcp.observation import obs_shape
+from dqtcp.observation import obs_shape, target_slice
 from dqtcp.policies import GreedyPolicy, index_shape, with_index
 from dqtcp.replay import ReplayBuffer
+from dqtcp.scenario import Scenario
 
 
 class Learner(Protocol):
@@ -76,6 +77,15 @@ def _reward_scale(config: RunConfig) -> float:
     return config.agent.reward_scale or 1.0 / config.scenario.max_abs_step_reward
 
 
+def _targets(agent: AgentConfig, scenario: Scenario) -> tuple[int, int] | None:
+    """Where the targets lie in the vector observation, for the 'set' network (None: another network)."""
+    if agent.network != "set":
+        return None
+    if scenario.observation != "vector":
+        raise ConfigError("agent.network", "'set' reads the vector observation; the grid has its CNN")
+    return target_slice(scenario)
+
+
 def _ready(buffer: ReplayBuffer, config: RunConfig, agent: AgentConfig) -> bool:
     return len(buffer) >= max(config.train.learning_starts, agent.batch_size) and buffer.filled >= agent.n_step
 
@@ -88,7 +98,12 @@ class IndependentLearner:
         self.config = config
         self.agents = [
             DQNAgent(
-                obs_shape(sc), engine.N_ACTIONS, config.agent_for(i), seed=seed + i, reward_scale=_reward_scale(config)
+                obs_shape(sc),
+                engine.N_ACTIONS,
+                config.agent_for(i),
+                seed=seed + i,
+                reward_scale=_reward_scale(config),
+                targets=_targets(config.agent_for(i), sc),
             )
             for i in range(sc.n_uavs)
         ]
@@ -156,6 +171,7 @@ class SharedLearner:
             config.agent,
             seed=seed,
             reward_scale=_reward_scale(config),
+            targets=_targets(config.agent, sc),
         )
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, index_shape(obs_shape(sc), self.n))
 
@@ -247,7 +263,7 @@ class VDNLearner:
         with torch.random.fork_rng(devices=[]):
             for i in range(self.n):
                 torch.manual_seed(seed + i)
-                self.online.append(q_network(obs_shape(sc), engine.N_ACTIONS, ac.hidden))
+                self.online.append(q_network(obs_shape(sc), engine.N_ACTIONS, ac.hidden, _targets(ac, sc)))
         self.target = copy.deepcopy(self.online)
         for net in self.target:
             net.requires_grad_(False)

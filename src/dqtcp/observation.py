@@ -41,6 +41,11 @@ def obs_size(scenario: Scenario) -> int:
 GRID_CHANNELS = 6
 
 
+def target_slice(scenario: Scenario) -> tuple[int, int]:
+    """Where the targets' features start in the vector, and how many targets (4 features each)."""
+    return 2 + 2 * (scenario.n_uavs - 1), scenario.n_targets
+
+
 def obs_shape(scenario: Scenario) -> tuple[int, ...]:
     """Shape of one UAV's observation: (D,) for the vector, (channels, W, H) for the grid."""
     if scenario.observation == "grid":

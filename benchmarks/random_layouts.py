@@ -1,0 +1,141 @@
+"""Random layouts: one policy for any mission, judged on 1000 held-out layouts it never saw.
+
+Trains on paper-single's settings with a fresh random layout every episode, stopping at a wall-clock
+budget (15 minutes by default), for each observation and network: the flat vector read by a plain MLP
+or with its targets as a set (Deep Sets), and the grid read by a CNN. Each
+policy, and the random and scan-in-place baselines, then plays one episode on each of 1000 held-out
+layouts, scored against that layout's oracle. Then the same for paper-kcov (4 UAVs, k = 2), scored as
+k-coverage achievement against each layout's oracle maximum. Writes ``benchmarks/results/random_layouts.md``,
+``random_layouts.png`` (histograms) and ``random_layouts_curve.png`` (held-out score during training).
+
+    python -m benchmarks.random_layouts                     # about 35 minutes, two runs at a time
+    python -m benchmarks.random_layouts --minutes 3 --only set
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).parent / "results"
+EXAMPLES = Path(__file__).parent.parent / "examples"
+RUNS = {
+    "set": EXAMPLES / "random-single.toml",
+    "mlp": EXAMPLES / "random-single-mlp.toml",
+    "grid": EXAMPLES / "random-single-grid.toml",
+    "kcov": EXAMPLES / "random-kcov.toml",
+}
+WHAT = {
+    "set": "paper-single, vector, set network",
+    "mlp": "paper-single, vector, MLP",
+    "grid": "paper-single, grid, CNN",
+    "kcov": "paper-kcov, vector, set network (shared)",
+}
+LAYOUTS, LAYOUT_SEED = 1000, 2026
+
+
+def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
+    """Train one config until its episodes or the wall-clock budget run out; score it on held-out layouts."""
+    name, minutes, out = job
+    import torch
+
+    from dqtcp import config, heldout
+    from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
+    from dqtcp.train import train
+
+    torch.set_num_threads(1)
+    cfg = config.load(RUNS[name])
+    start = time.perf_counter()
+    result = train(cfg, out=Path(out) / name, progress=False, stop=lambda r: time.perf_counter() - start > 60 * minutes)
+    layouts = heldout.heldout_layouts(cfg.scenario, LAYOUTS, LAYOUT_SEED)
+    row: dict[str, Any] = {"name": name, "episodes": result.episodes, "minutes": result.wall_time / 60}
+    for label, policy in (
+        ("learned", result.learner.policy()),
+        ("random", RandomPolicy(0)),
+        ("scan in place", ScanInPlacePolicy()),
+    ):
+        score, values = heldout.scores(heldout.run(cfg.scenario, policy, layouts, seed=LAYOUT_SEED))
+        row[label] = {"score": score, "values": values.tolist(), **heldout.summarize(values)}
+    row["curve"] = [
+        (e["episode"], e["wall_time"], e.get("optimality", e.get("k_coverage_ratio"))) for e in result.evaluations
+    ]
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=14.0, help="training budget per run (checked at each evaluation)")
+    parser.add_argument("--only", nargs="+", choices=list(RUNS), default=list(RUNS))
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
+    args = parser.parse_args()
+    from benchmarks.common import run_jobs, write_report
+
+    jobs = [(name, args.minutes, str(args.out)) for name in args.only]
+    rows = run_jobs(
+        train_for,
+        jobs,
+        args.workers,
+        lambda r: f"{r['name']}: {r['learned']['mean']:.3f} mean on held-out layouts",  # type: ignore[index]
+    )
+    rows.sort(key=lambda r: list(RUNS).index(r["name"]))  # type: ignore[arg-type]
+    lines = [
+        "| run | name | training | policy | score | mean | median | 5th pct. | layouts >= 0.99 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        for label in ("learned", "scan in place", "random"):
+            s: Any = r[label]
+            lines.append(
+                f"| {WHAT[str(r['name'])]} | {r['name']} | {r['episodes']:,} episodes, {float(r['minutes']):.1f} min "  # type: ignore[arg-type]
+                f"| {label} | {s['score']} | {s['mean']:.3f} | {s['median']:.3f} | {s['p5']:.3f} | {s['at_least_0.99']:.0%} |"
+            )
+    header = (
+        "# Random layouts: scored on held-out layouts\n\n"
+        f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this "
+        f"2-core machine (one torch thread, two runs at a time), then plays one greedy episode on each of {LAYOUTS} "
+        f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
+        "against each layout's exact optimum (one UAV), or k-coverage achievement against each layout's oracle "
+        "maximum (paper-kcov). Configs in `examples/`. Written by `python -m benchmarks.random_layouts`."
+    )
+    write_report(
+        RESULTS / "random_layouts.md",
+        header,
+        "\n".join(lines),
+        ("run", "evaluation episode", "wall time s", "held-out score"),
+        [(r["name"], int(e), f"{w:.0f}", f"{v:.3f}") for r in rows for e, w, v in r["curve"]],  # type: ignore[attr-defined]
+    )
+    _figures(rows)
+
+
+def _figures(rows: list[dict[str, Any]]) -> None:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(1, len(rows), figsize=(4.5 * len(rows), 3.4), squeeze=False)
+    for ax, r in zip(axes[0], rows):
+        values = np.asarray(r["learned"]["values"])
+        ax.hist(np.clip(values, -0.2, 1.0), bins=np.linspace(-0.2, 1.0, 49).tolist(), color="tab:blue")
+        ax.axvline(values.mean(), color="black", linestyle="--", label=f"mean {values.mean():.3f}")
+        ax.set(title=f"{r['name']}: {LAYOUTS} held-out layouts", xlabel=r["learned"]["score"].replace("_", " "))
+        ax.legend(fontsize=8, loc="upper left")
+    axes[0][0].set_ylabel("layouts")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "random_layouts.png", dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    for r in rows:
+        curve = np.asarray([(w, v) for _, w, v in r["curve"]], dtype=float)
+        ax.plot(curve[:, 0] / 60, curve[:, 1], marker=".", label=str(r["name"]))
+    ax.set(xlabel="training wall time (min)", ylabel="held-out score", ylim=(0, 1.02), title="during training")
+    ax.axhline(0.95, color="grey", linestyle=":")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "random_layouts_curve.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
