@@ -66,7 +66,9 @@ def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=14.0, help="training budget per run (checked at each evaluation)")
+    parser.add_argument(
+        "--minutes", type=float, default=14.0, help="training budget per run (checked at each evaluation)"
+    )
     parser.add_argument("--only", nargs="+", choices=list(RUNS), default=list(RUNS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))

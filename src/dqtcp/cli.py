@@ -296,6 +296,7 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         "k_coverage_max": most.k_fraction,
         "k_coverage_placement": most.to_dict(),
         "return_bound": placement.step_reward * sc.max_steps,
+        "bounds_only": sc.energy,
     }
     if sc.n_uavs == 1:
         report["single"] = oracle.solve_single(sc).to_dict()
@@ -314,6 +315,11 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets})"
     )
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
+    if sc.energy:
+        print(
+            "batteries are not modelled by the oracles: the optimal return and the placement above are "
+            "upper bounds here (a battery only takes plans away); no-fly zones and the energy cost are exact"
+        )
     return 0
 
 

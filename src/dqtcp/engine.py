@@ -42,15 +42,20 @@ def radius_sq_cells(radius: float) -> int:
     return d2
 
 
-def move(pos: IntArray, actions: IntArray, width: int, height: int) -> tuple[IntArray, BoolArray]:
+def move(
+    pos: IntArray, actions: IntArray, width: int, height: int, no_fly: BoolArray | None = None
+) -> tuple[IntArray, BoolArray]:
     """Apply simultaneous moves with blocking; return the new cells and which moves were blocked.
 
-    A move is blocked when its destination lies outside the grid, is a cell another UAV holds now, or
-    is the destination of another UAV's move this step. So no two UAVs share a cell and none swap.
+    A move is blocked when its destination lies outside the grid or in a no-fly cell (``no_fly``, a
+    (W, H) mask), is a cell another UAV holds now, or is the destination of another UAV's move this
+    step. So no two UAVs share a cell and none swap.
     """
     dest = pos + MOVES[actions]
     moving = actions < SCAN
     inside = (dest[..., 0] >= 0) & (dest[..., 0] < width) & (dest[..., 1] >= 0) & (dest[..., 1] < height)
+    if no_fly is not None:
+        inside &= ~no_fly[np.clip(dest[..., 0], 0, width - 1), np.clip(dest[..., 1], 0, height - 1)]
     ok = moving & inside
     n = pos.shape[-2]
     if n > 1:
@@ -94,6 +99,21 @@ def sensing_mask(actions: IntArray, scenario: Scenario) -> BoolArray:
     if scenario.sensing == "always":
         return np.ones(actions.shape, dtype=bool)
     return actions == SCAN
+
+
+def charger_mask(scenario: Scenario) -> BoolArray:
+    """(W, H) mask of the charging cells."""
+    mask = np.zeros((scenario.width, scenario.height), dtype=bool)
+    for x, y in scenario.charger_cells:
+        mask[x, y] = True
+    return mask
+
+
+def action_energy(actions: IntArray, on_charger: BoolArray, scenario: Scenario) -> FloatArray:
+    """Energy each action costs: a move, hovering, or a scan; staying on a charging cell is landing,
+    which costs nothing. (Counted with or without batteries, so any policy's energy can be compared.)"""
+    costs = np.array([scenario.cost_move] * 4 + [scenario.cost_scan, scenario.cost_stay])
+    return np.where(on_charger & (actions == STAY), 0.0, costs[actions])
 
 
 Pool = Literal["train", "heldout", "any"]
@@ -183,6 +203,10 @@ class StepResult:
     """(B,) episode ended because every target is k-covered (only with terminate_on_full_coverage)."""
     truncated: BoolArray
     """(B,) episode ended at max_steps."""
+    energy: FloatArray | None = None
+    """(B, n) energy each UAV spent this step."""
+    lost: BoolArray | None = None
+    """(B, n) UAVs lost this step (battery empty off a charging cell)."""
 
     @property
     def done(self) -> BoolArray:
@@ -190,7 +214,17 @@ class StepResult:
         return self.terminated | self.truncated
 
 
-METRICS = ("return", "k_coverage", "mean_k_coverage", "coverage_1", "blocked_moves", "steps")
+METRICS = (
+    "return",
+    "k_coverage",
+    "mean_k_coverage",
+    "coverage_1",
+    "blocked_moves",
+    "steps",
+    "energy",
+    "uavs_lost",
+    "coverage_per_energy",
+)
 """Per-episode metrics, in SPEC.md's words: return, k-coverage achievement (last step), mean k-coverage
 (over the steps), 1-coverage achievement (last step), blocked moves, and the episode's length."""
 
@@ -235,6 +269,10 @@ class World:
         self.ep_agent_blocked = np.zeros((batch, n), dtype=np.int64)
         self.last_kcov = np.zeros(batch)
         self.last_cov1 = np.zeros(batch)
+        self.battery = np.zeros((batch, n))
+        self.lost = np.zeros((batch, n), dtype=bool)
+        self.ep_energy = np.zeros(batch)
+        self._chargers = charger_mask(scenario)
         self.reset()
 
     STATE = (
@@ -249,6 +287,9 @@ class World:
         "ep_agent_blocked",
         "last_kcov",
         "last_cov1",
+        "battery",
+        "lost",
+        "ep_energy",
     )
     """The arrays that, with the generator, are the whole state of the batch."""
 
@@ -288,21 +329,39 @@ class World:
         self.ep_agent_blocked[idx] = 0
         self.last_kcov[idx] = 0.0
         self.last_cov1[idx] = 0.0
+        self.battery[idx] = self.scenario.battery
+        self.lost[idx] = False
+        self.ep_energy[idx] = 0.0
 
     def step(self, actions: NDArray[np.integer]) -> StepResult:
         """Advance every environment by one step; ``actions`` has shape (B, n) (or (B,) when n = 1)."""
         sc = self.scenario
-        actions = self.check_actions(actions)
-        self.uav_pos, blocked = move(self.uav_pos, actions, sc.width, sc.height)
-        sensing = sensing_mask(actions, sc)
+        checked = self.check_actions(actions)
+        active = ~self.lost & (self.battery > 0) if sc.energy else np.ones(checked.shape, dtype=bool)
+        acts: IntArray = np.where(active, checked, STAY)  # an empty battery holds its UAV where it is
+        self.uav_pos, blocked = move(self.uav_pos, acts, sc.width, sc.height, sc.no_fly_mask)
+        sensing = sensing_mask(acts, sc) & active
+        on_charger = self._chargers[self.uav_pos[..., 0], self.uav_pos[..., 1]]
+        energy = action_energy(acts, on_charger, sc) * active
+        lost = np.zeros(acts.shape, dtype=bool)
+        if sc.energy:
+            energy = np.minimum(energy, self.battery)
+            gain = np.where(on_charger & ~self.lost, sc.recharge, 0.0)
+            self.battery = np.minimum(self.battery - energy + gain, sc.battery)
+            lost = (self.battery <= 0) & ~on_charger & ~self.lost
+            self.lost |= lost
         covers = coverage(self.uav_pos, sensing, self.target_pos, self.radius_sq)
         degree = covers.sum(1)
         reward = target_rewards(degree, sc).sum(-1)
+        own_cost = sc.energy_cost * energy - sc.penalty_lost * lost
         if sc.credit == "difference":
             without = target_rewards(degree[:, None, :] - covers, sc).sum(-1)
-            agent_rewards = reward[:, None] - without
+            agent_rewards = reward[:, None] - without - own_cost
+            reward = reward - own_cost.sum(-1)
         else:
+            reward = reward - own_cost.sum(-1)
             agent_rewards = np.repeat(reward[:, None], sc.n_uavs, axis=1)
+        self.ep_energy += energy.sum(-1)
         self.t += 1
         self.degree = degree
         k_covered = degree >= sc.k
@@ -315,7 +374,7 @@ class World:
         self.ep_agent_blocked += blocked
         terminated = k_covered.all(-1) if sc.terminate_on_full_coverage else np.zeros(self.batch, dtype=bool)
         truncated = (self.t >= sc.max_steps) & ~terminated
-        return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated)
+        return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated, energy, lost)
 
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
         """Actions as an int array of shape (B, n), or a DqtcpError naming what is wrong."""
@@ -348,6 +407,11 @@ class World:
             "coverage_1": self.last_cov1.copy(),
             "blocked_moves": self.ep_blocked.astype(np.float64),
             "steps": self.t.astype(np.float64),
+            "energy": self.ep_energy.copy(),
+            "uavs_lost": self.lost.sum(-1).astype(np.float64),
+            "coverage_per_energy": np.where(
+                self.ep_energy > 0, self.ep_kcov_sum / np.maximum(self.ep_energy, 1e-12), 0.0
+            ),
         }
 
     def agent_metrics(self) -> dict[str, NDArray[np.float64]]:

@@ -43,6 +43,8 @@ class Episodes:
         if self.optimum is not None and score is not None:
             out["optimum"] = float(self.optimum.mean())
             out["optimality"] = float(score.mean())
+            if self.scenario.energy:
+                out["optimum_is_bound"] = 1.0  # the oracle ignores batteries: an upper bound
         if self.k_max is not None:
             out["k_coverage_max"] = float(self.k_max.mean())
             reachable = self.k_max > 0

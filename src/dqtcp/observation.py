@@ -10,12 +10,15 @@ other UAVs (index order)   2(n-1) (x_o - x_i) / (W - 1), (y_o - y_i) / (H - 1), 
 each target j              4m     (x_j - x_i) / (W - 1), (y_j - y_i) / (H - 1), in [-1, 1];
                                   1 if target j lies within R of UAV i, else 0;
                                   c_j / n, its coverage degree at the last step, in [0, 1]
+energy (with a battery)    3      own battery / capacity, in [0, 1]; offset to the nearest
+                                  charging cell, (dx / (W - 1), dy / (H - 1)), in [-1, 1]
 time left                  1      (max_steps - t) / max_steps, in [0, 1]
 =========================  =====  =====================================================
 
 With ``scenario.observation = "grid"`` each UAV sees instead GRID_CHANNELS planes of W x H cells, all
 in [0, 1]: its own cell, the other UAVs, the targets, each target's coverage degree / n, the cells its
-sensor reaches, and the time left (a constant plane); a convolutional Q-network reads them.
+sensor reaches, and the time left (a constant plane); with a battery also the charging cells and its
+own battery level (a plane), and the no-fly cells where there are any. A convolutional Q-network reads them.
 
 Offsets rather than absolute target cells make the code of "where to go" the same wherever the layout
 lies, and the in-range flag gives the agent its sensor's footprint, so what a scan would earn is a
@@ -35,10 +38,16 @@ from dqtcp.scenario import Scenario
 
 def obs_size(scenario: Scenario) -> int:
     """Length of one UAV's observation vector."""
-    return 2 + 2 * (scenario.n_uavs - 1) + 4 * scenario.n_targets + 1
+    return 2 + 2 * (scenario.n_uavs - 1) + 4 * scenario.n_targets + 3 * scenario.energy + 1
 
 
 GRID_CHANNELS = 6
+"""Planes every grid observation has; energy and no-fly planes come after them."""
+
+
+def grid_channels(scenario: Scenario) -> int:
+    """Planes of the grid observation: the six, plus chargers and battery, plus no-fly cells."""
+    return GRID_CHANNELS + 2 * scenario.energy + (scenario.no_fly_mask is not None)
 
 
 def target_slice(scenario: Scenario) -> tuple[int, int]:
@@ -49,7 +58,7 @@ def target_slice(scenario: Scenario) -> tuple[int, int]:
 def obs_shape(scenario: Scenario) -> tuple[int, ...]:
     """Shape of one UAV's observation: (D,) for the vector, (channels, W, H) for the grid."""
     if scenario.observation == "grid":
-        return (GRID_CHANNELS, scenario.width, scenario.height)
+        return (grid_channels(scenario), scenario.width, scenario.height)
     return (obs_size(scenario),)
 
 
@@ -59,7 +68,8 @@ def obs_bounds(scenario: Scenario) -> tuple[NDArray[np.float32], NDArray[np.floa
         shape = obs_shape(scenario)
         return np.zeros(shape, dtype=np.float32), np.ones(shape, dtype=np.float32)
     n, m = scenario.n_uavs, scenario.n_targets
-    low = np.concatenate([np.zeros(2), -np.ones(2 * (n - 1)), np.tile([-1.0, -1.0, 0.0, 0.0], m), [0.0]])
+    energy = [0.0, -1.0, -1.0] if scenario.energy else []
+    low = np.concatenate([np.zeros(2), -np.ones(2 * (n - 1)), np.tile([-1.0, -1.0, 0.0, 0.0], m), energy, [0.0]])
     return low.astype(np.float32), np.ones(obs_size(scenario), dtype=np.float32)
 
 
@@ -85,15 +95,27 @@ def observe(world: World) -> NDArray[np.float32]:
     per_target[..., 2] = (diff * diff).sum(-1) <= world.radius_sq
     per_target[..., 3] = (world.degree / n)[:, None, :]
     out[..., col : col + 4 * m] = per_target.reshape(b, n, 4 * m)
+    if sc.energy:
+        col += 4 * m
+        out[..., col] = world.battery / sc.battery
+        out[..., col + 1 : col + 3] = nearest_charger(world) / scale
     out[..., -1] = ((sc.max_steps - world.t) / sc.max_steps)[:, None]
     return out
+
+
+def nearest_charger(world: World) -> NDArray[np.int64]:
+    """Offset (B, n, 2) from each UAV to its nearest charging cell (Manhattan distance, first on ties)."""
+    chargers = np.array(world.scenario.charger_cells, dtype=np.int64)  # (c, 2)
+    diff = chargers[None, None, :, :] - world.uav_pos[:, :, None, :]  # (B, n, c, 2)
+    nearest = np.abs(diff).sum(-1).argmin(-1)
+    return np.take_along_axis(diff, nearest[..., None, None], axis=2)[:, :, 0]
 
 
 def observe_grid(world: World) -> NDArray[np.float32]:
     """The grid observation of every UAV, shape (B, n, GRID_CHANNELS, W, H)."""
     sc = world.scenario
     b, n = world.batch, sc.n_uavs
-    out = np.zeros((b, n, GRID_CHANNELS, sc.width, sc.height), dtype=np.float32)
+    out = np.zeros((b, n, grid_channels(sc), sc.width, sc.height), dtype=np.float32)
     bi, ui = np.arange(b)[:, None], np.arange(n)[None, :]
     x, y = world.uav_pos[..., 0], world.uav_pos[..., 1]
     out[bi, ui, 0, x, y] = 1.0
@@ -112,6 +134,14 @@ def observe_grid(world: World) -> NDArray[np.float32]:
     gy = np.arange(sc.height)[None, None, None, :] - y[..., None, None]
     out[:, :, 4] = gx * gx + gy * gy <= world.radius_sq
     out[:, :, 5] = ((sc.max_steps - world.t) / sc.max_steps)[:, None, None, None]
+    extra = GRID_CHANNELS
+    if sc.energy:
+        for x_c, y_c in sc.charger_cells:
+            out[:, :, extra, x_c, y_c] = 1.0
+        out[:, :, extra + 1] = (world.battery / sc.battery)[..., None, None]
+        extra += 2
+    if sc.no_fly_mask is not None:
+        out[:, :, extra] = sc.no_fly_mask
     return out
 
 

@@ -46,15 +46,17 @@ def _transitions(
     pos = np.stack([cells % w, cells // w], axis=-1)  # (C, 2)
     pos = np.repeat(pos, engine.N_ACTIONS, axis=0)[:, None, :]  # (C*A, 1, 2)
     actions = np.tile(np.arange(engine.N_ACTIONS), w * h)[:, None]  # (C*A, 1)
-    new_pos, _ = engine.move(pos, actions, w, h)
+    new_pos, _ = engine.move(pos, actions, w, h, scenario.no_fly_mask)
     sensing = engine.sensing_mask(actions, scenario)
+    on_charger = engine.charger_mask(scenario)[new_pos[..., 0], new_pos[..., 1]]
+    energy_cost = scenario.energy_cost * engine.action_energy(actions, on_charger, scenario)[:, 0]
     r2 = engine.radius_sq_cells(scenario.radius)
     layouts = targets.shape[0]
     reward = np.empty((layouts, w * h * engine.N_ACTIONS))
     full = np.empty((layouts, w * h * engine.N_ACTIONS), dtype=bool)
     for i in range(layouts):
         degree = engine.coverage(new_pos, sensing, targets[i][None], r2).sum(1)
-        reward[i] = engine.target_rewards(degree, scenario).sum(-1)
+        reward[i] = engine.target_rewards(degree, scenario).sum(-1) - energy_cost
         full[i] = (degree >= scenario.k).all(-1)
     nxt = (new_pos[:, 0, 0] + w * new_pos[:, 0, 1]).reshape(w * h, engine.N_ACTIONS)
     shape = (layouts, w * h, engine.N_ACTIONS)
@@ -73,7 +75,11 @@ def _layouts(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray
 
 
 def optimal_returns(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> NDArray[np.float64]:
-    """The optimal episode return of one UAV for each layout; ``targets`` is (m, 2) or (L, m, 2)."""
+    """The optimal episode return of one UAV for each layout; ``targets`` is (m, 2) or (L, m, 2).
+
+    Exact with no-fly zones and an energy cost. With a battery (``scenario.energy``) the program does
+    not track the charge, so its value is an upper bound: a battery only takes plans away, and a lost
+    UAV only costs."""
     layouts = _layouts(scenario, targets)
     nxt, reward, full = _transitions(scenario, layouts)
     value = np.zeros(reward.shape[:2])
@@ -147,12 +153,14 @@ class Placement:
 
 
 def _cover_matrix(scenario: Scenario, targets: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """Every cell of the grid (C, 2) and whether a UAV sensing there covers each target (C, m)."""
+    """Every cell a UAV may fly to (C, 2) and whether a UAV sensing there covers each target (C, m)."""
     w, h = scenario.width, scenario.height
     ids = np.arange(w * h)
     cells = np.stack([ids % w, ids // w], axis=-1)
+    if scenario.no_fly_mask is not None:
+        cells = cells[~scenario.no_fly_mask[cells[:, 0], cells[:, 1]]]
     covers = engine.coverage(
-        cells[:, None, :], np.ones((w * h, 1), dtype=bool), targets[None], engine.radius_sq_cells(scenario.radius)
+        cells[:, None, :], np.ones((len(cells), 1), dtype=bool), targets[None], engine.radius_sq_cells(scenario.radius)
     )
     return cells, covers[:, 0, :]
 
@@ -190,6 +198,8 @@ def best_placement(
 
     ``objective`` is ``"reward"`` (the largest team reward per step) or ``"k_coverage"`` (the most
     targets k-covered at once, ties broken by reward). Either bounds what any policy can earn in a step.
+    No UAV is placed in a no-fly cell. Batteries and energy costs are ignored: with them the placement
+    is a bound that still holds (they only take away), not a plan that can be kept up.
     """
     from scipy.optimize import Bounds, LinearConstraint, milp
 

@@ -5,14 +5,14 @@ Learned agents, baselines and oracles all answer it, so evaluation never asks wh
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp import engine
-from dqtcp.observation import decode
+from dqtcp.observation import decode, target_slice
 from dqtcp.scenario import Scenario
 
 
@@ -83,13 +83,16 @@ class PlacementPolicy:
 
     UAVs are matched to placement cells by the shortest total Manhattan distance from their start
     cells; each then moves along x, then y, stepping aside to the other axis when another UAV holds the
-    next cell, and scans once there. The placement is solved once per layout and kept.
+    next cell, and scans once there. Around no-fly zones it only takes steps that shorten its path.
+    With batteries it flies back to the nearest charging cell when what is left would barely bring it
+    home, and stays landed there until full. The placement is solved once per layout and kept.
     """
 
     def __init__(self, scenario: Scenario, objective: str = "reward") -> None:
         self.scenario = scenario
         self.objective = objective
         self._goals: dict[bytes, NDArray[np.int64]] = {}
+        self._fields: dict[tuple[int, int], NDArray[np.int64]] = {}
 
     def goals(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
         """Each UAV's goal cell (n, 2) for one layout."""
@@ -110,6 +113,8 @@ class PlacementPolicy:
         sc = self.scenario
         own, targets, _ = decode(obs, sc)
         goals = np.stack([self.goals(t) for t in targets])
+        if sc.energy:
+            goals = self._recharge(goals, own, decode_battery(obs, sc) * sc.battery)
         delta = goals - own
         actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
         held = {(b, int(x), int(y)) for b, row in enumerate(own) for x, y in row}
@@ -120,9 +125,97 @@ class PlacementPolicy:
                 options.append(engine.RIGHT if dx > 0 else engine.LEFT)
             if dy:
                 options.append(engine.UP if dy > 0 else engine.DOWN)
+            if sc.no_fly_mask is not None:
+                options = self._shorter(own[b, i], goals[b, i])
             free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
             actions[b, i] = free[0] if free else engine.STAY
+            if free:  # claimed: a later UAV will not move into it too (both moves would be blocked)
+                held.add((b, *(own[b, i] + engine.MOVES[free[0]]).tolist()))
+        if sc.energy:
+            home = engine.charger_mask(sc)[own[..., 0], own[..., 1]] & (goals == own).all(-1)
+            actions[home & (decode_battery(obs, sc) < 1.0)] = engine.STAY
         return actions
+
+    def _recharge(
+        self, goals: NDArray[np.int64], own: NDArray[np.int64], battery: NDArray[np.float64]
+    ) -> NDArray[np.int64]:
+        """Goals with a charger put in for UAVs that must recharge (or are recharging): the nearest
+        charger that no other UAV holds or heads for, lowest battery first."""
+        sc = self.scenario
+        out = goals.copy()
+        margin = (2 + sc.n_uavs) * max(sc.cost_move, sc.cost_stay, sc.cost_scan)
+        on_charger = engine.charger_mask(sc)[own[..., 0], own[..., 1]]
+        for b in range(own.shape[0]):
+            home = [self._nearest_charger(own[b, i], ())[1] for i in range(sc.n_uavs)]
+            need = [
+                i
+                for i in range(sc.n_uavs)
+                if (on_charger[b, i] and battery[b, i] < sc.battery) or battery[b, i] <= home[i] * sc.cost_move + margin
+            ]
+            taken = {(int(x), int(y)) for i, (x, y) in enumerate(own[b]) if i not in need or on_charger[b, i]}
+            for i in need:
+                if on_charger[b, i]:
+                    out[b, i] = own[b, i]  # recharging where it is
+            for i in sorted((i for i in need if not on_charger[b, i]), key=lambda i: battery[b, i]):
+                charger, _ = self._nearest_charger(own[b, i], taken)
+                out[b, i] = charger
+                taken.add((int(charger[0]), int(charger[1])))
+        return out
+
+    def _nearest_charger(
+        self, cell: NDArray[np.int64], taken: Collection[tuple[int, int]]
+    ) -> tuple[NDArray[np.int64], int]:
+        free = [c for c in self.scenario.charger_cells if c not in taken] or list(self.scenario.charger_cells)
+        best = min(free, key=lambda c: self._distance(np.array(c))[cell[0], cell[1]])
+        return np.array(best, dtype=np.int64), int(self._distance(np.array(best))[cell[0], cell[1]])
+
+    def _shorter(self, cell: NDArray[np.int64], goal: NDArray[np.int64]) -> list[int]:
+        """Moves that shorten the path to ``goal`` around no-fly cells, x moves first."""
+        field = self._distance(goal)
+        here = field[cell[0], cell[1]]
+        out = []
+        for a in (engine.RIGHT, engine.LEFT, engine.UP, engine.DOWN):
+            x, y = cell + engine.MOVES[a]
+            if self.scenario.in_grid((int(x), int(y))) and field[x, y] < here:
+                out.append(a)
+        return out
+
+    def _distance(self, goal: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Steps from every cell to ``goal`` avoiding no-fly cells (breadth-first; kept per goal)."""
+        key = (int(goal[0]), int(goal[1]))
+        if key not in self._fields:
+            self._fields[key] = grid_distances(self.scenario, key)
+        return self._fields[key]
+
+
+def grid_distances(scenario: Scenario, goal: tuple[int, int]) -> NDArray[np.int64]:
+    """(W, H) fewest moves from each cell to ``goal`` around no-fly cells (a large number where none)."""
+    from collections import deque
+
+    w, h = scenario.width, scenario.height
+    blocked = scenario.no_fly_mask if scenario.no_fly_mask is not None else np.zeros((w, h), dtype=bool)
+    far = w * h + 1
+    dist = np.full((w, h), far, dtype=np.int64)
+    dist[goal] = 0
+    queue = deque([goal])
+    while queue:
+        x, y = queue.popleft()
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            nx, ny = x + dx, y + dy
+            if 0 <= nx < w and 0 <= ny < h and not blocked[nx, ny] and dist[nx, ny] == far:
+                dist[nx, ny] = dist[x, y] + 1
+                queue.append((nx, ny))
+    return dist
+
+
+def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.float64]:
+    """Each UAV's battery as a share of its capacity (B, n), read from its observation."""
+    if scenario.observation == "grid":
+        from dqtcp.observation import GRID_CHANNELS
+
+        return obs[:, :, GRID_CHANNELS + 1, 0, 0].astype(np.float64)
+    start, m = target_slice(scenario)
+    return obs[:, :, start + 4 * m].astype(np.float64)
 
 
 class OraclePolicy:

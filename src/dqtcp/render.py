@@ -25,6 +25,12 @@ TARGET_PARTIAL = (235, 165, 30)
 TARGET_K = (40, 160, 80)
 DISK_SCAN = (70, 120, 220, 70)
 DISK_IDLE = (120, 120, 120)
+NO_FLY = (190, 190, 184)
+NO_FLY_HATCH = (150, 150, 144)
+CHARGER = (250, 215, 90)
+BATTERY_OK = (60, 170, 90)
+BATTERY_LOW = (210, 60, 50)
+LOST = (110, 110, 110)
 UAV_COLOURS = ((30, 70, 170), (150, 40, 150), (10, 130, 140), (120, 80, 30), (60, 60, 60), (190, 60, 110))
 HEADER_PX = 30
 
@@ -94,6 +100,15 @@ class Renderer:
             pg.draw.line(surface, GRID, (x * c, HEADER_PX), (x * c, h))
         for y in range(sc.height + 1):
             pg.draw.line(surface, GRID, (0, HEADER_PX + y * c), (w, HEADER_PX + y * c))
+        if sc.no_fly_mask is not None:
+            for x, y in zip(*np.nonzero(sc.no_fly_mask)):
+                left, top = int(x) * c, HEADER_PX + (sc.height - 1 - int(y)) * c
+                pg.draw.rect(surface, NO_FLY, (left, top, c, c))
+                pg.draw.line(surface, NO_FLY_HATCH, (left, top + c - 1), (left + c - 1, top))
+        if sc.energy:
+            for cell in sc.charger_cells:
+                x0, y0 = self._centre(cell, sc.height)
+                pg.draw.rect(surface, CHARGER, (x0 - c // 2 + 1, y0 - c // 2 + 1, c - 2, c - 2), width=2)
 
         sensing = last.sensing[index] if last is not None else np.zeros(sc.n_uavs, dtype=bool)
         disks = pg.Surface((w, h), pg.SRCALPHA)
@@ -122,16 +137,26 @@ class Renderer:
 
         for i, cell in enumerate(world.uav_pos[index]):
             centre = self._centre(cell, sc.height)
-            pg.draw.circle(surface, UAV_COLOURS[i % len(UAV_COLOURS)], centre, c // 2 - 2)
+            lost = bool(world.lost[index, i])
+            pg.draw.circle(surface, LOST if lost else UAV_COLOURS[i % len(UAV_COLOURS)], centre, c // 2 - 2)
             if sc.n_uavs > 1:
-                label = self.small.render(str(i), True, (255, 255, 255))
+                label = self.small.render("x" if lost else str(i), True, (255, 255, 255))
                 surface.blit(label, label.get_rect(center=centre))
+            if sc.energy:
+                level = float(world.battery[index, i] / sc.battery)
+                left, top = centre[0] - c // 2 + 2, centre[1] - c // 2 - 1
+                pg.draw.rect(surface, (60, 60, 60), (left, top, c - 4, 3))
+                pg.draw.rect(
+                    surface, BATTERY_OK if level > 0.3 else BATTERY_LOW, (left, top, round((c - 4) * level), 3)
+                )
 
         pg.draw.rect(surface, HEADER, (0, 0, w, HEADER_PX))
         text = (
             f"step {int(world.t[index])}/{sc.max_steps}   return {world.ep_return[index]:g}   "
             f"{sc.k}-coverage {100 * world.last_kcov[index]:.0f}%"
         )
+        if sc.energy:
+            text += f"   energy {world.ep_energy[index]:.0f}   lost {int(world.lost[index].sum())}"
         surface.blit(self.font.render(text, True, HEADER_TEXT), (8, 8))
         return np.ascontiguousarray(pg.surfarray.array3d(surface).transpose(1, 0, 2))
 

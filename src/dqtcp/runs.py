@@ -41,6 +41,8 @@ EPISODE_COLUMNS = (
     "coverage_1",
     "blocked_moves",
     "steps",
+    "energy",
+    "uavs_lost",
     "epsilon",
     "loss",
 )
@@ -58,6 +60,8 @@ EVAL_COLUMNS = (
     "blocked_moves",
     "k_coverage_max",
     "k_coverage_ratio",
+    "energy",
+    "uavs_lost",
     "kept_from",
 )
 

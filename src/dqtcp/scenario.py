@@ -51,6 +51,26 @@ class Scenario:
         "team", "per-UAV reward: the team reward, or the difference reward (team minus team without it)"
     )
     seed: int = setting(0, "seed of the fixed layout")
+    battery: float = setting(
+        0.0,
+        "battery capacity of each UAV in energy units (0 = no energy model: the paper's world); a UAV whose "
+        "battery is empty can no longer act or sense, and is lost unless it is on a charging cell",
+    )
+    cost_move: float = setting(1.0, "energy a move costs (with a battery)")
+    cost_stay: float = setting(
+        0.9, "energy hovering in place costs: a rotorcraft pays to stay up (landed on a charger: 0)"
+    )
+    cost_scan: float = setting(1.0, "energy a scan costs: hovering plus the sensor")
+    recharge: float = setting(5.0, "energy a UAV on a charging cell gains per step, up to the capacity")
+    chargers: tuple[Cell, ...] = setting((), "charging cells [[x, y], ...] (default: the base cell)")
+    energy_cost: float = setting(
+        0.0, "reward taken per unit of energy spent (>= 0), so agents weigh coverage against it"
+    )
+    penalty_lost: float = setting(0.0, "reward (<= 0) at the step a UAV is lost: its battery empty off a charging cell")
+    no_fly: tuple[Cell, ...] = setting((), "no-fly cells [[x, y], ...]: moves into them are blocked like walls")
+    no_fly_rects: tuple[tuple[int, int, int, int], ...] = setting(
+        (), "no-fly rectangles [[x0, y0, x1, y1], ...], corners included; targets inside are watched from outside"
+    )
     observation: Literal["vector", "grid"] = setting(
         "vector",
         "each UAV's observation: 'vector' (SPEC.md's offsets and flags, for an MLP) or 'grid' (image-like "
@@ -104,8 +124,63 @@ class Scenario:
             self._check_targets()
         else:
             require(not self.targets, "targets", "explicit targets need layout = 'explicit'")
+        self._check_energy()
         # Start cells are computed here so that an impossible start fails at construction.
         require(len(self.start_cells) == self.n_uavs, "n_uavs", "too many UAVs for the grid")
+
+    def _check_energy(self) -> None:
+        require(
+            math.isfinite(self.battery) and self.battery >= 0, "battery", f"must be a number >= 0, got {self.battery}"
+        )
+        for key in ("cost_move", "cost_stay", "cost_scan", "recharge", "energy_cost"):
+            value = getattr(self, key)
+            require(math.isfinite(value) and value >= 0, key, f"must be a finite number >= 0, got {value}")
+        require(
+            math.isfinite(self.penalty_lost) and self.penalty_lost <= 0,
+            "penalty_lost",
+            f"must be a finite number <= 0, got {self.penalty_lost}",
+        )
+        for i, (x0, y0, x1, y1) in enumerate(self.no_fly_rects):
+            require(
+                self.in_grid((x0, y0)) and self.in_grid((x1, y1)) and x0 <= x1 and y0 <= y1,
+                f"no_fly_rects[{i}]",
+                f"[{x0}, {y0}, {x1}, {y1}] must be corners [x0, y0, x1, y1] in the grid with x0 <= x1, y0 <= y1",
+            )
+        for i, cell in enumerate(self.no_fly):
+            require(self.in_grid(cell), f"no_fly[{i}]", f"{list(cell)} lies outside the grid")
+        require(not self.is_no_fly(self.base_cell), "base", f"{list(self.base_cell)} lies in a no-fly zone")
+        for i, cell in enumerate(self.chargers):
+            require(self.in_grid(cell), f"chargers[{i}]", f"{list(cell)} lies outside the grid")
+            require(not self.is_no_fly(cell), f"chargers[{i}]", f"{list(cell)} lies in a no-fly zone")
+
+    @property
+    def energy(self) -> bool:
+        """Whether UAVs have batteries."""
+        return self.battery > 0
+
+    @cached_property
+    def no_fly_mask(self) -> Any:
+        """(W, H) bool array of the no-fly cells, or None when there are none."""
+        if not self.no_fly and not self.no_fly_rects:
+            return None
+        import numpy as np
+
+        mask = np.zeros((self.width, self.height), dtype=bool)
+        for x, y in self.no_fly:
+            mask[x, y] = True
+        for x0, y0, x1, y1 in self.no_fly_rects:
+            mask[x0 : x1 + 1, y0 : y1 + 1] = True
+        return mask
+
+    def is_no_fly(self, cell: Cell) -> bool:
+        """Whether ``cell`` lies in a no-fly zone."""
+        mask = self.no_fly_mask
+        return mask is not None and bool(mask[cell[0], cell[1]])
+
+    @property
+    def charger_cells(self) -> tuple[Cell, ...]:
+        """The charging cells: ``chargers``, or the base."""
+        return self.chargers or (self.base_cell,)
 
     def _check_targets(self) -> None:
         require(len(self.targets) > 0, "targets", "layout 'explicit' needs a non-empty list of target cells")
@@ -145,7 +220,7 @@ class Scenario:
                 (x, y)
                 for x in range(bx - reach, bx + reach + 1)
                 for y in range(by - reach, by + reach + 1)
-                if self.in_grid((x, y))
+                if self.in_grid((x, y)) and not self.is_no_fly((x, y))
             ]
             if len(square) >= self.n_uavs or reach > max(self.width, self.height):
                 break
@@ -201,9 +276,26 @@ PRESETS: dict[str, Scenario] = {
     ),
 }
 
+PRESETS["energy-single"] = PRESETS["paper-single"].replace(
+    max_steps=120, battery=40.0, recharge=10.0, energy_cost=0.5, penalty_lost=-500.0, no_fly_rects=((9, 8, 13, 8),)
+)
+PRESETS["energy-kcov"] = PRESETS["paper-kcov"].replace(
+    max_steps=120,
+    battery=60.0,
+    recharge=15.0,
+    chargers=PRESETS["paper-kcov"].start_cells,
+    energy_cost=0.5,
+    penalty_lost=-500.0,
+    credit="difference",
+)
+
 PRESET_NOTES: dict[str, str] = {
     "paper-single": "the paper's Fig. 5: one UAV, k = 1, optimum 660 at the one cell covering three targets",
     "paper-kcov": "the paper's Fig. 6: four UAVs, k = 2, all five targets 2-coverable (100 per step)",
+    "energy-single": "paper-single with a 40-unit battery, recharging at the base, a wall of no-fly cells "
+    "and an energy cost over 120 steps",
+    "energy-kcov": "paper-kcov with 60-unit batteries, four charging cells at the base and an energy cost "
+    "over 120 steps",
 }
 
 

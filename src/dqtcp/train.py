@@ -144,6 +144,7 @@ class Trainer:
         self.writer = RunWriter(out, self.config, resume_from=files)
 
     def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
+        """Train to ``train.episodes`` (or until ``stop``), checkpointing on the way; then finish the folder."""
         tc, learner, world, result = self.config.train, self.learner, self.world, self.result
         bar = _progress(tc.episodes, progress, initial=result.episodes)
         start = time.perf_counter() - self.elapsed
