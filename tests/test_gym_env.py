@@ -12,10 +12,18 @@ INFO_KEYS = {"uav_positions", "target_positions", "coverage_degree", "k_covered"
 
 
 @pytest.mark.parametrize(
-    "overrides", [{}, {"layout": "random"}, {"sensing": "always", "terminate_on_full_coverage": True}]
+    ("scenario", "overrides"),
+    [
+        ("paper-single", {}),
+        ("paper-single", {"layout": "random"}),
+        ("paper-single", {"sensing": "always", "terminate_on_full_coverage": True}),
+        ("paper-single", {"observation": "grid"}),
+        ("energy-single", {}),
+        ("energy-single", {"observation": "grid"}),
+    ],
 )
-def test_gymnasium_checker_passes_with_warnings_as_errors(overrides):
-    env = gym.make("dqtcp/TargetCoverage-v0", scenario="paper-single", **overrides)
+def test_gymnasium_checker_passes_with_warnings_as_errors(scenario, overrides):
+    env = gym.make("dqtcp/TargetCoverage-v0", scenario=scenario, **overrides)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped, skip_render_check=False)
@@ -68,3 +76,15 @@ def test_bad_action_and_bad_scenario_get_clear_errors():
         gym.make("dqtcp/TargetCoverage-v0", scenario="paper-kcov")
     with pytest.raises(ConfigError, match="raduis"):
         gym.make("dqtcp/TargetCoverage-v0", raduis=3)
+
+
+@pytest.mark.parametrize("overrides", [{"observation": "grid"}, {"battery": 8.0, "recharge": 1.0}])
+def test_whole_grid_and_energy_episodes_stay_in_the_observation_space(overrides):
+    env = gym.make("dqtcp/TargetCoverage-v0", scenario="energy-single", max_steps=60, **overrides)
+    env.reset(seed=1)
+    for _ in range(60):
+        obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs) and 0 <= info["battery"][0] <= env.unwrapped.scenario.battery
+        if terminated or truncated:
+            break
+    assert truncated and "uavs_lost" in info["metrics"]

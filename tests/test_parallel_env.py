@@ -7,9 +7,18 @@ import dqtcp
 from dqtcp.errors import DqtcpError
 
 
-@pytest.mark.parametrize("overrides", [{}, {"layout": "random"}, {"credit": "difference", "sensing": "always"}])
-def test_pettingzoo_api_test_passes(overrides):
-    parallel_api_test(dqtcp.parallel_env("paper-kcov", **overrides), num_cycles=200)
+@pytest.mark.parametrize(
+    ("scenario", "overrides"),
+    [
+        ("paper-kcov", {}),
+        ("paper-kcov", {"layout": "random"}),
+        ("paper-kcov", {"credit": "difference", "sensing": "always"}),
+        ("paper-kcov", {"observation": "grid"}),
+        ("energy-kcov", {}),
+    ],
+)
+def test_pettingzoo_api_test_passes(scenario, overrides):
+    parallel_api_test(dqtcp.parallel_env(scenario, **overrides), num_cycles=200)
 
 
 def test_registered_with_pettingzoo():

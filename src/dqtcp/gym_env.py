@@ -39,6 +39,9 @@ def step_info(world: engine.World, result: engine.StepResult | None, index: int 
         else result.blocked[index].copy(),
         "step": int(world.t[index]),
     }
+    if world.scenario.energy:
+        info["battery"] = world.battery[index].copy()
+        info["lost"] = world.lost[index].copy()
     if result is not None and result.done[index]:
         info["metrics"] = {k: float(v[index]) for k, v in world.episode_metrics().items()}
     return info
@@ -60,7 +63,9 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
 
     ## Observation space
     A float32 ``Box`` of size 2 + 4m + 1, documented in :mod:`dqtcp.observation`: the UAV's cell, each
-    target's offset, in-range flag and last coverage degree, and the fraction of the episode left.
+    target's offset, in-range flag and last coverage degree, and the fraction of the episode left (with
+    a battery, three more: the battery level and the offset to the nearest charging cell). With
+    ``observation="grid"``, a ``Box`` of planes (channels, W, H) instead, all in [0, 1].
 
     ## Rewards
     The team reward of SPEC.md, in the scenario's units (between m * penalty and m * reward_k a step).
@@ -70,8 +75,14 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
 
     ## Info
     Every step: ``uav_positions`` (n, 2), ``target_positions`` (m, 2), ``coverage_degree`` (m,),
-    ``k_covered`` (m,), ``blocked_moves`` (n,) and ``step``; at an episode's end also ``metrics``
-    (return, k_coverage, mean_k_coverage, coverage_1, blocked_moves, steps).
+    ``k_covered`` (m,), ``blocked_moves`` (n,) and ``step`` (with a battery also ``battery`` and
+    ``lost``, (n,)); at an episode's end also ``metrics``
+    (return, k_coverage, mean_k_coverage, coverage_1, blocked_moves, steps, energy, uavs_lost,
+    coverage_per_energy).
+
+    ## Energy and no-fly zones
+    With ``battery > 0`` each action costs energy, a UAV on a charging cell recharges, and a UAV whose
+    battery runs out elsewhere is lost; cells in ``no_fly`` / ``no_fly_rects`` block moves like walls.
 
     ## Arguments
     ``gymnasium.make("dqtcp/TargetCoverage-v0", scenario="paper-single", render_mode=None, **overrides)``:
