@@ -15,6 +15,7 @@ k-coverage achievement against each layout's oracle maximum. Writes ``benchmarks
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -82,7 +83,12 @@ def main() -> None:
         args.workers,
         lambda r: f"{r['name']}: {r['learned']['mean']:.3f} mean on held-out layouts",  # type: ignore[index]
     )
+    # Runs not redone this time keep their last results (from random_layouts.json).
+    saved = RESULTS / "random_layouts.json"
+    kept = [r for r in json.loads(saved.read_text()) if r["name"] not in args.only] if saved.exists() else []
+    rows = [*kept, *rows]
     rows.sort(key=lambda r: list(RUNS).index(r["name"]))  # type: ignore[arg-type]
+    saved.write_text(json.dumps(rows))
     lines = [
         "| run | name | training | policy | score | mean | median | 5th pct. | layouts >= 0.99 |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -116,8 +122,9 @@ def _figures(rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(1, len(rows), figsize=(4.5 * len(rows), 3.4), squeeze=False)
-    for ax, r in zip(axes[0], rows):
+    shown = [r for r in rows if r["learned"].get("values") is not None]
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.4), squeeze=False)
+    for ax, r in zip(axes[0], shown):
         values = np.asarray(r["learned"]["values"])
         ax.hist(np.clip(values, -0.2, 1.0), bins=np.linspace(-0.2, 1.0, 49).tolist(), color="tab:blue")
         ax.axvline(values.mean(), color="black", linestyle="--", label=f"mean {values.mean():.3f}")
