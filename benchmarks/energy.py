@@ -39,8 +39,29 @@ def train_one(job: tuple[str, bool, int, str]) -> dict[str, Any]:
     if not energy:
         cfg = dataclasses.replace(cfg, scenario=no_energy(cfg.scenario))
     folder = Path(out) / f"{name}-{'energy' if energy else 'plain'}-seed{seed}"
-    result = train(cfg, out=folder, progress=False)
-    return {"name": name, "energy": energy, "seed": seed, "folder": str(folder), "minutes": result.wall_time / 60}
+    if (folder / "summary.json").exists():  # trained by an earlier call: only measure again
+        import json
+
+        minutes = json.loads((folder / "summary.json").read_text())["wall_time"] / 60
+    else:
+        minutes = train(cfg, out=folder, progress=False).wall_time / 60
+    return {"name": name, "energy": energy, "seed": seed, "folder": str(folder), "minutes": minutes}
+
+
+class BatteryBlind:
+    """A policy trained without batteries, played with them: it is shown its observation without the
+    three energy values (battery level, offset to a charger), which it never learned to read."""
+
+    def __init__(self, policy: Any, scenario: Any) -> None:
+        from dqtcp.observation import target_slice
+
+        start, m = target_slice(scenario)
+        self.policy, self.cut = policy, start + 4 * m
+
+    def act(self, obs: Any) -> Any:
+        import numpy as np
+
+        return self.policy.act(np.concatenate([obs[..., : self.cut], obs[..., self.cut + 3 :]], axis=-1))
 
 
 def measure(scenario: Any, policy: Any) -> dict[str, float]:
@@ -62,7 +83,9 @@ def main() -> None:
     from dqtcp.scenario import preset
 
     jobs = [(name, energy, seed, str(args.out)) for name in PRESETS for seed in args.seeds for energy in (True, False)]
-    runs = run_jobs(train_one, jobs, args.workers, lambda r: f"{r['folder']} in {float(r['minutes']):.1f} min")
+    runs = run_jobs(
+        train_one, jobs, args.workers, lambda r: f"{Path(r['folder']).name} in {float(r['minutes']):.1f} min"
+    )
     rows: list[dict[str, Any]] = []
     for name in PRESETS:
         sc = preset(name)
@@ -85,7 +108,7 @@ def main() -> None:
                         "preset": name,
                         "policy": "no-energy learner, with batteries",
                         "seed": r["seed"],
-                        **measure(sc, policy),
+                        **measure(sc, BatteryBlind(policy, sc)),
                     }
                 )
         rows.append({"preset": name, "policy": "greedy baseline", "seed": "", **measure(sc, PlacementPolicy(sc))})
@@ -132,7 +155,7 @@ def main() -> None:
         header,
         "\n".join(lines),
         ("run", "minutes"),
-        [(r["folder"], f"{float(r['minutes']):.1f}") for r in runs],
+        [(Path(r["folder"]).name, f"{float(r['minutes']):.1f}") for r in runs],
     )
     _figure(rows)
 

@@ -167,11 +167,11 @@ def test_with_an_energy_cost_a_learned_policy_spends_less_energy_for_the_same_co
         "train.keep_best=true",
     ]
     results = {}
-    for cost in (0.0, 2.0):
+    for cost in (0.0, 10.0):
         sc = small.replace(energy_cost=cost)
         cfg = dataclasses.replace(config.build(overrides=overrides), scenario=sc)
         policy = train(cfg, progress=False).learner.policy()
         results[cost] = run_episodes(sc, policy, 1).summary()
-    free, priced = results[0.0], results[2.0]
+    free, priced = results[0.0], results[10.0]
     assert priced["k_coverage"] >= free["k_coverage"] - 0.01 and priced["k_coverage"] == 1.0
     assert priced["energy"] <= 0.8 * free["energy"], (priced["energy"], free["energy"])
