@@ -1,4 +1,4 @@
-"""Regenerate the README's pictures: the two paper-style plots, a heat map and an episode GIF.
+"""Regenerate the README's pictures: the two paper-style plots, a heat map and two episode GIFs.
 
     .venv/bin/python scripts/readme_media.py        # about two minutes on one core
 
@@ -13,7 +13,9 @@ from pathlib import Path
 
 from dqtcp import config, render
 from dqtcp.engine import World
+from dqtcp.policies import PlacementPolicy
 from dqtcp.runs import load_learner
+from dqtcp.scenario import preset
 from dqtcp.train import train
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,7 +39,12 @@ def main() -> None:
         World(cfg.scenario, batch=1), learner.policy(), episodes=1, renderer=render.Renderer(cell_px=16)
     )
     render.write_gif(frames, DOCS / "episode-kcov.gif")
-    for name in ("reward.png", "kcoverage.png", "heatmap.png", "episode-kcov.gif"):
+    energy = preset("energy-kcov")
+    frames = render.record(
+        World(energy, batch=1), PlacementPolicy(energy), episodes=1, renderer=render.Renderer(cell_px=16)
+    )
+    render.write_gif(frames, DOCS / "energy-kcov.gif", fps=8)
+    for name in ("reward.png", "kcoverage.png", "heatmap.png", "episode-kcov.gif", "energy-kcov.gif"):
         print(DOCS / name, f"{(DOCS / name).stat().st_size // 1024} KiB")
 
 
