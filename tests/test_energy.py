@@ -67,7 +67,7 @@ def test_battery_accounting_is_exact_and_lost_uavs_stay_lost(sc, seed):
         still = ~acting
         assert (world.uav_pos[still] == pos[still]).all() and not step.sensing[still].any()
         assert (world.lost >= lost).all(), "a lost UAV came back"
-        assert not (world.lost & on).any() or (lost & on).any()
+        assert not (step.lost & on).any(), "a UAV on a charging cell was counted lost"
         if sc.no_fly_mask is not None:
             assert not sc.no_fly_mask[world.uav_pos[..., 0], world.uav_pos[..., 1]].any()
         obs = observe(world)

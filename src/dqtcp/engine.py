@@ -226,7 +226,8 @@ METRICS = (
     "coverage_per_energy",
 )
 """Per-episode metrics, in SPEC.md's words: return, k-coverage achievement (last step), mean k-coverage
-(over the steps), 1-coverage achievement (last step), blocked moves, and the episode's length."""
+(over the steps), 1-coverage achievement (last step), blocked moves and the episode's length; then the
+energy spent, the UAVs lost and the k-coverage per unit of energy (mean k-coverage x steps / energy)."""
 
 
 class World:

@@ -36,6 +36,15 @@ class Episodes:
             return None
         return engine.optimality_score(self.metrics["return"], self.optimum, self.scenario)
 
+    @property
+    def k_coverage_ratio(self) -> NDArray[np.float64] | None:
+        """(E,) k-coverage achievement over the oracle's maximum of each layout (1 where even the
+        oracle k-covers nothing), where the maximum was computed."""
+        if self.k_max is None:
+            return None
+        reachable = self.k_max > 0
+        return np.where(reachable, self.metrics["k_coverage"] / np.where(reachable, self.k_max, 1.0), 1.0)
+
     def summary(self) -> dict[str, float]:
         """Means over the episodes (and the oracle's mean optimum and the mean optimality score)."""
         out = {name: float(values.mean()) for name, values in self.metrics.items()}
@@ -45,11 +54,10 @@ class Episodes:
             out["optimality"] = float(score.mean())
             if self.scenario.energy:
                 out["optimum_is_bound"] = 1.0  # the oracle ignores batteries: an upper bound
-        if self.k_max is not None:
+        ratio = self.k_coverage_ratio
+        if self.k_max is not None and ratio is not None:
             out["k_coverage_max"] = float(self.k_max.mean())
-            reachable = self.k_max > 0
-            ratio = self.metrics["k_coverage"][reachable] / self.k_max[reachable]
-            out["k_coverage_ratio"] = float(ratio.mean()) if ratio.size else 1.0
+            out["k_coverage_ratio"] = float(ratio.mean())
         out["episodes"] = float(len(self.layouts))
         return out
 

@@ -70,10 +70,9 @@ def scores(episodes: Episodes) -> tuple[str, NDArray[np.float64]]:
     """Each layout's score and its name: optimality (one UAV) or k-coverage achievement (several)."""
     if episodes.optimality is not None:
         return "optimality", episodes.optimality
-    assert episodes.k_max is not None
-    k_max = episodes.k_max
-    achieved = episodes.metrics["k_coverage"]
-    return "k_coverage_ratio", np.where(k_max > 0, achieved / np.where(k_max > 0, k_max, 1.0), 1.0)
+    ratio = episodes.k_coverage_ratio
+    assert ratio is not None
+    return "k_coverage_ratio", ratio
 
 
 def summarize(values: NDArray[np.float64]) -> dict[str, float]:

@@ -123,11 +123,10 @@ def observe_grid(world: World) -> NDArray[np.float32]:
     everyone[bi, x, y] = 1.0
     out[:, :, 1] = everyone[:, None] - out[:, :, 0]
     tx, ty = world.target_pos[..., 0], world.target_pos[..., 1]
-    bt = np.arange(b)[:, None]
     targets = np.zeros((b, sc.width, sc.height), dtype=np.float32)
-    targets[bt, tx, ty] = 1.0
+    targets[bi, tx, ty] = 1.0
     degree = np.zeros((b, sc.width, sc.height), dtype=np.float32)
-    degree[bt, tx, ty] = world.degree / n
+    degree[bi, tx, ty] = world.degree / n
     out[:, :, 2] = targets[:, None]
     out[:, :, 3] = degree[:, None]
     gx = np.arange(sc.width)[None, None, :, None] - x[..., None, None]

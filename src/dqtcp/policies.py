@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp import engine
-from dqtcp.observation import decode, target_slice
+from dqtcp.observation import GRID_CHANNELS, decode, target_slice
 from dqtcp.scenario import Scenario
 
 
@@ -211,8 +211,6 @@ def grid_distances(scenario: Scenario, goal: tuple[int, int]) -> NDArray[np.int6
 def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.float64]:
     """Each UAV's battery as a share of its capacity (B, n), read from its observation."""
     if scenario.observation == "grid":
-        from dqtcp.observation import GRID_CHANNELS
-
         return obs[:, :, GRID_CHANNELS + 1, 0, 0].astype(np.float64)
     start, m = target_slice(scenario)
     return obs[:, :, start + 4 * m].astype(np.float64)

@@ -28,24 +28,13 @@ import numpy as np
 
 from dqtcp import config as config_mod
 from dqtcp.config import RunConfig
+from dqtcp.engine import METRICS
 from dqtcp.errors import CheckpointError, DqtcpError, RunError
 
 if TYPE_CHECKING:
     from dqtcp.learners import Learner
 
-EPISODE_COLUMNS = (
-    "episode",
-    "return",
-    "k_coverage",
-    "mean_k_coverage",
-    "coverage_1",
-    "blocked_moves",
-    "steps",
-    "energy",
-    "uavs_lost",
-    "epsilon",
-    "loss",
-)
+EPISODE_COLUMNS = ("episode", *METRICS, "epsilon", "loss")
 TEMPORARY_PREFIX = ".tmp-"
 AGENT_COLUMNS = ("return", "blocked_moves", "epsilon", "loss")
 EVAL_COLUMNS = (
