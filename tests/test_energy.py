@@ -100,19 +100,28 @@ def test_a_zone_is_a_wall_for_the_oracle_too():
     assert world.ep_return[0] == pytest.approx(plan.value)
 
 
-def test_the_greedy_baseline_goes_home_to_recharge_and_loses_no_uav():
-    for name in ("energy-single", "energy-kcov"):
-        sc = preset(name)
-        world = engine.World(sc, batch=1)
-        policy = PlacementPolicy(sc)
-        lowest, recharged = sc.battery, False
-        for _ in range(sc.max_steps):
-            before = world.battery.copy()
-            world.step(policy.act(observe(world)))
-            lowest = min(lowest, float(world.battery.min()))
-            recharged |= bool((world.battery > before).any())
-        assert not world.lost.any() and recharged and lowest < sc.battery / 2, name
-        assert world.ep_kcov_sum[0] / sc.max_steps > 0.2, name
+GREEDY_CASES = {
+    "energy-single": preset("energy-single"),
+    "energy-kcov": preset("energy-kcov"),
+    # Four UAVs with equal batteries all head home at once and queue for the chargers: one low on
+    # battery must step around another rather than wait behind it (it was lost here before).
+    "energy-kcov, 100-unit batteries": preset("energy-kcov").replace(battery=100.0, recharge=20.0),
+}
+
+
+@pytest.mark.parametrize("name", list(GREEDY_CASES))
+def test_the_greedy_baseline_goes_home_to_recharge_and_loses_no_uav(name):
+    sc = GREEDY_CASES[name]
+    world = engine.World(sc, batch=1)
+    policy = PlacementPolicy(sc)
+    lowest, recharged = sc.battery, False
+    for _ in range(sc.max_steps):
+        before = world.battery.copy()
+        world.step(policy.act(observe(world)))
+        lowest = min(lowest, float(world.battery.min()))
+        recharged |= bool((world.battery > before).any())
+    assert not world.lost.any() and recharged and lowest < sc.battery / 2
+    assert world.ep_kcov_sum[0] / sc.max_steps > 0.2
 
 
 def test_the_paper_presets_have_no_energy_model_and_energy_is_still_measured():

@@ -113,8 +113,10 @@ class PlacementPolicy:
         sc = self.scenario
         own, targets, _ = decode(obs, sc)
         goals = np.stack([self.goals(t) for t in targets])
+        placed = goals
         if sc.energy:
             goals = self._recharge(goals, own, decode_battery(obs, sc) * sc.battery)
+        homing = (goals != placed).any(-1)
         delta = goals - own
         actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
         held = {(b, int(x), int(y)) for b, row in enumerate(own) for x, y in row}
@@ -127,6 +129,8 @@ class PlacementPolicy:
                 options.append(engine.UP if dy > 0 else engine.DOWN)
             if sc.no_fly_mask is not None:
                 options = self._shorter(own[b, i], goals[b, i])
+            if homing[b, i]:  # a UAV low on battery steps aside rather than wait behind another one
+                options += [a for a in self._aside(own[b, i], options) if a not in options]
             free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
             actions[b, i] = free[0] if free else engine.STAY
             if free:  # claimed: a later UAV will not move into it too (both moves would be blocked)
@@ -168,6 +172,22 @@ class PlacementPolicy:
         free = [c for c in self.scenario.charger_cells if c not in taken] or list(self.scenario.charger_cells)
         best = min(free, key=lambda c: self._distance(np.array(c))[cell[0], cell[1]])
         return np.array(best, dtype=np.int64), int(self._distance(np.array(best))[cell[0], cell[1]])
+
+    def _aside(self, cell: NDArray[np.int64], options: list[int]) -> list[int]:
+        """Moves across the first of ``options`` that stay in the grid and out of no-fly cells."""
+        across = (
+            (engine.UP, engine.DOWN)
+            if options and options[0] in (engine.LEFT, engine.RIGHT)
+            else (engine.RIGHT, engine.LEFT)
+        )
+        out = []
+        for a in across:
+            x, y = (int(v) for v in cell + engine.MOVES[a])
+            if self.scenario.in_grid((x, y)) and (
+                self.scenario.no_fly_mask is None or not self.scenario.no_fly_mask[x, y]
+            ):
+                out.append(a)
+        return out
 
     def _shorter(self, cell: NDArray[np.int64], goal: NDArray[np.int64]) -> list[int]:
         """Moves that shorten the path to ``goal`` around no-fly cells, x moves first."""
