@@ -47,10 +47,16 @@ class AgentConfig:
         "epsilon ** (1 + spread * i / (B - 1)), so some keep exploring while others exploit (0 = one rate)",
     )
     hidden: tuple[int, ...] = setting((128, 128), "hidden layer sizes of the Q-network")
-    network: Literal["auto", "set"] = setting(
+    network: Literal["auto", "set", "relational"] = setting(
         "auto",
         "'auto': an MLP for the vector observation, a CNN for the grid; 'set': the vector's targets read as a "
-        "set (one shared encoder per target, summed), so a policy does not depend on the targets' order",
+        "set (one shared encoder per target, summed), so a policy does not depend on the targets' order; "
+        "'relational': the same, with each target also seeing the others' offsets (pooled by sum and max)",
+    )
+    augment: bool = setting(
+        False,
+        "replay each transition as a random mirror image (or transpose, on a square grid) of itself, with the "
+        "moves renamed: the world is symmetric, so this multiplies the layouts a policy learns from",
     )
     batch_size: int = setting(128, "minibatch size of a gradient step")
     loss: Literal["mse", "huber"] = setting("mse", "TD loss: the paper's squared error, or Huber")
@@ -82,7 +88,11 @@ class AgentConfig:
             "agent.hidden",
             f"must be a non-empty list of sizes in [1, 8192], got {list(self.hidden)}",
         )
-        require(self.network in ("auto", "set"), "agent.network", f"must be 'auto' or 'set', got {self.network!r}")
+        require(
+            self.network in ("auto", "set", "relational"),
+            "agent.network",
+            f"must be 'auto', 'set' or 'relational', got {self.network!r}",
+        )
         require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
         require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")
         require(1 <= self.n_step <= 100, "agent.n_step", f"must be in [1, 100], got {self.n_step}")

@@ -18,24 +18,53 @@ from dqtcp.replay import Batch
 
 CONV_CHANNELS = (16, 32, 32)
 SET_WIDTH = 128
+PAIR_WIDTH = 32
 
 
 class TargetSetQNetwork(nn.Module):
     """Q-values from the vector observation with its targets read as a set (Deep Sets): each target's
     features go through one shared encoder and the sum joins the rest of the vector. The sum of rich
     per-target codes is a density of targets around the UAV, which is what "where to go" depends on,
-    and no order of the targets has to be learned."""
+    and no order of the targets has to be learned.
 
-    def __init__(self, obs_size: int, targets: tuple[int, int], n_actions: int, hidden: tuple[int, ...]) -> None:
+    ``relational`` (``network = "relational"``) first shows each target the others: a second shared
+    encoder reads every pair's offset (and the other's degree), summed over the others, so a target's
+    code can say how many targets one cell near it would cover. The codes are then pooled by sum and
+    by max, the max picking out the best such cluster, which is what the optimal plan flies to.
+    """
+
+    def __init__(
+        self,
+        obs_size: int,
+        targets: tuple[int, int],
+        n_actions: int,
+        hidden: tuple[int, ...],
+        relational: bool = False,
+    ) -> None:
         super().__init__()
         self.start, self.m = targets
-        self.encode = nn.Sequential(nn.Linear(4, SET_WIDTH), nn.ReLU(), nn.Linear(SET_WIDTH, SET_WIDTH), nn.ReLU())
-        self.head = _mlp(obs_size - 4 * self.m + SET_WIDTH, n_actions, hidden)
+        self.relate = (
+            nn.Sequential(nn.Linear(3, PAIR_WIDTH), nn.ReLU(), nn.Linear(PAIR_WIDTH, PAIR_WIDTH), nn.ReLU())
+            if relational
+            else None
+        )
+        width = 4 + (PAIR_WIDTH if relational else 0)
+        self.encode = nn.Sequential(nn.Linear(width, SET_WIDTH), nn.ReLU(), nn.Linear(SET_WIDTH, SET_WIDTH), nn.ReLU())
+        pooled = SET_WIDTH * (2 if relational else 1)
+        self.head = _mlp(obs_size - 4 * self.m + pooled, n_actions, hidden)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         end = self.start + 4 * self.m
         per_target = x[..., self.start : end].reshape(*x.shape[:-1], self.m, 4)
-        pooled = self.encode(per_target).sum(-2)
+        if self.relate is None:
+            pooled = self.encode(per_target).sum(-2)
+        else:
+            offsets = per_target[..., :2]
+            pairs = offsets.unsqueeze(-3) - offsets.unsqueeze(-2)  # [j, k] = target k - target j
+            degree = per_target[..., 3:4].unsqueeze(-3).expand(*pairs.shape[:-1], 1)
+            context = self.relate(torch.cat([pairs, degree], dim=-1)).sum(-2)
+            codes = self.encode(torch.cat([per_target, context], dim=-1))
+            pooled = torch.cat([codes.sum(-2), codes.amax(-2)], dim=-1)
         return self.head(torch.cat([x[..., : self.start], x[..., end:], pooled], dim=-1))
 
 
@@ -53,13 +82,14 @@ def q_network(
     n_actions: int,
     hidden: tuple[int, ...],
     targets: tuple[int, int] | None = None,
+    relational: bool = False,
 ) -> nn.Module:
     """A Q-network: an MLP for an observation vector (D,), a :class:`TargetSetQNetwork` when
     ``targets`` (where the targets start in the vector, and m) is given, or for planes (C, W, H) a small
     CNN (3x3 convolutions, the last two of stride 2) under the same MLP head."""
     shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
     if targets is not None and len(shape) == 1:
-        return TargetSetQNetwork(shape[0], targets, n_actions, hidden)
+        return TargetSetQNetwork(shape[0], targets, n_actions, hidden, relational)
     layers: list[nn.Module] = []
     if len(shape) == 3:
         channels, w, h = shape
@@ -147,7 +177,9 @@ class DQNAgent:
         self.reward_scale = reward_scale
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = q_network(obs_shape, n_actions, config.hidden, targets)
+            self.online = q_network(
+                obs_shape, n_actions, config.hidden, targets, relational=config.network == "relational"
+            )
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = adam(self.online.parameters(), config.lr)

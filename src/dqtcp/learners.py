@@ -26,8 +26,9 @@ from dqtcp.dqn import DQNAgent, adam, epsilon_greedy, epsilon_ladder, linear_eps
 from dqtcp.errors import ConfigError
 from dqtcp.observation import obs_shape, target_slice
 from dqtcp.policies import GreedyPolicy, index_shape, with_index
-from dqtcp.replay import ReplayBuffer
+from dqtcp.replay import Batch, ReplayBuffer
 from dqtcp.scenario import Scenario
+from dqtcp.symmetry import Symmetries
 
 
 class Learner(Protocol):
@@ -78,12 +79,21 @@ def _reward_scale(config: RunConfig) -> float:
 
 
 def _targets(agent: AgentConfig, scenario: Scenario) -> tuple[int, int] | None:
-    """Where the targets lie in the vector observation, for the 'set' network (None: another network)."""
-    if agent.network != "set":
+    """Where the targets lie in the vector observation, for the set networks (None: another network)."""
+    if agent.network not in ("set", "relational"):
         return None
     if scenario.observation != "vector":
-        raise ConfigError("agent.network", "'set' reads the vector observation; the grid has its CNN")
+        raise ConfigError("agent.network", f"{agent.network!r} reads the vector observation; the grid has its CNN")
     return target_slice(scenario)
+
+
+def _sample(buffer: ReplayBuffer, agent: AgentConfig, symmetries: Symmetries | None, rng: np.random.Generator) -> Batch:
+    batch = buffer.sample(agent.batch_size, rng, agent.n_step, agent.gamma)
+    return symmetries.augment(batch, rng) if symmetries is not None else batch
+
+
+def _symmetries(agent: AgentConfig, scenario: Scenario) -> Symmetries | None:
+    return Symmetries.of(scenario) if agent.augment else None
 
 
 def _ready(buffer: ReplayBuffer, config: RunConfig, agent: AgentConfig) -> bool:
@@ -108,6 +118,7 @@ class IndependentLearner:
             for i in range(sc.n_uavs)
         ]
         self.buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_shape(sc)) for _ in self.agents]
+        self.symmetries = [_symmetries(config.agent_for(i), sc) for i in range(sc.n_uavs)]
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
@@ -137,7 +148,7 @@ class IndependentLearner:
         for _ in range(self.config.train.updates_per_step):
             for i, (agent, buffer) in enumerate(zip(self.agents, self.buffers)):
                 cfg = agent.config
-                losses[i] += agent.update(buffer.sample(cfg.batch_size, rng, cfg.n_step, cfg.gamma))
+                losses[i] += agent.update(_sample(buffer, cfg, self.symmetries[i], rng))
         return (losses / max(1, self.config.train.updates_per_step)).tolist()
 
     def policy(self) -> GreedyPolicy:
@@ -174,6 +185,7 @@ class SharedLearner:
             targets=_targets(config.agent, sc),
         )
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, index_shape(obs_shape(sc), self.n))
+        self.symmetries = _symmetries(config.agent, sc)
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
@@ -206,9 +218,7 @@ class SharedLearner:
         if not _ready(self.buffer, self.config, cfg):
             return None
         steps = self.config.train.updates_per_step
-        loss = sum(
-            self.agent.update(self.buffer.sample(cfg.batch_size, rng, cfg.n_step, cfg.gamma)) for _ in range(steps)
-        )
+        loss = sum(self.agent.update(_sample(self.buffer, cfg, self.symmetries, rng)) for _ in range(steps))
         return [loss / max(1, steps)] * self.n
 
     def policy(self) -> GreedyPolicy:
@@ -263,13 +273,22 @@ class VDNLearner:
         with torch.random.fork_rng(devices=[]):
             for i in range(self.n):
                 torch.manual_seed(seed + i)
-                self.online.append(q_network(obs_shape(sc), engine.N_ACTIONS, ac.hidden, _targets(ac, sc)))
+                self.online.append(
+                    q_network(
+                        obs_shape(sc),
+                        engine.N_ACTIONS,
+                        ac.hidden,
+                        _targets(ac, sc),
+                        relational=ac.network == "relational",
+                    )
+                )
         self.target = copy.deepcopy(self.online)
         for net in self.target:
             net.requires_grad_(False)
         self.params = [p for net in self.online for p in net.parameters()]
         self.optimizer = adam(self.params, ac.lr)
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, *obs_shape(sc)), action_shape=(self.n,))
+        self.symmetries = _symmetries(ac, sc)
         self.updates = 0
 
     def act(
@@ -299,7 +318,7 @@ class VDNLearner:
             return None
         total = 0.0
         for _ in range(self.config.train.updates_per_step):
-            batch = self.buffer.sample(ac.batch_size, rng, ac.n_step, ac.gamma)
+            batch = _sample(self.buffer, ac, self.symmetries, rng)
             with torch.no_grad():
                 bootstrap = torch.zeros(ac.batch_size)
                 for i in range(self.n):

@@ -1,0 +1,129 @@
+"""The grid's rigid symmetries acting on replayed transitions (``agent.augment``).
+
+Moves, sensing and reward do not change when the whole world is mirrored or, on a square grid,
+transposed: a transition seen once is as good as its 8 images (4 on a rectangle), with the moves
+renamed to match. Augmenting each replayed transition with a random image teaches a policy that is
+symmetric by construction and multiplies the layouts it has seen, which is what random-layout training
+is short of.
+
+A transform is (swap, flip_x, flip_y): transpose x and y if swap, then mirror x, then mirror y. In the
+vector observation, absolute coordinates (the own cell, in [0, 1]) mirror as 1 - v and offsets as -v;
+degrees, flags, the battery, time left and any appended index are unchanged. Grid planes transform as
+images.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from dqtcp import engine
+from dqtcp.errors import ConfigError
+from dqtcp.replay import Batch
+from dqtcp.scenario import Scenario
+
+
+def _action_maps() -> torch.Tensor:
+    """(8, 6) table: the image of each action under transform 4 * swap + 2 * flip_x + flip_y."""
+    maps = []
+    for swap in (False, True):
+        for flip_x in (False, True):
+            for flip_y in (False, True):
+                image = list(range(engine.N_ACTIONS))
+                if swap:
+                    image[engine.UP], image[engine.RIGHT] = engine.RIGHT, engine.UP
+                    image[engine.DOWN], image[engine.LEFT] = engine.LEFT, engine.DOWN
+                mirror_x = {engine.LEFT: engine.RIGHT, engine.RIGHT: engine.LEFT}
+                mirror_y = {engine.UP: engine.DOWN, engine.DOWN: engine.UP}
+                image = [mirror_x.get(a, a) if flip_x else a for a in image]
+                image = [mirror_y.get(a, a) if flip_y else a for a in image]
+                maps.append(image)
+    return torch.tensor(maps, dtype=torch.int64)
+
+
+ACTION_MAPS = _action_maps()
+
+
+@dataclasses.dataclass(frozen=True)
+class Symmetries:
+    """Random images of replayed batches for one scenario's observation."""
+
+    grid: bool
+    """Observations are planes (..., W, H) rather than vectors (..., D)."""
+    square: bool
+    """W == H, so the transpose is a symmetry too."""
+    x_cols: torch.Tensor
+    """Vector columns holding an x coordinate; ``y_cols`` holds the matching y."""
+    y_cols: torch.Tensor
+    absolute: torch.Tensor
+    """1 where the pair is an absolute coordinate in [0, 1] (mirrors as 1 - v), 0 for an offset (-v)."""
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> Symmetries:
+        """The symmetries of ``scenario``'s observation; an error where the world itself is not symmetric."""
+        if scenario.observation == "vector" and scenario.no_fly_mask is not None:
+            raise ConfigError(
+                "agent.augment",
+                "no-fly zones are not in the vector observation, so a mirrored transition would not be one of "
+                "this world's; use the grid observation, which shows them",
+            )
+        n, m = scenario.n_uavs, scenario.n_targets
+        pairs = [0] + [2 + 2 * o for o in range(n - 1)]
+        start = 2 + 2 * (n - 1)
+        pairs += [start + 4 * j for j in range(m)]
+        if scenario.energy:
+            pairs.append(start + 4 * m + 1)
+        absolute = torch.zeros(len(pairs))
+        absolute[0] = 1.0
+        cols = torch.tensor(pairs, dtype=torch.int64)
+        return cls(scenario.observation == "grid", scenario.width == scenario.height, cols, cols + 1, absolute)
+
+    def draw(self, size: int, rng: np.random.Generator) -> torch.Tensor:
+        """``size`` random transforms, as indices into :data:`ACTION_MAPS`."""
+        count = 8 if self.square else 4
+        return torch.as_tensor(rng.integers(0, count, size=size), dtype=torch.int64)
+
+    def observations(self, obs: torch.Tensor, transforms: torch.Tensor) -> torch.Tensor:
+        """Images of ``obs`` (batch, ...) under one transform per row."""
+        swap, flip_x, flip_y = (transforms // 4).bool(), (transforms // 2 % 2).bool(), (transforms % 2).bool()
+        if self.grid:
+            return self._planes(obs, swap, flip_x, flip_y)
+        view = (-1,) + (1,) * (obs.dim() - 2) + (1,)
+        x, y = obs[..., self.x_cols], obs[..., self.y_cols]
+        x, y = torch.where(swap.view(view), y, x), torch.where(swap.view(view), x, y)
+        x = torch.where(flip_x.view(view), self.absolute - x, x)
+        y = torch.where(flip_y.view(view), self.absolute - y, y)
+        out = obs.clone()
+        out[..., self.x_cols], out[..., self.y_cols] = x, y
+        return out
+
+    @staticmethod
+    def _planes(obs: torch.Tensor, swap: torch.Tensor, flip_x: torch.Tensor, flip_y: torch.Tensor) -> torch.Tensor:
+        out = obs.clone()
+        for s in (False, True):
+            for fx in (False, True):
+                for fy in (False, True):
+                    rows = (swap == s) & (flip_x == fx) & (flip_y == fy)
+                    if not rows.any():
+                        continue
+                    image = obs[rows]
+                    if s:
+                        image = image.transpose(-2, -1)
+                    dims = [d for d, f in ((-2, fx), (-1, fy)) if f]
+                    out[rows] = image.flip(dims) if dims else image
+        return out
+
+    def augment(self, batch: Batch, rng: np.random.Generator) -> Batch:
+        """``batch`` with each transition replaced by a random image of itself (the same for all UAVs
+        of a joint transition)."""
+        transforms = self.draw(batch.obs.shape[0], rng)
+        maps = ACTION_MAPS[transforms]
+        actions = maps.gather(-1, batch.actions.view(batch.actions.shape[0], -1)).view_as(batch.actions)
+        return dataclasses.replace(
+            batch,
+            obs=self.observations(batch.obs, transforms),
+            actions=actions,
+            next_obs=self.observations(batch.next_obs, transforms),
+        )

@@ -1,0 +1,112 @@
+"""Augmentation by the grid's symmetries: a mirrored transition must be one the engine would produce."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from dqtcp import config, engine
+from dqtcp.errors import ConfigError
+from dqtcp.observation import observe
+from dqtcp.replay import Batch
+from dqtcp.scenario import Scenario
+from dqtcp.symmetry import ACTION_MAPS, Symmetries
+from dqtcp.train import train
+
+
+def _image(cells: np.ndarray, transforms: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Cells (B, k, 2) under one transform per row, as the docstring of dqtcp.symmetry defines them."""
+    x, y = cells[..., 0].copy(), cells[..., 1].copy()
+    swap, flip_x, flip_y = (
+        (transforms // 4)[:, None] == 1,
+        (transforms // 2 % 2)[:, None] == 1,
+        (transforms % 2)[:, None] == 1,
+    )
+    x, y = np.where(swap, y, x), np.where(swap, x, y)
+    x = np.where(flip_x, width - 1 - x, x)
+    y = np.where(flip_y, height - 1 - y, y)
+    return np.stack([x, y], axis=-1)
+
+
+SCENARIOS = {
+    "one UAV": Scenario(layout="random"),
+    "four UAVs, k = 2": Scenario(n_uavs=4, k=2, layout="random"),
+    "rectangle": Scenario(width=14, height=9, n_uavs=2, k=2, layout="random", base=(7, 4)),
+    "energy, charger at the centre": Scenario(
+        width=21, height=21, n_uavs=3, k=2, layout="random", base=(10, 10), battery=12.0, recharge=3.0
+    ),
+    "grid observation": Scenario(width=11, height=11, n_uavs=2, k=2, layout="random", base=(5, 5), observation="grid"),
+}
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_a_mirrored_world_steps_to_the_mirrored_observation_with_the_same_reward(name):
+    sc = SCENARIOS[name]
+    sym = Symmetries.of(sc)
+    b, rng = 64, np.random.default_rng(1)
+    world = engine.World(sc, batch=b, seed=0)
+    for _ in range(5):
+        world.step(rng.integers(0, 6, size=(b, sc.n_uavs)))
+    transforms = sym.draw(b, rng).numpy()
+    assert set(transforms) == set(range(8 if sc.width == sc.height else 4))
+    mirror = engine.World(sc, batch=b, seed=0)
+    mirror.load_state_dict(world.state_dict())
+    mirror.uav_pos = _image(world.uav_pos, transforms, sc.width, sc.height)
+    mirror.target_pos = _image(world.target_pos, transforms, sc.width, sc.height)
+    t = torch.as_tensor(transforms)
+    for _ in range(sc.max_steps - 5):
+        obs = torch.as_tensor(observe(world))
+        torch.testing.assert_close(sym.observations(obs, t), torch.as_tensor(observe(mirror)))
+        actions = rng.integers(0, 6, size=(b, sc.n_uavs))
+        mapped = ACTION_MAPS[t].gather(1, torch.as_tensor(actions)).numpy()
+        step, step_mirror = world.step(actions), mirror.step(mapped)
+        np.testing.assert_allclose(step.agent_rewards, step_mirror.agent_rewards)
+        np.testing.assert_array_equal(world.degree, mirror.degree)
+        np.testing.assert_allclose(world.battery, mirror.battery)
+
+
+def test_every_transform_maps_the_moves_one_to_one_and_keeps_scan_and_stay():
+    assert ACTION_MAPS[0].tolist() == list(range(6))
+    for row in ACTION_MAPS:
+        assert sorted(row.tolist()) == list(range(6))
+        assert row[engine.SCAN] == engine.SCAN and row[engine.STAY] == engine.STAY
+    # Transpose then mirror both axes: up (y+1) becomes right (x+1), then left (x-1).
+    assert ACTION_MAPS[7, engine.UP] == engine.LEFT
+
+
+def test_a_joint_batch_gets_one_transform_for_all_its_uavs():
+    sc = SCENARIOS["four UAVs, k = 2"]
+    sym = Symmetries.of(sc)
+    world = engine.World(sc, batch=32, seed=3)
+    obs = torch.as_tensor(observe(world))
+    actions = torch.full((32, 4), engine.UP)
+    batch = Batch(obs, actions, torch.zeros(32), obs, torch.ones(32))
+    out = sym.augment(batch, np.random.default_rng(0))
+    assert (out.actions == out.actions[:, :1]).all()  # the same image of "up" for all four UAVs
+    assert len(set(out.actions[:, 0].tolist())) == 4  # up goes to each of the four moves somewhere
+    torch.testing.assert_close(out.obs[..., -1], obs[..., -1])  # time left does not change
+
+
+def test_augment_is_refused_where_the_vector_observation_does_not_show_the_world():
+    sc = Scenario(no_fly=((3, 3),))
+    with pytest.raises(ConfigError, match=r"agent\.augment.*no-fly"):
+        Symmetries.of(sc)
+    Symmetries.of(dataclasses.replace(sc, observation="grid"))
+
+
+def test_every_learner_trains_with_augment_and_the_relational_network():
+    for learner in ("independent", "shared", "vdn"):
+        overrides = [
+            "scenario.layout=random",
+            "scenario.max_steps=8",
+            "agent.augment=true",
+            "agent.network=relational",
+            "train.episodes=16",
+            "train.num_envs=4",
+            "train.learning_starts=32",
+            "train.eval_every=0",
+            f"train.learner={learner}",
+        ]
+        result = train(config.build(preset="paper-kcov", overrides=overrides), progress=False)
+        assert result.episodes >= 16 and 0 <= result.final["k_coverage"] <= 1
