@@ -83,14 +83,17 @@ def test_greedy_placement_baseline_reaches_the_oracle_k_coverage():
     assert summary["k_coverage_ratio"] == 1.0
 
 
-def test_set_network_does_not_depend_on_the_order_of_the_targets():
-    from dqtcp.dqn import q_network
+@pytest.mark.parametrize("relational", [False, True])
+@pytest.mark.parametrize("embedding", [0, 8])
+def test_set_network_does_not_depend_on_the_order_of_the_targets(relational, embedding):
+    from dqtcp.dqn import TargetFeatures, q_network
     from dqtcp.observation import obs_size, target_slice
 
     sc = Scenario(n_uavs=2, k=2, n_targets=4)
     start, m = target_slice(sc)
-    net = q_network(obs_size(sc), 6, (32,), targets=(start, m))
-    x = torch.rand(7, obs_size(sc))
+    targets = TargetFeatures(start, m, (sc.width - 1, sc.height - 1))
+    net = q_network(obs_size(sc), 6, (32,), targets=targets, relational=relational, embedding=embedding)
+    x = torch.rand(7, obs_size(sc)) * 2 - 1
     perm = torch.tensor([2, 0, 3, 1])
     shuffled = x.clone()
     shuffled[:, start : start + 4 * m] = x[:, start : start + 4 * m].reshape(7, m, 4)[:, perm].reshape(7, -1)
@@ -98,6 +101,15 @@ def test_set_network_does_not_depend_on_the_order_of_the_targets():
     other = x.clone()
     other[:, start] += 0.5
     assert not torch.allclose(net(x), net(other))
+
+
+def test_offset_embedding_gives_every_exact_cell_offset_its_own_row():
+    from dqtcp.dqn import TargetFeatures, TargetSetQNetwork
+
+    net = TargetSetQNetwork(10, TargetFeatures(2, 1, (19, 9)), 6, (8,), embedding=4)
+    cells = torch.stack(torch.meshgrid(torch.arange(-19, 20), torch.arange(-9, 10), indexing="ij"), -1).reshape(-1, 2)
+    rows = net._cell(cells / torch.tensor([19.0, 9.0]))
+    assert sorted(rows.tolist()) == list(range(39 * 19)) == list(range(net.embed.num_embeddings))
 
 
 def test_grid_observation_gets_a_cnn_and_every_learner_trains_on_it(small):
@@ -109,3 +121,28 @@ def test_grid_observation_gets_a_cnn_and_every_learner_trains_on_it(small):
         assert result.episodes >= 24 and 0 <= result.final["k_coverage"] <= 1
     with pytest.raises(ConfigError, match="'set' reads the vector observation"):
         train(dataclasses.replace(config.build(overrides=["agent.network='set'"]), scenario=sc), progress=False)
+
+
+def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
+    from dqtcp.dqn import learning_rate
+
+    base = [
+        "scenario.max_steps=8",
+        "train.episodes=32",
+        "train.num_envs=4",
+        "train.learning_starts=16",
+        "train.eval_every=0",
+    ]
+    for learner in ("independent", "shared", "vdn"):
+        overrides = [*base, f"train.learner={learner}", "agent.lr=0.001", "agent.lr_end=0.0001"]
+        cfg = config.build(preset="paper-kcov", overrides=[*overrides, "agent.lr_decay_episodes=16"])
+        result = train(cfg, progress=False)
+        trained = result.learner
+        if learner == "independent":
+            optimizers = [a.optimizer for a in trained.agents]
+        else:
+            optimizers = [trained.agent.optimizer if learner == "shared" else trained.optimizer]
+        assert all(g["lr"] == pytest.approx(1e-4) for o in optimizers for g in o.param_groups), learner
+    halfway = config.build(overrides=["agent.lr=0.001", "agent.lr_end=0.0001", "agent.lr_decay_episodes=100"]).agent
+    assert learning_rate(halfway, 50) == pytest.approx(0.00055)
+    assert learning_rate(config.build(overrides=["agent.lr=0.001"]).agent, 10**6) == 0.001

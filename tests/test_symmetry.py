@@ -102,6 +102,7 @@ def test_every_learner_trains_with_augment_and_the_relational_network():
             "scenario.max_steps=8",
             "agent.augment=true",
             "agent.network=relational",
+            "agent.offset_embedding=8",
             "train.episodes=16",
             "train.num_envs=4",
             "train.learning_starts=32",

@@ -37,6 +37,8 @@ class AgentConfig:
     """One DQN agent's learning parameters (the paper's individualised parameters and the rest)."""
 
     lr: float = setting(1e-3, "Adam learning rate")
+    lr_end: float = setting(0.0, "learning rate after lr_decay_episodes, falling linearly from lr (0 = lr throughout)")
+    lr_decay_episodes: int = setting(10000, "episodes over which the learning rate falls from lr to lr_end")
     gamma: float = setting(0.99, "discount factor")
     epsilon_start: float = setting(1.0, "exploration rate at the first episode")
     epsilon_end: float = setting(0.02, "exploration rate after the decay")
@@ -52,6 +54,11 @@ class AgentConfig:
         "'auto': an MLP for the vector observation, a CNN for the grid; 'set': the vector's targets read as a "
         "set (one shared encoder per target, summed), so a policy does not depend on the targets' order; "
         "'relational': the same, with each target also seeing the others' offsets (pooled by sum and max)",
+    )
+    offset_embedding: int = setting(
+        0,
+        "with the set networks, a learned vector of this width for every exact cell offset (target from UAV, "
+        "target from target), beside the offset itself: the sensor's disc is learned cell by cell (0 = none)",
     )
     augment: bool = setting(
         False,
@@ -69,6 +76,8 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.lr) and self.lr > 0, "agent.lr", f"must be > 0, got {self.lr}")
+        require(math.isfinite(self.lr_end) and self.lr_end >= 0, "agent.lr_end", f"must be >= 0, got {self.lr_end}")
+        require(self.lr_decay_episodes >= 1, "agent.lr_decay_episodes", f"must be >= 1, got {self.lr_decay_episodes}")
         require(0.0 <= self.gamma <= 1.0, "agent.gamma", f"must be in [0, 1], got {self.gamma}")
         for key in ("epsilon_start", "epsilon_end"):
             v = getattr(self, key)
@@ -92,6 +101,11 @@ class AgentConfig:
             self.network in ("auto", "set", "relational"),
             "agent.network",
             f"must be 'auto', 'set' or 'relational', got {self.network!r}",
+        )
+        require(
+            0 <= self.offset_embedding <= 1024,
+            "agent.offset_embedding",
+            f"must be in [0, 1024], got {self.offset_embedding}",
         )
         require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
         require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")

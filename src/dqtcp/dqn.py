@@ -6,6 +6,7 @@ Replay lives in :mod:`dqtcp.replay`, the loop that feeds both in :mod:`dqtcp.tra
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -21,6 +22,16 @@ SET_WIDTH = 128
 PAIR_WIDTH = 32
 
 
+@dataclasses.dataclass(frozen=True)
+class TargetFeatures:
+    """Where the targets' features lie in the vector observation (``count`` rows of 4 from ``start``),
+    and the grid their offsets are scaled by: an offset v stands for round(v * span) cells."""
+
+    start: int
+    count: int
+    span: tuple[int, int] = (1, 1)
+
+
 class TargetSetQNetwork(nn.Module):
     """Q-values from the vector observation with its targets read as a set (Deep Sets): each target's
     features go through one shared encoder and the sum joins the rest of the vector. The sum of rich
@@ -31,39 +42,58 @@ class TargetSetQNetwork(nn.Module):
     encoder reads every pair's offset (and the other's degree), summed over the others, so a target's
     code can say how many targets one cell near it would cover. The codes are then pooled by sum and
     by max, the max picking out the best such cluster, which is what the optimal plan flies to.
+
+    ``embedding`` > 0 gives every exact cell offset (target from UAV, and target from target) a learned
+    vector of that width beside the offset's two numbers. Which cells a sensor reaches is a disc on the
+    lattice, a function with a sharp edge that an MLP of two coordinates learns slowly and only
+    roughly; a table learns it cell by cell.
     """
 
     def __init__(
         self,
         obs_size: int,
-        targets: tuple[int, int],
+        targets: TargetFeatures,
         n_actions: int,
         hidden: tuple[int, ...],
         relational: bool = False,
+        embedding: int = 0,
     ) -> None:
         super().__init__()
-        self.start, self.m = targets
+        self.start, self.m = targets.start, targets.count
+        self.span = targets.span
+        offsets = (2 * self.span[0] + 1) * (2 * self.span[1] + 1)
+        self.embed = nn.Embedding(offsets, embedding) if embedding else None
+        self.embed_pair = nn.Embedding(offsets, embedding) if embedding and relational else None
         self.relate = (
-            nn.Sequential(nn.Linear(3, PAIR_WIDTH), nn.ReLU(), nn.Linear(PAIR_WIDTH, PAIR_WIDTH), nn.ReLU())
+            nn.Sequential(nn.Linear(3 + embedding, PAIR_WIDTH), nn.ReLU(), nn.Linear(PAIR_WIDTH, PAIR_WIDTH), nn.ReLU())
             if relational
             else None
         )
-        width = 4 + (PAIR_WIDTH if relational else 0)
+        width = 4 + embedding + (PAIR_WIDTH if relational else 0)
         self.encode = nn.Sequential(nn.Linear(width, SET_WIDTH), nn.ReLU(), nn.Linear(SET_WIDTH, SET_WIDTH), nn.ReLU())
         pooled = SET_WIDTH * (2 if relational else 1)
         self.head = _mlp(obs_size - 4 * self.m + pooled, n_actions, hidden)
 
+    def _cell(self, offsets: torch.Tensor) -> torch.Tensor:
+        """Index of each exact offset (..., 2) in the embedding tables."""
+        sx, sy = self.span
+        ix = torch.round(offsets[..., 0] * sx).long().clamp(-sx, sx) + sx
+        iy = torch.round(offsets[..., 1] * sy).long().clamp(-sy, sy) + sy
+        return ix * (2 * sy + 1) + iy
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         end = self.start + 4 * self.m
         per_target = x[..., self.start : end].reshape(*x.shape[:-1], self.m, 4)
+        offsets = per_target[..., :2]
+        features = per_target if self.embed is None else torch.cat([per_target, self.embed(self._cell(offsets))], -1)
         if self.relate is None:
-            pooled = self.encode(per_target).sum(-2)
+            pooled = self.encode(features).sum(-2)
         else:
-            offsets = per_target[..., :2]
             pairs = offsets.unsqueeze(-3) - offsets.unsqueeze(-2)  # [j, k] = target k - target j
             degree = per_target[..., 3:4].unsqueeze(-3).expand(*pairs.shape[:-1], 1)
-            context = self.relate(torch.cat([pairs, degree], dim=-1)).sum(-2)
-            codes = self.encode(torch.cat([per_target, context], dim=-1))
+            parts = [pairs, degree] + ([] if self.embed_pair is None else [self.embed_pair(self._cell(pairs))])
+            context = self.relate(torch.cat(parts, dim=-1)).sum(-2)
+            codes = self.encode(torch.cat([features, context], dim=-1))
             pooled = torch.cat([codes.sum(-2), codes.amax(-2)], dim=-1)
         return self.head(torch.cat([x[..., : self.start], x[..., end:], pooled], dim=-1))
 
@@ -81,15 +111,16 @@ def q_network(
     obs_shape: int | tuple[int, ...],
     n_actions: int,
     hidden: tuple[int, ...],
-    targets: tuple[int, int] | None = None,
+    targets: TargetFeatures | None = None,
     relational: bool = False,
+    embedding: int = 0,
 ) -> nn.Module:
     """A Q-network: an MLP for an observation vector (D,), a :class:`TargetSetQNetwork` when
     ``targets`` (where the targets start in the vector, and m) is given, or for planes (C, W, H) a small
     CNN (3x3 convolutions, the last two of stride 2) under the same MLP head."""
     shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
     if targets is not None and len(shape) == 1:
-        return TargetSetQNetwork(shape[0], targets, n_actions, hidden, relational)
+        return TargetSetQNetwork(shape[0], targets, n_actions, hidden, relational, embedding)
     layers: list[nn.Module] = []
     if len(shape) == 3:
         channels, w, h = shape
@@ -118,6 +149,21 @@ def linear_epsilon(config: AgentConfig, episode: float) -> float:
     """The exploration rate after ``episode`` episodes: a linear fall from start to end."""
     frac = min(1.0, max(0.0, episode / config.epsilon_decay_episodes))
     return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+
+
+def learning_rate(config: AgentConfig, episode: float) -> float:
+    """The learning rate after ``episode`` episodes: lr, or a linear fall to lr_end when that is set.
+    A smaller step late in training lets the Q-values settle on differences the noise of a large one
+    hides (one step of detour is 4% of an episode's range on paper-single)."""
+    if config.lr_end <= 0:
+        return config.lr
+    frac = min(1.0, max(0.0, episode / config.lr_decay_episodes))
+    return config.lr + frac * (config.lr_end - config.lr)
+
+
+def set_learning_rate(optimizer: torch.optim.Optimizer, lr: float) -> None:
+    for group in optimizer.param_groups:
+        group["lr"] = lr
 
 
 def epsilon_greedy(
@@ -170,7 +216,7 @@ class DQNAgent:
         config: AgentConfig,
         seed: int,
         reward_scale: float = 1.0,
-        targets: tuple[int, int] | None = None,
+        targets: TargetFeatures | None = None,
     ) -> None:
         self.config = config
         self.n_actions = n_actions
@@ -178,7 +224,12 @@ class DQNAgent:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.online = q_network(
-                obs_shape, n_actions, config.hidden, targets, relational=config.network == "relational"
+                obs_shape,
+                n_actions,
+                config.hidden,
+                targets,
+                relational=config.network == "relational",
+                embedding=config.offset_embedding,
             )
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)

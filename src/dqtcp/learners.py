@@ -22,7 +22,18 @@ from torch import nn
 
 from dqtcp import engine
 from dqtcp.config import AgentConfig, RunConfig
-from dqtcp.dqn import DQNAgent, adam, epsilon_greedy, epsilon_ladder, linear_epsilon, q_network, sync_targets
+from dqtcp.dqn import (
+    DQNAgent,
+    TargetFeatures,
+    adam,
+    epsilon_greedy,
+    epsilon_ladder,
+    learning_rate,
+    linear_epsilon,
+    q_network,
+    set_learning_rate,
+    sync_targets,
+)
 from dqtcp.errors import ConfigError
 from dqtcp.observation import obs_shape, target_slice
 from dqtcp.policies import GreedyPolicy, index_shape, with_index
@@ -37,7 +48,8 @@ class Learner(Protocol):
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
-        """Exploring actions (B, n) and each UAV's exploration rate."""
+        """Exploring actions (B, n) and each UAV's exploration rate; the learning rate follows the same
+        episode count."""
         ...
 
     def store(
@@ -78,13 +90,14 @@ def _reward_scale(config: RunConfig) -> float:
     return config.agent.reward_scale or 1.0 / config.scenario.max_abs_step_reward
 
 
-def _targets(agent: AgentConfig, scenario: Scenario) -> tuple[int, int] | None:
+def _targets(agent: AgentConfig, scenario: Scenario) -> TargetFeatures | None:
     """Where the targets lie in the vector observation, for the set networks (None: another network)."""
     if agent.network not in ("set", "relational"):
         return None
     if scenario.observation != "vector":
         raise ConfigError("agent.network", f"{agent.network!r} reads the vector observation; the grid has its CNN")
-    return target_slice(scenario)
+    start, count = target_slice(scenario)
+    return TargetFeatures(start, count, (scenario.width - 1, scenario.height - 1))
 
 
 def _sample(buffer: ReplayBuffer, agent: AgentConfig, symmetries: Symmetries | None, rng: np.random.Generator) -> Batch:
@@ -125,6 +138,7 @@ class IndependentLearner:
     ) -> tuple[NDArray[np.int64], list[float]]:
         actions, epsilons = [], []
         for i, agent in enumerate(self.agents):
+            set_learning_rate(agent.optimizer, learning_rate(agent.config, episode))
             rates, epsilon = _rates(agent.config, episode, obs.shape[0])
             actions.append(agent.act(obs[:, i], rates, rng))
             epsilons.append(epsilon)
@@ -191,6 +205,7 @@ class SharedLearner:
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
+        set_learning_rate(self.agent.optimizer, learning_rate(self.agent.config, episode))
         rates, epsilon = _rates(self.agent.config, episode, b)
         flat = _per_uav(obs)
         actions = self.agent.act(flat, np.repeat(rates, self.n), rng).reshape(b, self.n)
@@ -280,6 +295,7 @@ class VDNLearner:
                         ac.hidden,
                         _targets(ac, sc),
                         relational=ac.network == "relational",
+                        embedding=ac.offset_embedding,
                     )
                 )
         self.target = copy.deepcopy(self.online)
@@ -295,6 +311,7 @@ class VDNLearner:
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
+        set_learning_rate(self.optimizer, learning_rate(self.config.agent, episode))
         greedy = self.policy().act(obs)
         actions, epsilons = np.empty_like(greedy), []
         for i in range(self.n):
