@@ -1,15 +1,16 @@
 """Random layouts: one policy for any mission, judged on 1000 held-out layouts it never saw.
 
 Trains on paper-single's settings with a fresh random layout every episode, stopping at a wall-clock
-budget (15 minutes by default), for each observation and network: the flat vector read by a plain MLP
-or with its targets as a set (Deep Sets), and the grid read by a CNN. Each
+budget (14 minutes by default), for each observation and network: the flat vector read by a plain MLP,
+with its targets as a set (Deep Sets), or as a relational set with offset embeddings and mirrored
+replay, and the grid read by a CNN. Each
 policy, and the random and scan-in-place baselines, then plays one episode on each of 1000 held-out
 layouts, scored against that layout's oracle. Then the same for paper-kcov (4 UAVs, k = 2), scored as
 k-coverage achievement against each layout's oracle maximum. Writes ``benchmarks/results/random_layouts.md``,
 ``random_layouts.png`` (histograms) and ``random_layouts_curve.png`` (held-out score during training).
 
-    python -m benchmarks.random_layouts                     # about 35 minutes, two runs at a time
-    python -m benchmarks.random_layouts --minutes 3 --only set
+    python -m benchmarks.random_layouts                     # about 50 minutes, two runs at a time
+    python -m benchmarks.random_layouts --minutes 3 --only relational
 """
 
 from __future__ import annotations
@@ -23,16 +24,18 @@ from typing import Any
 RESULTS = Path(__file__).parent / "results"
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
-    "set": EXAMPLES / "random-single.toml",
+    "relational": EXAMPLES / "random-single.toml",
+    "set": EXAMPLES / "random-single-set.toml",
     "mlp": EXAMPLES / "random-single-mlp.toml",
     "grid": EXAMPLES / "random-single-grid.toml",
     "kcov": EXAMPLES / "random-kcov.toml",
 }
 WHAT = {
+    "relational": "paper-single, vector, relational set network, offset embeddings, mirrored replay",
     "set": "paper-single, vector, set network",
     "mlp": "paper-single, vector, MLP",
     "grid": "paper-single, grid, CNN",
-    "kcov": "paper-kcov, vector, set network (shared)",
+    "kcov": "paper-kcov, vector, relational set network (shared)",
 }
 LAYOUTS, LAYOUT_SEED = 1000, 2026
 
