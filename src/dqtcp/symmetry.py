@@ -9,7 +9,9 @@ is short of.
 A transform is (swap, flip_x, flip_y): transpose x and y if swap, then mirror x, then mirror y. In the
 vector observation, absolute coordinates (the own cell, in [0, 1]) mirror as 1 - v and offsets as -v;
 degrees, flags, the battery, time left and any appended index are unchanged. Grid planes transform as
-images.
+images. The image of a transition belongs to the mirrored world: its targets, and its chargers, whose
+nearest one the vector shows as an offset, are mirrored too. No-fly zones are not in the vector, so
+augmenting it is refused where there are any.
 """
 
 from __future__ import annotations
