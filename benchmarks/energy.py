@@ -141,8 +141,12 @@ def main() -> None:
                 if r["preset"] == name and r["policy"] == "no-energy learner, no batteries" and r["seed"] == seed
             )
             share = mine["k_coverage"] / ref["k_coverage"] if ref["k_coverage"] > 0 else float("nan")
+            mean_share = (
+                mine["mean_k_coverage"] / ref["mean_k_coverage"] if ref["mean_k_coverage"] > 0 else float("nan")
+            )
             kept.append(
-                f"{name} seed {seed}: {share:.0%} of the no-energy learner's end-of-episode k-coverage, {mine['uavs_lost']:.0f} UAVs lost"
+                f"{name} seed {seed}: {share:.0%} of the no-energy learner's end-of-episode k-coverage "
+                f"({mean_share:.0%} of its mean k-coverage), {mine['uavs_lost']:.0f} UAVs lost"
             )
     header = (
         "# Energy: batteries, recharging and no-fly zones\n\n"

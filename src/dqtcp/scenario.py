@@ -281,8 +281,8 @@ PRESETS["energy-single"] = PRESETS["paper-single"].replace(
 )
 PRESETS["energy-kcov"] = PRESETS["paper-kcov"].replace(
     max_steps=120,
-    battery=60.0,
-    recharge=15.0,
+    battery=80.0,
+    recharge=20.0,
     chargers=PRESETS["paper-kcov"].start_cells,
     energy_cost=0.5,
     penalty_lost=-500.0,
@@ -294,8 +294,8 @@ PRESET_NOTES: dict[str, str] = {
     "paper-kcov": "the paper's Fig. 6: four UAVs, k = 2, all five targets 2-coverable (100 per step)",
     "energy-single": "paper-single with a 40-unit battery, recharging at the base, a wall of no-fly cells "
     "and an energy cost over 120 steps",
-    "energy-kcov": "paper-kcov with 60-unit batteries, four charging cells at the base and an energy cost "
-    "over 120 steps",
+    "energy-kcov": "paper-kcov with 80-unit batteries (one recharge each in 120 steps), four charging cells "
+    "at the base and an energy cost",
 }
 
 
