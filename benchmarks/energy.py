@@ -8,6 +8,7 @@ end of the episode, the mean k-coverage over it, the energy spent and the UAVs l
 ``benchmarks/results/energy.md`` and ``energy.png``.
 
     python -m benchmarks.energy              # about 20 minutes, two runs at a time
+    python -m benchmarks.energy --seeds 0 1  # about 40; trained runs are reused
 """
 
 from __future__ import annotations
