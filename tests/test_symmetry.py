@@ -111,3 +111,9 @@ def test_every_learner_trains_with_augment_and_the_relational_network():
         ]
         result = train(config.build(preset="paper-kcov", overrides=overrides), progress=False)
         assert result.episodes >= 16 and 0 <= result.final["k_coverage"] <= 1
+
+
+def test_an_offset_embedding_without_a_set_network_is_refused_by_name():
+    with pytest.raises(ConfigError, match=r"agent\.offset_embedding.*'set' or 'relational'"):
+        config.build(overrides=["agent.offset_embedding=32"])
+    assert config.build(overrides=["agent.offset_embedding=32", "agent.network=set"]).agent.offset_embedding == 32

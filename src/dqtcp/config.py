@@ -107,6 +107,11 @@ class AgentConfig:
             "agent.offset_embedding",
             f"must be in [0, 1024], got {self.offset_embedding}",
         )
+        require(
+            self.offset_embedding == 0 or self.network in ("set", "relational"),
+            "agent.offset_embedding",
+            f"applies to network = 'set' or 'relational', not {self.network!r}",
+        )
         require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
         require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")
         require(1 <= self.n_step <= 100, "agent.n_step", f"must be in [1, 100], got {self.n_step}")

@@ -135,6 +135,20 @@ def q_network(
     return _mlp(shape[0], n_actions, hidden)
 
 
+def network_for(
+    config: AgentConfig, obs_shape: int | tuple[int, ...], n_actions: int, targets: TargetFeatures | None = None
+) -> nn.Module:
+    """The Q-network ``config`` asks for (``network``, ``hidden``, ``offset_embedding``)."""
+    return q_network(
+        obs_shape,
+        n_actions,
+        config.hidden,
+        targets,
+        relational=config.network == "relational",
+        embedding=config.offset_embedding,
+    )
+
+
 def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
     """Adam, fused into one kernel where this torch has it on the CPU (about a quarter faster for
     small networks, and as deterministic); the plain loop elsewhere."""
@@ -145,10 +159,13 @@ def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
         return torch.optim.Adam(params, lr=lr)
 
 
+def _linear(start: float, end: float, episode: float, over: int) -> float:
+    return start + min(1.0, max(0.0, episode / over)) * (end - start)
+
+
 def linear_epsilon(config: AgentConfig, episode: float) -> float:
     """The exploration rate after ``episode`` episodes: a linear fall from start to end."""
-    frac = min(1.0, max(0.0, episode / config.epsilon_decay_episodes))
-    return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+    return _linear(config.epsilon_start, config.epsilon_end, episode, config.epsilon_decay_episodes)
 
 
 def learning_rate(config: AgentConfig, episode: float) -> float:
@@ -157,8 +174,7 @@ def learning_rate(config: AgentConfig, episode: float) -> float:
     hides (one step of detour is 4% of an episode's range on paper-single)."""
     if config.lr_end <= 0:
         return config.lr
-    frac = min(1.0, max(0.0, episode / config.lr_decay_episodes))
-    return config.lr + frac * (config.lr_end - config.lr)
+    return _linear(config.lr, config.lr_end, episode, config.lr_decay_episodes)
 
 
 def set_learning_rate(optimizer: torch.optim.Optimizer, lr: float) -> None:
@@ -223,14 +239,7 @@ class DQNAgent:
         self.reward_scale = reward_scale
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = q_network(
-                obs_shape,
-                n_actions,
-                config.hidden,
-                targets,
-                relational=config.network == "relational",
-                embedding=config.offset_embedding,
-            )
+            self.online = network_for(config, obs_shape, n_actions, targets)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = adam(self.online.parameters(), config.lr)

@@ -30,7 +30,7 @@ from dqtcp.dqn import (
     epsilon_ladder,
     learning_rate,
     linear_epsilon,
-    q_network,
+    network_for,
     set_learning_rate,
     sync_targets,
 )
@@ -288,16 +288,7 @@ class VDNLearner:
         with torch.random.fork_rng(devices=[]):
             for i in range(self.n):
                 torch.manual_seed(seed + i)
-                self.online.append(
-                    q_network(
-                        obs_shape(sc),
-                        engine.N_ACTIONS,
-                        ac.hidden,
-                        _targets(ac, sc),
-                        relational=ac.network == "relational",
-                        embedding=ac.offset_embedding,
-                    )
-                )
+                self.online.append(network_for(ac, obs_shape(sc), engine.N_ACTIONS, _targets(ac, sc)))
         self.target = copy.deepcopy(self.online)
         for net in self.target:
             net.requires_grad_(False)

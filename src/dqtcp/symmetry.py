@@ -89,9 +89,9 @@ class Symmetries:
 
     def observations(self, obs: torch.Tensor, transforms: torch.Tensor) -> torch.Tensor:
         """Images of ``obs`` (batch, ...) under one transform per row."""
-        swap, flip_x, flip_y = (transforms // 4).bool(), (transforms // 2 % 2).bool(), (transforms % 2).bool()
         if self.grid:
-            return self._planes(obs, swap, flip_x, flip_y)
+            return self._planes(obs, transforms)
+        swap, flip_x, flip_y = (transforms // 4).bool(), (transforms // 2 % 2).bool(), (transforms % 2).bool()
         view = (-1,) + (1,) * (obs.dim() - 2) + (1,)
         x, y = obs[..., self.x_cols], obs[..., self.y_cols]
         x, y = torch.where(swap.view(view), y, x), torch.where(swap.view(view), x, y)
@@ -102,19 +102,13 @@ class Symmetries:
         return out
 
     @staticmethod
-    def _planes(obs: torch.Tensor, swap: torch.Tensor, flip_x: torch.Tensor, flip_y: torch.Tensor) -> torch.Tensor:
+    def _planes(obs: torch.Tensor, transforms: torch.Tensor) -> torch.Tensor:
         out = obs.clone()
-        for s in (False, True):
-            for fx in (False, True):
-                for fy in (False, True):
-                    rows = (swap == s) & (flip_x == fx) & (flip_y == fy)
-                    if not rows.any():
-                        continue
-                    image = obs[rows]
-                    if s:
-                        image = image.transpose(-2, -1)
-                    dims = [d for d, f in ((-2, fx), (-1, fy)) if f]
-                    out[rows] = image.flip(dims) if dims else image
+        for t in transforms.unique().tolist():
+            rows = transforms == t
+            image = obs[rows].transpose(-2, -1) if t // 4 else obs[rows]
+            dims = [d for d, flipped in ((-2, t // 2 % 2), (-1, t % 2)) if flipped]
+            out[rows] = image.flip(dims) if dims else image
         return out
 
     def augment(self, batch: Batch, rng: np.random.Generator) -> Batch:
