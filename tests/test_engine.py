@@ -1,9 +1,12 @@
+import math
+
 import numpy as np
 import pytest
 
 from dqtcp import engine
 from dqtcp.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
 from dqtcp.errors import DqtcpError
+from dqtcp.observation import observe
 from dqtcp.scenario import Scenario
 
 
@@ -170,3 +173,16 @@ def test_bad_actions_get_one_clear_error(bad):
     w = World(Scenario(), batch=1)
     with pytest.raises(DqtcpError, match="action"):
         w.step(bad)
+
+
+def test_radius_compares_exactly_not_through_a_rounded_root():
+    # math.sqrt(13) is a float a little below the true root: squared distance 13 lies outside it.
+    assert engine.radius_sq_cells(math.sqrt(13)) == 12
+    assert engine.radius_sq_cells(3.6055512754639896) == 13  # the next float up is above the root
+    assert engine.radius_sq_cells(1e200) == 2**62  # far past any grid, and no endless loop
+    w = world_at([(0, 0)], [(2, 3)], width=6, height=6, base=(0, 0), radius=math.sqrt(13))
+    assert w.step(np.array([[SCAN]])).degree[0, 0] == 0
+    assert observe(w)[0, 0, 2 + 2] == 0.0  # the in-range flag of the observation agrees
+    w = world_at([(0, 0)], [(2, 3)], width=6, height=6, base=(0, 0), radius=3.6055512754639896)
+    assert w.step(np.array([[SCAN]])).degree[0, 0] == 1
+    assert observe(w)[0, 0, 2 + 2] == 1.0

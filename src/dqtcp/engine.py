@@ -8,6 +8,7 @@ The Gymnasium and PettingZoo environments, the trainer and the oracles are thin 
 from __future__ import annotations
 
 import dataclasses
+import fractions
 import math
 from typing import Any, Literal
 
@@ -33,13 +34,10 @@ BoolArray = NDArray[np.bool_]
 
 
 def radius_sq_cells(radius: float) -> int:
-    """The largest squared integer distance d2 with sqrt(d2) <= radius, so coverage is an int compare."""
-    d2 = math.floor(radius * radius)
-    while math.sqrt(d2 + 1) <= radius:
-        d2 += 1
-    while d2 >= 0 and math.sqrt(d2) > radius:
-        d2 -= 1
-    return d2
+    """The largest squared integer distance d2 with d2 <= radius ** 2 in exact arithmetic, so coverage is
+    an integer compare that no rounding can tip: with R = math.sqrt(13), a float a little below the true
+    root, a target at squared distance 13 is out of range. Capped at 2 ** 62, beyond any grid's reach."""
+    return min(math.floor(fractions.Fraction(radius) ** 2), 2**62)
 
 
 def move(
