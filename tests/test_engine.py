@@ -121,6 +121,21 @@ def test_difference_reward_is_team_minus_team_without_the_uav():
     assert res.agent_rewards[0].tolist() == [10.0, 30.0]
 
 
+def test_k_coverage_objective_pays_each_uav_for_k_covered_targets_above_all_partial_ones():
+    kw = dict(width=12, height=12, base=(2, 2), radius=2.0, k=2, credit="difference", objective="k_coverage")
+    w = world_at([(2, 2), (3, 2)], [(2, 3), (5, 2)], **kw)
+    bonus = w.scenario.k_bonus
+    assert bonus == 2 * (20 - (-10)) + 1  # more than the reward terms of all targets can differ by
+    res = w.step(np.array([[SCAN, SCAN]]))
+    # The team reward is the reward terms alone; each UAV's credit adds the bonus of the k-covered
+    # target (2,3) that it takes away when it is left out.
+    assert res.reward[0] == 30
+    assert res.agent_rewards[0].tolist() == [10.0 + bonus, 30.0 + bonus]
+    team = world_at([(2, 2), (3, 2)], [(2, 3), (5, 2)], **{**kw, "credit": "team"})
+    assert team.step(np.array([[SCAN, SCAN]])).agent_rewards[0].tolist() == [30.0 + bonus] * 2
+    assert Scenario(objective="reward").k_bonus == 0
+
+
 def test_metrics_and_truncation():
     w = world_at([(2, 2)], [(2, 3), (9, 9)], width=12, height=12, base=(2, 2), radius=2.0, max_steps=4)
     rewards = []

@@ -111,8 +111,12 @@ def test_paper_kcov_placement_two_covers_every_target():
 @pytest.mark.parametrize(("radius", "in_range"), [(math.sqrt(13), False), (3.6055512754639896, True)])
 def test_oracles_compare_the_radius_exactly(radius, in_range):
     # (2, 3) is at squared distance 13 from the start: in range only when R ** 2 >= 13 exactly.
-    sc = Scenario(width=6, height=6, base=(0, 0), layout="explicit", targets=((2, 3),), n_targets=1, max_steps=1, radius=radius)
+    sc = Scenario(
+        width=6, height=6, base=(0, 0), layout="explicit", targets=((2, 3),), n_targets=1, max_steps=1, radius=radius
+    )
     assert oracle.solve_single(sc).value == (sc.reward_k if in_range else sc.penalty_uncovered)
     # Targets 2 sqrt(13) apart: one UAV covers both only from their midpoint, at squared distance 13.
-    two = Scenario(width=8, height=8, base=(7, 0), layout="explicit", targets=((0, 0), (4, 6)), n_targets=2, radius=radius)
+    two = Scenario(
+        width=8, height=8, base=(7, 0), layout="explicit", targets=((0, 0), (4, 6)), n_targets=2, radius=radius
+    )
     assert oracle.best_placement(two).k_covered == (2 if in_range else 1)

@@ -84,3 +84,31 @@ def test_keep_best_returns_the_best_evaluated_policy(small, tmp_path):
     assert result.final["return"] == max(e["return"] for e in during)
     assert result.final["kept_from"] in [e["episode"] for e in during]
     assert "kept_from" in (tmp_path / "run" / "eval.csv").read_text().splitlines()[0]
+
+
+def test_keep_best_under_the_k_coverage_objective_keeps_the_most_k_coverage(tmp_path):
+    cfg = config.build(
+        preset="paper-kcov",
+        overrides=[
+            *QUICK,
+            "train.episodes=128",
+            "train.num_envs=16",
+            "train.eval_episodes=4",
+            "train.keep_best=true",
+            "layout=random",
+            "objective=k_coverage",
+        ],
+    )
+    result = train(cfg, out=tmp_path / "run", progress=False)
+    during = result.evaluations[:-1]
+    best = max((e["k_coverage"], e["return"]) for e in during)
+    assert (result.final["k_coverage"], result.final["return"]) == best
+    assert result.final["kept_from"] in [e["episode"] for e in during if (e["k_coverage"], e["return"]) == best]
+
+
+def test_a_wall_clock_budget_ends_training_with_a_last_evaluation(small, tmp_path):
+    cfg = quick(small, "train.episodes=10000000", "train.minutes=0.002", "train.eval_every=0")
+    result = train(cfg, out=tmp_path / "run", progress=False)
+    assert 0 < result.episodes < 10_000_000
+    assert [e["episode"] for e in result.evaluations] == [result.episodes]
+    assert (tmp_path / "run" / "summary.json").exists()

@@ -134,6 +134,11 @@ class TrainConfig:
     """The training budget and loop settings."""
 
     episodes: int = setting(600, "training episodes, counted over all environments of the batch")
+    minutes: float = setting(
+        0.0,
+        "wall-clock budget in minutes, checked every step (0 = none): training ends at it or at `episodes`, "
+        "whichever comes first, with a last greedy evaluation; a resumed run counts the time already spent",
+    )
     num_envs: int = setting(8, "environments stepped together by the engine")
     updates_per_step: int = setting(4, "gradient steps per step of the batch")
     learning_starts: int = setting(1000, "transitions stored before the first gradient step")
@@ -162,6 +167,11 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         require(1 <= self.episodes <= 100_000_000, "train.episodes", f"must be in [1, 1e8], got {self.episodes}")
+        require(
+            math.isfinite(self.minutes) and 0 <= self.minutes <= 1e6,
+            "train.minutes",
+            f"must be a number of minutes in [0, 1e6], got {self.minutes}",
+        )
         require(1 <= self.num_envs <= 65536, "train.num_envs", f"must be in [1, 65536], got {self.num_envs}")
         require(
             0 <= self.updates_per_step <= 1000,

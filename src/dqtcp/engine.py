@@ -353,13 +353,14 @@ class World:
         degree = covers.sum(1)
         reward = target_rewards(degree, sc).sum(-1)
         own_cost = sc.energy_cost * energy - sc.penalty_lost * lost
+        paid = reward + sc.k_bonus * (degree >= sc.k).sum(-1)  # what a UAV's own reward pays for
         if sc.credit == "difference":
-            without = target_rewards(degree[:, None, :] - covers, sc).sum(-1)
-            agent_rewards = reward[:, None] - without - own_cost
-            reward = reward - own_cost.sum(-1)
+            without = degree[:, None, :] - covers
+            paid_without = target_rewards(without, sc).sum(-1) + sc.k_bonus * (without >= sc.k).sum(-1)
+            agent_rewards = paid[:, None] - paid_without - own_cost
         else:
-            reward = reward - own_cost.sum(-1)
-            agent_rewards = np.repeat(reward[:, None], sc.n_uavs, axis=1)
+            agent_rewards = np.repeat((paid - own_cost.sum(-1))[:, None], sc.n_uavs, axis=1)
+        reward = reward - own_cost.sum(-1)
         self.ep_energy += energy.sum(-1)
         self.t += 1
         self.degree = degree

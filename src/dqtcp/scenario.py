@@ -18,6 +18,7 @@ LAYOUTS = ("fixed", "random", "explicit")
 SENSING = ("scan", "always")
 OBSERVATIONS = ("vector", "grid")
 CREDITS = ("team", "difference")
+OBJECTIVES = ("reward", "k_coverage")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +50,13 @@ class Scenario:
     terminate_on_full_coverage: bool = setting(False, "end the episode once every target is k-covered")
     credit: Literal["team", "difference"] = setting(
         "team", "per-UAV reward: the team reward, or the difference reward (team minus team without it)"
+    )
+    objective: Literal["reward", "k_coverage"] = setting(
+        "reward",
+        "what each UAV's own reward pays for: 'reward' (the team reward terms) or 'k_coverage' (each k-covered "
+        "target also earns k_bonus, more than all partial coverage can, so one more k-covered target always "
+        "pays more: the placement oracle's k-coverage objective); the team reward and every reported return "
+        "stay in the reward terms",
     )
     seed: int = setting(0, "seed of the fixed layout")
     battery: float = setting(
@@ -120,6 +128,11 @@ class Scenario:
         require(self.layout in LAYOUTS, "layout", f"must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
         require(self.sensing in SENSING, "sensing", f"must be one of {', '.join(SENSING)}, got {self.sensing!r}")
         require(self.credit in CREDITS, "credit", f"must be one of {', '.join(CREDITS)}, got {self.credit!r}")
+        require(
+            self.objective in OBJECTIVES,
+            "objective",
+            f"must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}",
+        )
         if self.layout == "explicit":
             self._check_targets()
         else:
@@ -238,9 +251,20 @@ class Scenario:
         return self.n_targets * self.max_steps * self.penalty_uncovered
 
     @property
+    def k_bonus(self) -> float:
+        """The extra per-UAV reward of a k-covered target under objective 'k_coverage' (0 under 'reward'):
+        one more than the widest spread the reward terms of all m targets can take, so a step with more
+        targets k-covered always earns more, whatever the rest."""
+        if self.objective != "k_coverage":
+            return 0.0
+        terms = (self.reward_k, self.reward_partial, self.penalty_uncovered)
+        return self.n_targets * (max(terms) - min(terms)) + 1.0
+
+    @property
     def max_abs_step_reward(self) -> float:
-        """The largest magnitude a team reward of one step can take (for internal reward scaling)."""
-        return self.n_targets * max(abs(self.reward_k), abs(self.reward_partial), abs(self.penalty_uncovered), 1e-9)
+        """The largest magnitude a UAV's reward of one step can take (for internal reward scaling)."""
+        terms = (abs(self.reward_k) + self.k_bonus, abs(self.reward_partial), abs(self.penalty_uncovered), 1e-9)
+        return self.n_targets * max(terms)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with ``changes`` applied and checked."""

@@ -130,7 +130,7 @@ class Trainer:
         self.next_checkpoint = tc.checkpoint_every or tc.episodes
         self.recent: list[float] = []
         self.losses = [math.nan] * sc.n_uavs
-        self.best: tuple[float, dict[str, Any]] | None = None
+        self.best: tuple[tuple[float, ...], dict[str, Any]] | None = None
         self.visits = np.zeros((sc.width, sc.height), dtype=np.int64)
         self.elapsed = 0.0
         self.out: Path | None = None
@@ -149,6 +149,7 @@ class Trainer:
         bar = _progress(tc.episodes, progress, initial=result.episodes)
         start = time.perf_counter() - self.elapsed
         interrupted = _Interrupt()
+        budget = 60.0 * tc.minutes
         try:
             obs = observe(world)
             while result.episodes < tc.episodes:
@@ -171,9 +172,10 @@ class Trainer:
                     self._check_finite(losses)
                     self.losses = losses
 
-                if result.episodes >= self.next_eval or result.episodes >= tc.episodes:
+                out_of_time = budget > 0 and time.perf_counter() - start >= budget
+                if result.episodes >= self.next_eval or result.episodes >= tc.episodes or out_of_time:
                     self._evaluate(start)
-                    if stop is not None and stop(result):
+                    if out_of_time or (stop is not None and stop(result)):
                         break
                 if result.episodes >= self.next_checkpoint or interrupted:
                     if result.episodes >= self.next_checkpoint:
@@ -233,15 +235,15 @@ class Trainer:
         result.evaluations.append(report)
         if self.writer is not None:
             self.writer.evaluation(report)
-        if tc.keep_best and (self.best is None or report["return"] >= self.best[0]):
-            self.best = (report["return"], copy.deepcopy(self.learner.state_dict()))
+        if tc.keep_best and (self.best is None or _merit(self.config, report) >= self.best[0]):
+            self.best = (_merit(self.config, report), copy.deepcopy(self.learner.state_dict()))
 
     def _restore_best(self, start: float) -> None:
         assert self.best is not None
         result = self.result
         self.learner.load_state_dict(self.best[1])
         report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
-        kept = next(e["episode"] for e in reversed(result.evaluations) if e["return"] == self.best[0])
+        kept = next(e["episode"] for e in reversed(result.evaluations) if _merit(self.config, e) == self.best[0])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
         result.evaluations.append(report)
         if self.writer is not None:
@@ -273,7 +275,7 @@ class Trainer:
                 "losses": list(self.losses),
                 "elapsed": self.elapsed,
             },
-            "best": None if self.best is None else {"return": self.best[0], "state": self.best[1]},
+            "best": None if self.best is None else {"merit": list(self.best[0]), "state": self.best[1]},
             "visits": self.visits,
             "world": self.world.state_dict(),
             "replay": [b.state_dict() for b in self.learner.replays()] if keep_replay else None,
@@ -299,7 +301,9 @@ class Trainer:
             )
         self.elapsed = float(loop["elapsed"])
         best = training["best"]
-        self.best = None if best is None else (float(best["return"]), best["state"])
+        if best is not None:  # checkpoints before objective 'k_coverage' kept the return alone
+            merit = best["merit"] if "merit" in best else [best["return"]]
+            self.best = (tuple(float(v) for v in merit), best["state"])
         visits = np.asarray(training["visits"])
         if visits.shape != self.visits.shape:
             raise ValueError(f"checkpoint's visit counts have shape {visits.shape}, the grid {self.visits.shape}")
@@ -343,6 +347,13 @@ class _Interrupt:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
+
+
+def _merit(config: RunConfig, report: dict[str, float]) -> tuple[float, ...]:
+    """What keep_best maximises: the return, or under objective 'k_coverage' the k-coverage first."""
+    if config.scenario.objective == "k_coverage":
+        return (report["k_coverage"], report["return"])
+    return (report["return"],)
 
 
 def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str, float]:
