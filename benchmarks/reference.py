@@ -2,7 +2,7 @@
 
 It is what one would write without the vectorised engine: lists, loops and ifs. The throughput
 benchmark measures it as a reference point, and a test checks that it agrees with the engine step by
-step, so the two readings of SPEC.md keep each other honest.
+step, so the two readings of docs/semantics.md keep each other honest.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ SCAN = 4
 
 
 class ReferenceWorld:
-    """One environment: UAV cells, target cells, and the step of SPEC.md."""
+    """One environment: UAV cells, target cells, and the step of docs/semantics.md."""
 
     def __init__(self, scenario: Scenario, targets: list[tuple[int, int]]) -> None:
         self.sc = scenario

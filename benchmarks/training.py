@@ -1,7 +1,7 @@
 """Training throughput and time to quality on paper-single: dqtcp's trainer against Stable-Baselines3 DQN.
 
 Every run uses one torch thread and the same seeds, and is evaluated greedily on the preset's layout
-as it trains. A run stops once its greedy policy scores >= 0.99 (the optimality score of SPEC.md), or
+as it trains. A run stops once its greedy policy scores >= 0.99 (the optimality score of docs/semantics.md), or
 at its cap, when a failure is reported as a failure. Runs:
 
 - ``dqtcp default``: the trainer's defaults (8 environments, 4 gradient steps per batch step);

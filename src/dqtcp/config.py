@@ -49,11 +49,13 @@ class AgentConfig:
         "epsilon ** (1 + spread * i / (B - 1)), so some keep exploring while others exploit (0 = one rate)",
     )
     hidden: tuple[int, ...] = setting((128, 128), "hidden layer sizes of the Q-network")
-    network: Literal["auto", "set", "relational"] = setting(
+    network: Literal["auto", "set", "relational", "team"] = setting(
         "auto",
         "'auto': an MLP for the vector observation, a CNN for the grid; 'set': the vector's targets read as a "
         "set (one shared encoder per target, summed), so a policy does not depend on the targets' order; "
-        "'relational': the same, with each target also seeing the others' offsets (pooled by sum and max)",
+        "'relational': the same, with each target also seeing the others' offsets (pooled by sum and max); "
+        "'team': targets and other UAVs both as sets, each target also seeing the other UAVs' offsets from it "
+        "(who already watches it), with no weight tied to n, m or the grid (offset_embedding 0 means 16)",
     )
     offset_embedding: int = setting(
         0,
@@ -98,9 +100,9 @@ class AgentConfig:
             f"must be a non-empty list of sizes in [1, 8192], got {list(self.hidden)}",
         )
         require(
-            self.network in ("auto", "set", "relational"),
+            self.network in ("auto", "set", "relational", "team"),
             "agent.network",
-            f"must be 'auto', 'set' or 'relational', got {self.network!r}",
+            f"must be 'auto', 'set', 'relational' or 'team', got {self.network!r}",
         )
         require(
             0 <= self.offset_embedding <= 1024,
@@ -108,9 +110,9 @@ class AgentConfig:
             f"must be in [0, 1024], got {self.offset_embedding}",
         )
         require(
-            self.offset_embedding == 0 or self.network in ("set", "relational"),
+            self.offset_embedding == 0 or self.network in ("set", "relational", "team"),
             "agent.offset_embedding",
-            f"applies to network = 'set' or 'relational', not {self.network!r}",
+            f"applies to network = 'set', 'relational' or 'team', not {self.network!r}",
         )
         require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
         require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")

@@ -30,6 +30,8 @@ class TargetFeatures:
     start: int
     count: int
     span: tuple[int, int] = (1, 1)
+    size: int = 0
+    """Length of the scenario's own vector (features past it, such as a UAV index, are the learner's)."""
 
 
 class TargetSetQNetwork(nn.Module):
@@ -98,6 +100,79 @@ class TargetSetQNetwork(nn.Module):
         return self.head(torch.cat([x[..., : self.start], x[..., end:], pooled], dim=-1))
 
 
+TEAM_REACH = 12
+"""Cell offsets up to this far on each axis get their own embedding row in the team network; farther
+ones share the row of the nearest edge ("far, that way"), so the table fits any grid."""
+TEAM_SCALE = 10.0
+"""Offsets enter the team network in cells / TEAM_SCALE, the same for every grid size."""
+
+
+class TeamQNetwork(nn.Module):
+    """Q-values for one UAV of a team from entities, not slots: the targets and the other UAVs are
+    sets, so no weight belongs to one n, one m or one grid size.
+
+    Each target reads three things through shared encoders: its own offset from the UAV (with its
+    in-range flag and coverage degree), every other target's offset from it (how many a cell near it
+    would cover, as in the relational network), and every *other UAV's* offset from it. The last is
+    what k-coverage turns on: whether a target needs this UAV depends on how many others are already
+    close to it, and on whether this UAV is nearer to it than they are. The target codes are pooled by
+    sum and max; the other UAVs, read from this UAV, by sum and max too (for spacing and blocking). The
+    head adds the UAV's own cell, its energy features and the time left. Offsets are in cells, scaled by
+    a constant, and every exact offset up to TEAM_REACH cells has a learned vector (the sensor's disc,
+    learned cell by cell).
+    """
+
+    def __init__(self, targets: TargetFeatures, n_actions: int, hidden: tuple[int, ...], embedding: int = 16) -> None:
+        super().__init__()
+        self.start, self.m, self.span, self.size = targets.start, targets.count, targets.span, targets.size
+        rows = (2 * TEAM_REACH + 1) ** 2
+        self.embed_target = nn.Embedding(rows, embedding)
+        self.embed_pair = nn.Embedding(rows, embedding)
+        self.embed_uav = nn.Embedding(rows, embedding)
+        self.embed_other = nn.Embedding(rows, embedding)
+
+        def encoder(width: int, out: int) -> nn.Sequential:
+            return nn.Sequential(nn.Linear(width, out), nn.ReLU(), nn.Linear(out, out), nn.ReLU())
+
+        self.relate = encoder(3 + embedding, PAIR_WIDTH)
+        self.relate_uav = encoder(2 + embedding, PAIR_WIDTH)
+        self.encode = encoder(4 + embedding + 2 * PAIR_WIDTH, SET_WIDTH)
+        self.encode_other = encoder(2 + embedding, PAIR_WIDTH)
+        rest = self.size - self.start - 4 * self.m
+        self.head = _mlp(2 + rest + 2 * SET_WIDTH + 2 * PAIR_WIDTH, n_actions, hidden)
+
+    def _cells(self, scaled: torch.Tensor) -> torch.Tensor:
+        """Offsets (..., 2) scaled by the grid back in whole cells."""
+        span = torch.tensor(self.span, dtype=scaled.dtype)
+        return torch.round(scaled * span)
+
+    def _rows(self, cells: torch.Tensor) -> torch.Tensor:
+        c = cells.long().clamp(-TEAM_REACH, TEAM_REACH) + TEAM_REACH
+        return c[..., 0] * (2 * TEAM_REACH + 1) + c[..., 1]
+
+    def _part(self, cells: torch.Tensor, table: nn.Embedding) -> torch.Tensor:
+        return torch.cat([cells / TEAM_SCALE, table(self._rows(cells))], dim=-1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        batch = x.shape[:-1]
+        end = self.start + 4 * self.m
+        per_target = x[..., self.start : end].reshape(*batch, self.m, 4)
+        targets = self._cells(per_target[..., :2])  # (..., m, 2) target - self
+        others = self._cells(x[..., 2 : self.start].reshape(*batch, -1, 2))  # (..., n - 1, 2) other - self
+        pairs = targets.unsqueeze(-3) - targets.unsqueeze(-2)  # [j, l] = target l - target j
+        degree = per_target[..., 3:4].unsqueeze(-3).expand(*pairs.shape[:-1], 1)
+        context = self.relate(torch.cat([self._part(pairs, self.embed_pair), degree], dim=-1)).sum(-2)
+        from_uavs = others.unsqueeze(-3) - targets.unsqueeze(-2)  # [j, o] = other o - target j
+        watched = self.relate_uav(self._part(from_uavs, self.embed_uav)).sum(-2)
+        own = torch.cat([self._part(targets, self.embed_target), per_target[..., 2:4]], dim=-1)
+        codes = self.encode(torch.cat([own, context, watched], dim=-1))
+        mates = self.encode_other(self._part(others, self.embed_other))
+        if mates.shape[-2] == 0:
+            mates = torch.zeros(*batch, 1, mates.shape[-1], dtype=x.dtype)
+        parts = [x[..., 0:2], x[..., end : self.size], codes.sum(-2), codes.amax(-2), mates.sum(-2), mates.amax(-2)]
+        return self.head(torch.cat(parts, dim=-1))
+
+
 def _mlp(width: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
     layers: list[nn.Module] = []
     for h in hidden:
@@ -114,11 +189,14 @@ def q_network(
     targets: TargetFeatures | None = None,
     relational: bool = False,
     embedding: int = 0,
+    team: bool = False,
 ) -> nn.Module:
     """A Q-network: an MLP for an observation vector (D,), a :class:`TargetSetQNetwork` when
     ``targets`` (where the targets start in the vector, and m) is given, or for planes (C, W, H) a small
     CNN (3x3 convolutions, the last two of stride 2) under the same MLP head."""
     shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
+    if team and targets is not None:
+        return TeamQNetwork(targets, n_actions, hidden, embedding or 16)
     if targets is not None and len(shape) == 1:
         return TargetSetQNetwork(shape[0], targets, n_actions, hidden, relational, embedding)
     layers: list[nn.Module] = []
@@ -146,6 +224,7 @@ def network_for(
         targets,
         relational=config.network == "relational",
         embedding=config.offset_embedding,
+        team=config.network == "team",
     )
 
 

@@ -1,4 +1,4 @@
-"""The world engine: moves, sensing, coverage degree, rewards, episode ends and metrics (SPEC.md).
+"""The world engine: moves, sensing, coverage degree, rewards, episode ends and metrics (docs/semantics.md).
 
 This module is the only place where the rules of the world are written. It is plain numpy, vectorised
 over a batch of B environments: UAV cells are an int array of shape (B, n, 2), target cells (B, m, 2).
@@ -223,7 +223,7 @@ METRICS = (
     "uavs_lost",
     "coverage_per_energy",
 )
-"""Per-episode metrics, in SPEC.md's words: return, k-coverage achievement (last step), mean k-coverage
+"""Per-episode metrics, as docs/semantics.md defines them: return, k-coverage achievement (last step), mean k-coverage
 (over the steps), 1-coverage achievement (last step), blocked moves and the episode's length; then the
 energy spent, the UAVs lost and the k-coverage per unit of energy (mean k-coverage x steps / energy)."""
 
@@ -423,7 +423,7 @@ class World:
 def optimality_score(
     episode_return: float | NDArray[np.float64], optimum: float | NDArray[np.float64], scenario: Scenario
 ) -> NDArray[np.float64]:
-    """(return - R0) / (R* - R0) of SPEC.md: 1 is optimal, 0 is never sensing anything."""
+    """(return - R0) / (R* - R0) of docs/semantics.md: 1 is optimal, 0 is never sensing anything."""
     r0 = scenario.no_coverage_return
     span = np.asarray(optimum, dtype=np.float64) - r0
     return np.where(span > 0, (np.asarray(episode_return, dtype=np.float64) - r0) / np.where(span > 0, span, 1.0), 1.0)

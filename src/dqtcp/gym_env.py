@@ -48,7 +48,7 @@ def step_info(world: engine.World, result: engine.StepResult | None, index: int 
 
 
 class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
-    """One UAV over a grid of static targets, rewarded for covering them (DQTCP, SPEC.md).
+    """One UAV over a grid of static targets, rewarded for covering them (DQTCP, docs/semantics.md).
 
     ## Description
     A UAV starts at the base cell of a W x H grid holding m static targets. When it scans, it covers
@@ -68,7 +68,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     ``observation="grid"``, a ``Box`` of planes (channels, W, H) instead, all in [0, 1].
 
     ## Rewards
-    The team reward of SPEC.md, in the scenario's units (between m * penalty and m * reward_k a step).
+    The team reward of docs/semantics.md, in the scenario's units (between m * penalty and m * reward_k a step).
 
     ## Episode end
     Truncated after ``max_steps`` steps; terminated early only with ``terminate_on_full_coverage``.

@@ -35,7 +35,7 @@ from dqtcp.dqn import (
     sync_targets,
 )
 from dqtcp.errors import ConfigError
-from dqtcp.observation import obs_shape, target_slice
+from dqtcp.observation import obs_shape, obs_size, target_slice
 from dqtcp.policies import GreedyPolicy, index_shape, with_index
 from dqtcp.replay import Batch, ReplayBuffer
 from dqtcp.scenario import Scenario
@@ -92,12 +92,12 @@ def _reward_scale(config: RunConfig) -> float:
 
 def _targets(agent: AgentConfig, scenario: Scenario) -> TargetFeatures | None:
     """Where the targets lie in the vector observation, for the set networks (None: another network)."""
-    if agent.network not in ("set", "relational"):
+    if agent.network not in ("set", "relational", "team"):
         return None
     if scenario.observation != "vector":
         raise ConfigError("agent.network", f"{agent.network!r} reads the vector observation; the grid has its CNN")
     start, count = target_slice(scenario)
-    return TargetFeatures(start, count, (scenario.width - 1, scenario.height - 1))
+    return TargetFeatures(start, count, (scenario.width - 1, scenario.height - 1), obs_size(scenario))
 
 
 def _sample(buffer: ReplayBuffer, agent: AgentConfig, symmetries: Symmetries | None, rng: np.random.Generator) -> Batch:

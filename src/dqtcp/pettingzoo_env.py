@@ -18,7 +18,7 @@ from dqtcp.scenario import Scenario
 
 
 class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
-    """n UAVs k-covering static targets, all acting at once (DQTCP's multi-UAV setting, SPEC.md).
+    """n UAVs k-covering static targets, all acting at once (DQTCP's multi-UAV setting, docs/semantics.md).
 
     Agents are ``uav_0`` ... ``uav_{n-1}``; each has ``Discrete(6)`` actions (0 up, 1 down, 2 left,
     3 right, 4 scan, 5 stay) and the float32 observation of :mod:`dqtcp.observation` (its own cell,

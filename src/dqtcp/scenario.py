@@ -1,4 +1,4 @@
-"""The scenario: every setting of the world (SPEC.md), the paper's presets, and their checks."""
+"""The scenario: every setting of the world (docs/semantics.md), the paper's presets, and their checks."""
 
 from __future__ import annotations
 
@@ -81,7 +81,7 @@ class Scenario:
     )
     observation: Literal["vector", "grid"] = setting(
         "vector",
-        "each UAV's observation: 'vector' (SPEC.md's offsets and flags, for an MLP) or 'grid' (image-like "
+        "each UAV's observation: 'vector' (offsets and flags, for an MLP) or 'grid' (image-like "
         "planes: own cell, other UAVs, targets, their coverage, own sensor footprint, time left; for a CNN)",
     )
     holdout: float = setting(
@@ -247,7 +247,7 @@ class Scenario:
 
     @property
     def no_coverage_return(self) -> float:
-        """R0 of SPEC.md: the return of never sensing anything."""
+        """R0 of docs/semantics.md: the return of never sensing anything."""
         return self.n_targets * self.max_steps * self.penalty_uncovered
 
     @property
