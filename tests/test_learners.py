@@ -146,3 +146,77 @@ def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
     halfway = config.build(overrides=["agent.lr=0.001", "agent.lr_end=0.0001", "agent.lr_decay_episodes=100"]).agent
     assert learning_rate(halfway, 50) == pytest.approx(0.00055)
     assert learning_rate(config.build(overrides=["agent.lr=0.001"]).agent, 10**6) == 0.001
+
+
+def _team_features(sc: Scenario):
+    from dqtcp.dqn import TargetFeatures
+    from dqtcp.observation import obs_size, target_slice
+
+    start, m = target_slice(sc)
+    return TargetFeatures(start, m, (sc.width - 1, sc.height - 1), obs_size(sc))
+
+
+def test_team_network_reads_targets_and_other_uavs_as_sets_with_no_weight_tied_to_n_m_or_grid():
+    from dqtcp import engine
+    from dqtcp.dqn import TeamQNetwork
+    from dqtcp.observation import observe
+
+    sc = Scenario(n_uavs=4, k=2, n_targets=5, layout="random")
+    torch.manual_seed(0)
+    net = TeamQNetwork(_team_features(sc), 6, (32,), embedding=8)
+    world = engine.World(sc, batch=7, seed=1)
+    world.step(np.random.default_rng(0).integers(0, 6, size=(7, 4)))
+    x = torch.as_tensor(observe(world)[:, 0])
+    start, m = _team_features(sc).start, sc.n_targets
+    shuffled = x.clone()
+    shuffled[:, start : start + 4 * m] = x[:, start : start + 4 * m].reshape(7, m, 4)[:, [3, 0, 4, 1, 2]].reshape(7, -1)
+    shuffled[:, 2:start] = x[:, 2:start].reshape(7, 3, 2)[:, [2, 0, 1]].reshape(7, -1)
+    torch.testing.assert_close(net(x), net(shuffled))
+    moved = x.clone()
+    moved[:, 2] += 1 / 19  # another UAV one cell over changes what this one should do
+    assert not torch.allclose(net(x), net(moved))
+    # The same weights serve another team size, target count and grid.
+    other = TeamQNetwork(_team_features(Scenario(width=32, height=24, n_uavs=12, k=3, n_targets=15)), 6, (32,), 8)
+    other.load_state_dict(net.state_dict())
+
+
+def test_every_learner_trains_the_team_network():
+    for learner in ("independent", "shared", "vdn"):
+        cfg = config.build(
+            preset="paper-kcov",
+            overrides=[
+                "scenario.max_steps=8",
+                "train.episodes=16",
+                "train.num_envs=4",
+                "train.learning_starts=16",
+                "train.eval_every=0",
+                f"train.learner={learner}",
+                "agent.network=team",
+                "agent.augment=true",
+            ],
+        )
+        result = train(cfg, progress=False)
+        assert result.episodes >= 16 and 0 <= result.final["k_coverage"] <= 1
+
+
+def test_greedy_placement_goes_around_a_uav_parked_in_its_way():
+    from dqtcp import engine
+    from dqtcp.observation import observe
+
+    sc = Scenario(width=9, height=9, n_uavs=2, k=2, layout="explicit", targets=((0, 8),), n_targets=1, base=(4, 4))
+    world = engine.World(sc, batch=1)
+    world.uav_pos[0] = [(4, 3), (4, 4)]  # UAV 1 sits on its own goal, right above UAV 0
+    policy = PlacementPolicy(sc)
+    policy._goals[world.target_pos[0].tobytes()] = np.array([(4, 7), (4, 4)])
+    for _ in range(8):
+        world.step(policy.act(observe(world)))
+    assert world.uav_pos[0].tolist() == [[4, 7], [4, 4]]
+
+
+def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_held_out_layouts():
+    from dqtcp import heldout
+
+    sc = preset("paper-kcov").replace(layout="random")
+    episodes = heldout.run(sc, PlacementPolicy(sc, "k_coverage"), heldout.heldout_layouts(sc, 200, 7))
+    ratio = episodes.k_coverage_ratio
+    assert ratio is not None and (ratio >= 1).mean() >= 0.98 and ratio.mean() >= 0.99

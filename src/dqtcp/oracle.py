@@ -152,7 +152,7 @@ class Placement:
         }
 
 
-def _cover_matrix(scenario: Scenario, targets: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+def cover_matrix(scenario: Scenario, targets: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """Every cell a UAV may fly to (C, 2) and whether a UAV sensing there covers each target (C, m)."""
     w, h = scenario.width, scenario.height
     ids = np.arange(w * h)
@@ -206,7 +206,7 @@ def best_placement(
     if objective not in ("reward", "k_coverage"):
         raise ValueError(f"objective must be 'reward' or 'k_coverage', got {objective!r}")
     layout = _placement_layout(scenario, targets)
-    cells, covers = _cover_matrix(scenario, layout)
+    cells, covers = cover_matrix(scenario, layout)
     n, k, m = scenario.n_uavs, scenario.k, len(layout)
     cand = np.flatnonzero(covers.any(1))
     a = covers[cand].T.astype(float)  # (m, |cand|): degree = a @ x
@@ -271,7 +271,7 @@ def exhaustive_placement(
     import math
 
     layout = _placement_layout(scenario, targets)
-    cells, covers = _cover_matrix(scenario, layout)
+    cells, covers = cover_matrix(scenario, layout)
     if math.comb(len(cells), scenario.n_uavs) > 2_000_000:
         raise ValueError("too many placements to enumerate; use best_placement")
     best: tuple[float, float] | None = None

@@ -82,10 +82,13 @@ class PlacementPolicy:
     """The greedy heuristic: fly each UAV to a cell of the oracle's best static placement, then scan.
 
     UAVs are matched to placement cells by the shortest total Manhattan distance from their start
-    cells; each then moves along x, then y, stepping aside to the other axis when another UAV holds the
-    next cell, and scans once there. Around no-fly zones it only takes steps that shorten its path.
-    With batteries it flies back to the nearest charging cell when what is left would barely bring it
-    home, and stays landed there until full. The placement is solved once per layout and kept.
+    cells. Each placement cell is then pulled to the cell nearest its UAV's start that still covers at
+    least the same targets (no target loses coverage, and the trip is shorter). Each UAV steps along the
+    axis with more of the way left (x on ties) and scans once there; when every shortening step is held
+    by another UAV, it takes the shortest way around the UAVs already parked on their goals. Around no-fly zones it only takes steps
+    that shorten its path. With batteries it flies back to the nearest charging cell when what is left
+    would barely bring it home, and stays landed there until full. The placement is solved once per
+    layout and kept.
     """
 
     def __init__(self, scenario: Scenario, objective: str = "reward") -> None:
@@ -106,8 +109,28 @@ class PlacementPolicy:
             starts = np.array(self.scenario.start_cells, dtype=np.int64)
             cost = np.abs(starts[:, None, :] - cells[None, :, :]).sum(-1)
             rows, cols = linear_sum_assignment(cost)
-            self._goals[key] = cells[cols[np.argsort(rows)]]
+            self._goals[key] = self._pulled(cells[cols[np.argsort(rows)]], starts, targets)
         return self._goals[key]
+
+    def _pulled(
+        self, goals: NDArray[np.int64], starts: NDArray[np.int64], targets: NDArray[np.int64]
+    ) -> NDArray[np.int64]:
+        """Each goal moved to the free cell nearest its UAV's start that covers all the goal covers."""
+        from dqtcp.oracle import cover_matrix
+
+        cells, covers = cover_matrix(self.scenario, targets)
+        index = {(int(x), int(y)): c for c, (x, y) in enumerate(cells)}
+        out = goals.copy()
+        for i, goal in enumerate(goals):
+            need = covers[index[(int(goal[0]), int(goal[1]))]]
+            taken = {(int(x), int(y)) for j, (x, y) in enumerate(out) if j != i}
+            field = self._distance(starts[i])
+            best = (field[goal[0], goal[1]], 0)
+            for c in np.flatnonzero((covers | ~need).all(1)):
+                x, y = (int(v) for v in cells[c])
+                if (x, y) not in taken and (field[x, y], 1) < best:
+                    best, out[i] = (field[x, y], 1), cells[c]
+        return out
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
         sc = self.scenario
@@ -125,13 +148,15 @@ class PlacementPolicy:
             options = []
             if dx:
                 options.append(engine.RIGHT if dx > 0 else engine.LEFT)
-            if dy:
-                options.append(engine.UP if dy > 0 else engine.DOWN)
+            if dy:  # the longer way first, so a UAV that stepped around another does not step back
+                options.insert(int(abs(dx) >= abs(dy)), engine.UP if dy > 0 else engine.DOWN)
             if sc.no_fly_mask is not None:
                 options = self._shorter(own[b, i], goals[b, i])
             if homing[b, i]:  # a UAV low on battery steps aside rather than wait behind another one
                 options += [a for a in self._aside(own[b, i], options) if a not in options]
             free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
+            if not free and not homing[b, i]:
+                free = self._around(own[b, i], goals[b, i], own[b], goals[b], held, b)
             actions[b, i] = free[0] if free else engine.STAY
             if free:  # claimed: a later UAV will not move into it too (both moves would be blocked)
                 held.add((b, *(own[b, i] + engine.MOVES[free[0]]).tolist()))
@@ -189,6 +214,26 @@ class PlacementPolicy:
                 out.append(a)
         return out
 
+    def _around(
+        self,
+        cell: NDArray[np.int64],
+        goal: NDArray[np.int64],
+        own: NDArray[np.int64],
+        goals: NDArray[np.int64],
+        held: Collection[tuple[int, int, int]],
+        b: int,
+    ) -> list[int]:
+        """The first step of a shortest way to ``goal`` around the UAVs parked on their own goals (the
+        ones that will not move out of the way), if that step is free now."""
+        parked = [(int(x), int(y)) for (x, y), g in zip(own, goals) if x == g[0] and y == g[1]]
+        field = grid_distances(self.scenario, (int(goal[0]), int(goal[1])), parked)
+        here = field[cell[0], cell[1]]
+        for a in (engine.RIGHT, engine.LEFT, engine.UP, engine.DOWN):
+            x, y = (int(v) for v in cell + engine.MOVES[a])
+            if self.scenario.in_grid((x, y)) and field[x, y] < here and (b, x, y) not in held:
+                return [a]
+        return []
+
     def _shorter(self, cell: NDArray[np.int64], goal: NDArray[np.int64]) -> list[int]:
         """Moves that shorten the path to ``goal`` around no-fly cells, x moves first."""
         field = self._distance(goal)
@@ -208,12 +253,18 @@ class PlacementPolicy:
         return self._fields[key]
 
 
-def grid_distances(scenario: Scenario, goal: tuple[int, int]) -> NDArray[np.int64]:
-    """(W, H) fewest moves from each cell to ``goal`` around no-fly cells (a large number where none)."""
+def grid_distances(
+    scenario: Scenario, goal: tuple[int, int], avoid: Collection[tuple[int, int]] = ()
+) -> NDArray[np.int64]:
+    """(W, H) fewest moves from each cell to ``goal`` around no-fly cells and the ``avoid`` cells (a
+    large number where there is no way)."""
     from collections import deque
 
     w, h = scenario.width, scenario.height
-    blocked = scenario.no_fly_mask if scenario.no_fly_mask is not None else np.zeros((w, h), dtype=bool)
+    blocked = scenario.no_fly_mask.copy() if scenario.no_fly_mask is not None else np.zeros((w, h), dtype=bool)
+    for x, y in avoid:
+        if (x, y) != goal:
+            blocked[x, y] = True
     far = w * h + 1
     dist = np.full((w, h), far, dtype=np.int64)
     dist[goal] = 0
