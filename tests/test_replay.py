@@ -56,3 +56,37 @@ def test_ring_overwrites_the_oldest_rows():
             np.array([False]),
         )
     assert set(sample_all(buf, n=1, gamma=0.9)) == {3, 4, 5, 6}
+
+
+def test_teacher_rows_are_flagged_in_samples_and_old_checkpoints_load_without_them():
+    buf = ReplayBuffer(capacity=8, width=2, obs_shape=1)
+    for t in range(4):
+        obs = np.array([[t], [10 + t]], np.float32)
+        buf.add(
+            obs, np.zeros(2, np.int64), np.zeros(2), obs, np.zeros(2, bool), np.zeros(2, bool), np.array([False, True])
+        )
+    batch = buf.sample(64, np.random.default_rng(0), 1, 0.9)
+    assert batch.expert is not None
+    assert batch.expert.tolist() == (batch.obs[:, 0] >= 10).tolist()  # the second column was the teacher's
+    state = buf.state_dict()
+    del state["fields"]["expert"]
+    buf.load_state_dict(state)
+    assert buf.sample(8, np.random.default_rng(0), 1, 0.9).expert is None
+
+
+def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
+    import torch
+
+    from dqtcp import config
+    from dqtcp.dqn import demonstration_loss
+    from dqtcp.replay import Batch
+
+    agent = config.build(overrides=["agent.demo_margin=0.5", "agent.demo_weight=2"]).agent
+    q = torch.tensor([[1.0, 3.0, 0.0], [1.0, 0.0, 0.2], [5.0, 0.0, 0.0]])
+    actions = torch.tensor([0, 0, 1])
+    expert = torch.tensor([True, True, False])
+    batch = Batch(q, actions, torch.zeros(3), q, torch.ones(3), expert=expert)
+    # Row 0: another action is worth 3 + 0.5 against the teacher's 1 -> 2.5. Row 1: the teacher's leads by
+    # more than the margin -> 0. Row 2 is the learner's own -> not counted. Mean over the batch, times 2.
+    assert demonstration_loss(q, batch, agent).item() == pytest.approx(2 * 2.5 / 3)
+    assert demonstration_loss(q, Batch(q, actions, torch.zeros(3), q, torch.ones(3)), agent).item() == 0

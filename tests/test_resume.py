@@ -162,10 +162,15 @@ def test_ctrl_c_checkpoints_between_steps_and_says_how_to_go_on(single, tmp_path
     assert_same_run(whole, run)
 
 
+TEACHER = ("train.teacher=placement", "train.teacher_share=0.5", "train.teacher_episodes=100")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
-def test_multi_uav_learners_resume_exactly(learner, tmp_path):
-    cfg = write_config(tmp_path / "run.toml", TWO, f"train.learner={learner}", "train.episodes=120")
+@pytest.mark.parametrize(
+    ("learner", "extra"), [("independent", ()), ("shared", ()), ("vdn", ()), ("shared", TEACHER), ("vdn", TEACHER)]
+)
+def test_multi_uav_learners_resume_exactly(learner, extra, tmp_path):
+    cfg = write_config(tmp_path / "run.toml", TWO, f"train.learner={learner}", "train.episodes=120", *extra)
     assert dqtcp("none:0", "train", "--config", cfg, "--out", tmp_path / "whole") == 0
     run = tmp_path / "run"
     assert dqtcp("step:200", "train", "--config", cfg, "--out", run) == -signal.SIGKILL

@@ -75,6 +75,12 @@ class AgentConfig:
     tau: float = setting(1.0, "Polyak rate of the target network per gradient step (1 = hard copies)")
     grad_clip: float = setting(10.0, "gradient norm clip (0 = none)")
     reward_scale: float = setting(0.0, "factor applied to rewards inside the learner (0 = 1 / largest step reward)")
+    demo_margin: float = setting(
+        0.1,
+        "with a teacher (train.teacher): how much more, in scaled reward units, the teacher's action must be "
+        "worth than any other on the steps it chose (DQfD's large margin)",
+    )
+    demo_weight: float = setting(1.0, "weight of that large-margin loss beside the TD loss (0 = TD learning only)")
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.lr) and self.lr > 0, "agent.lr", f"must be > 0, got {self.lr}")
@@ -129,6 +135,9 @@ class AgentConfig:
             "agent.reward_scale",
             f"must be >= 0, got {self.reward_scale}",
         )
+        for key in ("demo_margin", "demo_weight"):
+            value = getattr(self, key)
+            require(math.isfinite(value) and 0 <= value <= 1e3, f"agent.{key}", f"must be in [0, 1000], got {value}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,6 +161,16 @@ class TrainConfig:
         "independent",
         "'independent': one DQN per UAV (the paper's DQTCP); 'shared': one network for all UAVs with the "
         "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
+    )
+    teacher: Literal["none", "placement"] = setting(
+        "none",
+        "'placement': the greedy placement baseline (with the scenario's objective) drives a share of the "
+        "training episodes, and the learner keeps its steps as demonstrations (DQfD): learning starts from a "
+        "competent team instead of random play, and TD learning takes it further",
+    )
+    teacher_share: float = setting(0.25, "share of the episodes the teacher drives at first, in [0, 1]")
+    teacher_episodes: int = setting(
+        10_000, "episodes over which that share falls linearly to zero (the demonstrations stay in replay)"
     )
     threads: int = setting(1, "torch threads (one is fastest for small networks)")
     tensorboard: bool = setting(False, "also log scalars (charts/, losses/, eval/) to TensorBoard under the run's tb/")
@@ -194,6 +213,8 @@ class TrainConfig:
             "train.learner",
             f"must be 'independent', 'shared' or 'vdn', got {self.learner!r}",
         )
+        require(0.0 <= self.teacher_share <= 1.0, "train.teacher_share", f"must be in [0, 1], got {self.teacher_share}")
+        require(self.teacher_episodes >= 1, "train.teacher_episodes", f"must be >= 1, got {self.teacher_episodes}")
         require(self.checkpoint_every >= 0, "train.checkpoint_every", f"must be >= 0, got {self.checkpoint_every}")
         require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
 

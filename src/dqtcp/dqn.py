@@ -293,6 +293,20 @@ def sync_targets(online: Sequence[nn.Module], target: Sequence[nn.Module], confi
             tgt.load_state_dict(net.state_dict())
 
 
+def demonstration_loss(q_all: torch.Tensor, batch: Batch, config: AgentConfig) -> torch.Tensor:
+    """DQfD's large-margin loss (Hester et al. 2018) on the transitions a teacher chose: the teacher's
+    action must be worth ``demo_margin`` more than any other, or pay the shortfall. It pulls the greedy
+    policy to the teacher's where TD learning has not yet learned better, and vanishes where it has."""
+    if batch.expert is None or config.demo_weight == 0 or not bool(batch.expert.any()):
+        return q_all.new_zeros(())
+    rows = batch.expert
+    q, actions = q_all[rows], batch.actions[rows]
+    margins = torch.full_like(q, config.demo_margin).scatter(1, actions[:, None], 0.0)
+    chosen = q.gather(1, actions[:, None]).squeeze(1)
+    shortfall = (q + margins).max(-1).values - chosen
+    return config.demo_weight * shortfall.sum() / q_all.shape[0]
+
+
 class DQNAgent:
     """One DQN learner with its own parameters.
 
@@ -346,8 +360,10 @@ class DQNAgent:
             else:
                 bootstrap = next_q.max(-1).values
             target = batch.returns * self.reward_scale + batch.discount * bootstrap
-        q = self.online(batch.obs).gather(1, batch.actions[:, None]).squeeze(1)
+        q_all = self.online(batch.obs)
+        q = q_all.gather(1, batch.actions[:, None]).squeeze(1)
         loss = nn.functional.smooth_l1_loss(q, target) if cfg.loss == "huber" else nn.functional.mse_loss(q, target)
+        loss = loss + demonstration_loss(q_all, batch, cfg)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:

@@ -12,6 +12,7 @@ Each answers the same small protocol, so the training loop never asks which one 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -26,6 +27,7 @@ from dqtcp.dqn import (
     DQNAgent,
     TargetFeatures,
     adam,
+    demonstration_loss,
     epsilon_greedy,
     epsilon_ladder,
     learning_rate,
@@ -58,8 +60,9 @@ class Learner(Protocol):
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
+        expert: NDArray[np.bool_] | None = None,
     ) -> None:
-        """Keep one step of the batch."""
+        """Keep one step of the batch; ``expert`` (B,) marks the environments a teacher drove."""
         ...
 
     def update(self, rng: np.random.Generator) -> list[float] | None:
@@ -150,10 +153,11 @@ class IndependentLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
+        expert: NDArray[np.bool_] | None = None,
     ) -> None:
         # Time left is in the observation, so the time limit is part of the MDP: no bootstrap past it.
         for i, buffer in enumerate(self.buffers):
-            buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], step.done, step.done)
+            buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], step.done, step.done, expert)
 
     def update(self, rng: np.random.Generator) -> list[float] | None:
         if not _ready(self.buffers[0], self.config, self.agents[0].config):
@@ -217,6 +221,7 @@ class SharedLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
+        expert: NDArray[np.bool_] | None = None,
     ) -> None:
         ends = np.repeat(step.done, self.n)
         self.buffer.add(
@@ -226,6 +231,7 @@ class SharedLearner:
             _per_uav(next_obs),
             ends,
             ends,
+            None if expert is None else np.repeat(expert, self.n),
         )
 
     def update(self, rng: np.random.Generator) -> list[float] | None:
@@ -317,8 +323,9 @@ class VDNLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
+        expert: NDArray[np.bool_] | None = None,
     ) -> None:
-        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done)
+        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done, expert)
 
     def update(self, rng: np.random.Generator) -> list[float] | None:
         ac = self.config.agent
@@ -337,14 +344,15 @@ class VDNLearner:
                     else:
                         bootstrap += next_q.max(-1).values
                 target = batch.returns * self.scale + batch.discount * bootstrap
-            q_total = sum(
-                self.online[i](batch.obs[:, i]).gather(1, batch.actions[:, i, None]).squeeze(1) for i in range(self.n)
-            )
+            q_all = [self.online[i](batch.obs[:, i]) for i in range(self.n)]
+            q_total = sum(q.gather(1, batch.actions[:, i, None]).squeeze(1) for i, q in enumerate(q_all))
             loss = (
                 nn.functional.smooth_l1_loss(q_total, target)
                 if ac.loss == "huber"
                 else nn.functional.mse_loss(q_total, target)
             )
+            for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
+                loss = loss + demonstration_loss(q, dataclasses.replace(batch, actions=batch.actions[:, i]), ac)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if ac.grad_clip > 0:

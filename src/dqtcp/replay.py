@@ -28,6 +28,8 @@ class Batch:
     """The observation L steps later, to bootstrap from."""
     discount: torch.Tensor
     """gamma ** L, or 0 where the episode ended with nothing to bootstrap."""
+    expert: torch.Tensor | None = None
+    """Which transitions a teacher chose (their actions are demonstrations), where any are stored."""
 
 
 class ReplayBuffer:
@@ -52,6 +54,7 @@ class ReplayBuffer:
         self.rewards = np.zeros((self.rows, width), dtype=np.float32)
         self.ends = np.zeros((self.rows, width), dtype=bool)
         self.no_bootstrap = np.zeros((self.rows, width), dtype=bool)
+        self.expert = np.zeros((self.rows, width), dtype=bool)
         self.cursor = 0
         self.filled = 0
 
@@ -66,9 +69,12 @@ class ReplayBuffer:
         next_obs: NDArray[np.float32],
         ends: NDArray[np.bool_],
         no_bootstrap: NDArray[np.bool_],
+        expert: NDArray[np.bool_] | None = None,
     ) -> None:
-        """Store one row: a step of every environment; ``ends`` marks episodes that ended on it."""
+        """Store one row: a step of every environment; ``ends`` marks episodes that ended on it and
+        ``expert`` the environments a teacher drove."""
         i = self.cursor
+        self.expert[i] = False if expert is None else expert
         self.obs[i] = obs
         self.actions[i] = actions
         self.rewards[i] = rewards
@@ -78,7 +84,7 @@ class ReplayBuffer:
         self.cursor = (i + 1) % self.rows
         self.filled = min(self.filled + 1, self.rows)
 
-    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap")
+    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "expert")
 
     def state_dict(self) -> dict[str, Any]:
         """The stored rows (only the filled ones), cursor and count, for an exact resume."""
@@ -94,6 +100,9 @@ class ReplayBuffer:
         if not (0 <= filled <= self.rows and 0 <= cursor < self.rows):
             raise ValueError(f"replay state holds {filled} rows at cursor {cursor}; this buffer has {self.rows} rows")
         for name in self.FIELDS:
+            if name == "expert" and name not in state["fields"]:  # saved before teachers existed
+                self.expert[:] = False
+                continue
             value = np.asarray(state["fields"][name])
             target = getattr(self, name)
             if value.shape != (filled, *target.shape[1:]):
@@ -130,4 +139,5 @@ class ReplayBuffer:
             returns=torch.from_numpy(returns.astype(np.float32)),
             next_obs=torch.from_numpy(self.next_obs[last, col]),
             discount=torch.from_numpy(discount.astype(np.float32)),
+            expert=torch.from_numpy(self.expert[rows[:, 0], col]) if self.expert.any() else None,
         )

@@ -27,6 +27,7 @@ from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingIn
 from dqtcp.evaluate import run_episodes
 from dqtcp.learners import Learner, make_learner
 from dqtcp.observation import observe
+from dqtcp.policies import PlacementPolicy
 from dqtcp.runs import RunWriter, load_config, remove_temporaries
 
 
@@ -52,7 +53,7 @@ class TrainResult:
 
 def seeds(seed: int) -> dict[str, int]:
     """Independent seeds for each random stream of a run, all derived from one."""
-    names = ("world", "act", "replay", "eval", "agents")
+    names = ("world", "act", "replay", "eval", "agents", "teacher")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {name: int(child.generate_state(1)[0]) for name, child in zip(names, children)}
 
@@ -125,7 +126,11 @@ class Trainer:
         self.replay_rng = np.random.default_rng(self.seed["replay"])
         self.world = engine.World(sc, batch=tc.num_envs, seed=self.seed["world"])
         self.learner = new_learner(config)
+        self.teacher = PlacementPolicy(sc, sc.objective) if tc.teacher == "placement" else None
+        self.teacher_rng = np.random.default_rng(self.seed["teacher"])
         self.result = TrainResult(learner=self.learner, episodes=0, wall_time=0.0, evaluations=[])
+        self.teaching = np.zeros(tc.num_envs, dtype=bool)
+        self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
         self.next_eval = tc.eval_every or tc.episodes
         self.next_checkpoint = tc.checkpoint_every or tc.episodes
         self.recent: list[float] = []
@@ -154,14 +159,17 @@ class Trainer:
             obs = observe(world)
             while result.episodes < tc.episodes:
                 actions, epsilons = learner.act(obs, result.episodes, self.act_rng)
+                if self.teacher is not None and self.teaching.any():
+                    actions[self.teaching] = self.teacher.act(obs[self.teaching])
                 step = world.step(actions)
                 np.add.at(self.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
                 next_obs = observe(world)
-                learner.store(obs, actions, step, next_obs)
+                learner.store(obs, actions, step, next_obs, self.teaching if self.teacher is not None else None)
 
                 if step.done.any():
                     self._log_episodes(step.done, epsilons)
                     world.reset(step.done)
+                    self._draw_teaching(step.done)
                     next_obs = observe(world)
                     bar.update(int(step.done.sum()))
                     bar.set_postfix(ret=f"{np.mean(self.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
@@ -202,6 +210,14 @@ class Trainer:
                 self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )
         return result
+
+    def _draw_teaching(self, starting: NDArray[np.bool_]) -> None:
+        """Which of the episodes starting now the teacher drives: a share falling linearly to zero."""
+        if self.teacher is None:
+            return
+        tc = self.config.train
+        share = tc.teacher_share * max(0.0, 1.0 - self.result.episodes / tc.teacher_episodes)
+        self.teaching[starting] = self.teacher_rng.random(int(starting.sum())) < share
 
     def _log_episodes(self, done: NDArray[np.bool_], epsilons: list[float]) -> None:
         finished, per_uav = self.world.episode_metrics(), self.world.agent_metrics()
@@ -274,6 +290,7 @@ class Trainer:
                 "recent": list(self.recent),
                 "losses": list(self.losses),
                 "elapsed": self.elapsed,
+                "teaching": self.teaching.copy(),
             },
             "best": None if self.best is None else {"merit": list(self.best[0]), "state": self.best[1]},
             "visits": self.visits,
@@ -282,6 +299,7 @@ class Trainer:
             "rngs": {
                 "act": self.act_rng.bit_generator.state,
                 "replay": self.replay_rng.bit_generator.state,
+                "teacher": self.teacher_rng.bit_generator.state,
                 "torch": torch.get_rng_state(),
             },
         }
@@ -320,6 +338,9 @@ class Trainer:
         rngs = training["rngs"]
         self.act_rng.bit_generator.state = rngs["act"]
         self.replay_rng.bit_generator.state = rngs["replay"]
+        if "teacher" in rngs:  # checkpoints from before teachers have neither
+            self.teacher_rng.bit_generator.state = rngs["teacher"]
+            self.teaching = np.asarray(loop["teaching"], dtype=bool).copy()
         torch.set_rng_state(rngs["torch"])
 
 
