@@ -29,10 +29,12 @@ COMMON = [
     "agent.batch_size=256",
     "credit=difference",
 ]
+# Explicit, though paper-kcov's recipe now carries the shared learner's settings: the other learners are
+# measured with 4 gradient steps per batch step, as before the recipe existed.
 LEARNERS: dict[str, list[str]] = {
-    "independent": ["train.learner=independent", *COMMON],
+    "independent": ["train.learner=independent", "train.updates_per_step=4", *COMMON],
     "shared": ["train.learner=shared", "train.updates_per_step=8", *COMMON],
-    "vdn": ["train.learner=vdn", *[o for o in COMMON if not o.startswith("credit")]],
+    "vdn": ["train.learner=vdn", "train.updates_per_step=4", *[o for o in COMMON if not o.startswith("credit")]],
 }
 RESULTS = Path(__file__).parent / "results" / "paper_kcov.md"
 

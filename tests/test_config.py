@@ -108,3 +108,17 @@ def test_every_preset_is_valid_and_documented():
     from dqtcp.scenario import PRESET_NOTES
 
     assert set(PRESETS) == set(PRESET_NOTES)
+    assert set(PRESETS) == set(config.RECIPES) == set(config.RECIPE_NOTES)
+
+
+def test_a_preset_trains_with_its_recipe_unless_a_file_or_set_says_otherwise(tmp_path):
+    kcov = config.build(preset="paper-kcov")
+    assert (kcov.train.learner, kcov.scenario.credit, kcov.train.episodes) == ("shared", "difference", 3000)
+    assert kcov.scenario.targets == PRESETS["paper-kcov"].targets
+    assert config.build(preset="paper-kcov", overrides=["train.learner=vdn"]).train.learner == "vdn"
+    own = tmp_path / "own.toml"
+    own.write_text('preset = "paper-kcov"\n[train]\nepisodes = 50\n')
+    assert config.load(own).train.episodes == 50 and config.load(own).train.learner == "shared"
+    assert config.build(preset="paper-single").train == config.TrainConfig()  # its recipe is the defaults
+    for name in PRESETS:
+        config.build(preset=name)

@@ -53,7 +53,15 @@ def test_each_learner_beats_random_play_at_k_coverage(learner):
 
 def test_per_uav_parameters_really_differ():
     cfg = dataclasses.replace(
-        config.build(preset="paper-kcov", overrides=["agents.uav_2.lr=0.01", "agents.uav_1.epsilon_decay_episodes=5"])
+        config.build(
+            preset="paper-kcov",
+            overrides=[
+                "train.learner=independent",
+                "agent.lr=0.001",
+                "agents.uav_2.lr=0.01",
+                "agents.uav_1.epsilon_decay_episodes=5",
+            ],
+        )
     )
     learner = make_learner(cfg, 0)
     lrs = [a.optimizer.param_groups[0]["lr"] for a in learner.agents]

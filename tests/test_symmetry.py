@@ -114,6 +114,6 @@ def test_every_learner_trains_with_augment_and_the_relational_network():
 
 
 def test_an_offset_embedding_without_a_set_network_is_refused_by_name():
-    with pytest.raises(ConfigError, match=r"agent\.offset_embedding.*'set' or 'relational'"):
+    with pytest.raises(ConfigError, match=r"agent\.offset_embedding.*'set', 'relational' or 'team'"):
         config.build(overrides=["agent.offset_embedding=32"])
     assert config.build(overrides=["agent.offset_embedding=32", "agent.network=set"]).agent.offset_embedding == 32

@@ -417,6 +417,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
         print(
             f"{name:14s} n={sc.n_uavs} k={sc.k} m={sc.n_targets} {sc.width}x{sc.height} R={sc.radius:g} steps={sc.max_steps}: {PRESET_NOTES.get(name, '')}"
         )
+        print(f"{'':14s} trains to: {config_mod.RECIPE_NOTES[name]}")
     return 0
 
 

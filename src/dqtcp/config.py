@@ -289,12 +289,57 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError("config", f"file {str(path)!r} is not valid TOML: {exc}") from None
 
 
+RECIPES: dict[str, dict[str, dict[str, Any]]] = {
+    "paper-single": {},
+    "paper-kcov": {
+        "scenario": {"credit": "difference"},
+        "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "epsilon_decay_episodes": 1500},
+        "train": {
+            "learner": "shared",
+            "episodes": 3000,
+            "num_envs": 16,
+            "updates_per_step": 8,
+            "eval_every": 100,
+            "keep_best": True,
+        },
+    },
+    "energy-single": {
+        "agent": {"epsilon_decay_episodes": 1500},
+        "train": {"episodes": 3000, "num_envs": 16, "updates_per_step": 4, "eval_every": 100, "keep_best": True},
+    },
+    "energy-kcov": {
+        "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "gamma": 0.995, "epsilon_decay_episodes": 6000},
+        "train": {
+            "learner": "shared",
+            "episodes": 12000,
+            "num_envs": 16,
+            "updates_per_step": 4,
+            "eval_every": 100,
+            "keep_best": True,
+        },
+    },
+}
+"""The settings each preset trains with unless a file or ``--set`` says otherwise: the ones its
+benchmark validated (``dqtcp presets`` says what each reaches and in how long). The scenario keys here
+are learning choices (credit, objective) that change no reported number; environments made from a
+preset name (Gymnasium, PettingZoo) keep the preset's plain scenario."""
+
+RECIPE_NOTES: dict[str, str] = {
+    "paper-single": "the optimum (660) on 10 of 10 seeds, in about 300 episodes (7 s of one core)",
+    "paper-kcov": "every target 2-covered at the end by the kept policy on 4 of 5 seeds (0.96 of the oracle; "
+    "the last weights: 0.80), 3000 episodes in about 1.5 min",
+    "energy-single": "0.40 k-coverage at the end (the battery-free learner: 0.60), no UAV lost; 3000 episodes",
+    "energy-kcov": "no UAV lost and every target 2-covered at the end (both seeds), 12,000 episodes in 15-18 min",
+}
+
+
 def build(
     data: Mapping[str, Any] | None = None,
     preset: str | None = None,
     overrides: Iterable[str] = (),
 ) -> RunConfig:
-    """Resolve a configuration: preset, then the file's tables, then ``key=value`` overrides."""
+    """Resolve a configuration: the preset and its recipe, then the file's tables, then ``key=value``
+    overrides."""
     data = dict(data or {})
     unknown = set(data) - set(SECTIONS) - {"preset", PER_AGENT}
     if unknown:
@@ -303,7 +348,9 @@ def build(
     name = preset or data.get("preset") or "paper-single"
     if not isinstance(name, str):
         raise ConfigError("preset", f"expected a preset name, got {name!r}")
-    tables: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    scenario_mod.preset(name)  # an unknown name is refused before anything else
+    recipe = RECIPES.get(name, {})
+    tables: dict[str, dict[str, Any]] = {s: dict(recipe.get(s, {})) for s in SECTIONS}
     for section in SECTIONS:
         table = data.get(section, {})
         if not isinstance(table, dict):

@@ -183,7 +183,8 @@ class Trainer:
                 out_of_time = budget > 0 and time.perf_counter() - start >= budget
                 if result.episodes >= self.next_eval or result.episodes >= tc.episodes or out_of_time:
                     self._evaluate(start)
-                    if out_of_time or (stop is not None and stop(result)):
+                    stopping = stop is not None and stop(result)
+                    if out_of_time or stopping:
                         break
                 if result.episodes >= self.next_checkpoint or interrupted:
                     if result.episodes >= self.next_checkpoint:
