@@ -21,6 +21,8 @@ from pathlib import Path
 from benchmarks.common import run_jobs, write_report
 
 COMMON = [
+    "train.teacher=none",
+    "train.learning_starts=1000",
     "train.num_envs=16",
     "train.eval_every=100",
     "train.keep_best=true",
@@ -29,8 +31,8 @@ COMMON = [
     "agent.batch_size=256",
     "credit=difference",
 ]
-# Explicit, though paper-kcov's recipe now carries the shared learner's settings: the other learners are
-# measured with 4 gradient steps per batch step, as before the recipe existed.
+# Explicit, since paper-kcov's recipe (a teacher, 300 episodes) is not what this benchmark compares: each
+# learner learns on its own, as it was measured before the recipe existed.
 LEARNERS: dict[str, list[str]] = {
     "independent": ["train.learner=independent", "train.updates_per_step=4", *COMMON],
     "shared": ["train.learner=shared", "train.updates_per_step=8", *COMMON],

@@ -5,8 +5,8 @@ budget (14 minutes by default), for each observation and network: the flat vecto
 with its targets as a set (Deep Sets), or as a relational set with offset embeddings and mirrored
 replay, and the grid read by a CNN. Each
 policy, and the random and scan-in-place baselines, then plays one episode on each of 1000 held-out
-layouts, scored against that layout's oracle. Then the same for paper-kcov (4 UAVs, k = 2), scored as
-k-coverage achievement against each layout's oracle maximum. Writes ``benchmarks/results/random_layouts.md``,
+layouts, scored against that layout's oracle (paper-kcov's team has its own benchmark,
+``benchmarks.random_kcov``). Writes ``benchmarks/results/random_layouts.md``,
 ``random_layouts.png`` (histograms) and ``random_layouts_curve.png`` (held-out score during training).
 
     python -m benchmarks.random_layouts                     # about 50 minutes, two runs at a time
@@ -28,14 +28,12 @@ RUNS = {
     "set": EXAMPLES / "random-single-set.toml",
     "mlp": EXAMPLES / "random-single-mlp.toml",
     "grid": EXAMPLES / "random-single-grid.toml",
-    "kcov": EXAMPLES / "random-kcov.toml",
 }
 WHAT = {
     "relational": "paper-single, vector, relational set network, offset embeddings, mirrored replay",
     "set": "paper-single, vector, set network",
     "mlp": "paper-single, vector, MLP",
     "grid": "paper-single, grid, CNN",
-    "kcov": "paper-kcov, vector, relational set network (shared)",
 }
 LAYOUTS, LAYOUT_SEED = 1000, 2026
 
@@ -108,8 +106,7 @@ def main() -> None:
         f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this "
         f"2-core machine (one torch thread, two runs at a time), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
-        "against each layout's exact optimum (one UAV), or k-coverage achievement against each layout's oracle "
-        "maximum (paper-kcov). Configs in `examples/`. Written by `python -m benchmarks.random_layouts`."
+        "against each layout's exact optimum. Configs in `examples/`. Written by `python -m benchmarks.random_layouts`."
     )
     write_report(
         RESULTS / "random_layouts.md",

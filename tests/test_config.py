@@ -113,7 +113,7 @@ def test_every_preset_is_valid_and_documented():
 
 def test_a_preset_trains_with_its_recipe_unless_a_file_or_set_says_otherwise(tmp_path):
     kcov = config.build(preset="paper-kcov")
-    assert (kcov.train.learner, kcov.scenario.credit, kcov.train.episodes) == ("shared", "difference", 3000)
+    assert (kcov.train.learner, kcov.train.teacher, kcov.train.episodes) == ("shared", "placement", 300)
     assert kcov.scenario.targets == PRESETS["paper-kcov"].targets
     assert config.build(preset="paper-kcov", overrides=["train.learner=vdn"]).train.learner == "vdn"
     own = tmp_path / "own.toml"

@@ -228,3 +228,16 @@ def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_he
     episodes = heldout.run(sc, PlacementPolicy(sc, "k_coverage"), heldout.heldout_layouts(sc, 200, 7))
     ratio = episodes.k_coverage_ratio
     assert ratio is not None and (ratio >= 1).mean() >= 0.98 and ratio.mean() >= 0.99
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_paper_kcov_preset_trains_to_full_k_coverage_by_itself(seed):
+    # `dqtcp train --preset paper-kcov` with no other settings: its recipe has the greedy placement
+    # teacher drive half the first 250 episodes; the same budget without the teacher ends near 0.8.
+    result = train(config.build(preset="paper-kcov", overrides=[f"train.seed={seed}"]), progress=False)
+    sc = preset("paper-kcov")
+    greedy = run_episodes(sc, PlacementPolicy(sc), 1).summary()
+    assert "kept_from" not in result.final  # the last weights, not a kept evaluation
+    assert result.final["k_coverage"] == 1.0
+    assert result.final["return"] >= 0.98 * greedy["return"]

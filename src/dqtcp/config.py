@@ -292,15 +292,17 @@ def read_toml(path: Path) -> dict[str, Any]:
 RECIPES: dict[str, dict[str, dict[str, Any]]] = {
     "paper-single": {},
     "paper-kcov": {
-        "scenario": {"credit": "difference"},
-        "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "epsilon_decay_episodes": 1500},
+        "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "epsilon_decay_episodes": 150, "demo_margin": 0.3},
         "train": {
             "learner": "shared",
-            "episodes": 3000,
+            "episodes": 300,
             "num_envs": 16,
             "updates_per_step": 8,
-            "eval_every": 100,
-            "keep_best": True,
+            "learning_starts": 500,
+            "eval_every": 50,
+            "teacher": "placement",
+            "teacher_share": 0.5,
+            "teacher_episodes": 250,
         },
     },
     "energy-single": {
@@ -326,8 +328,8 @@ preset name (Gymnasium, PettingZoo) keep the preset's plain scenario."""
 
 RECIPE_NOTES: dict[str, str] = {
     "paper-single": "the optimum (660) on 10 of 10 seeds, in about 300 episodes (7 s of one core)",
-    "paper-kcov": "every target 2-covered at the end by the kept policy on 4 of 5 seeds (0.96 of the oracle; "
-    "the last weights: 0.80), 3000 episodes in about 1.5 min",
+    "paper-kcov": "every target 2-covered at the end with the last weights on 10 of 10 seeds (return 2270, "
+    "the greedy teacher's), 300 episodes in about 15 s",
     "energy-single": "0.40 k-coverage at the end (the battery-free learner: 0.60), no UAV lost; 3000 episodes",
     "energy-kcov": "no UAV lost and every target 2-covered at the end (both seeds), 12,000 episodes in 15-18 min",
 }
