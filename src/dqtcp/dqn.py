@@ -124,7 +124,9 @@ class TeamQNetwork(nn.Module):
 
     def __init__(self, targets: TargetFeatures, n_actions: int, hidden: tuple[int, ...], embedding: int = 16) -> None:
         super().__init__()
-        self.start, self.m, self.span, self.size = targets.start, targets.count, targets.span, targets.size
+        self.start, self.m, self.size = targets.start, targets.count, targets.size
+        self.span: torch.Tensor
+        self.register_buffer("span", torch.tensor(targets.span, dtype=torch.float32), persistent=False)
         rows = (2 * TEAM_REACH + 1) ** 2
         self.embed_target = nn.Embedding(rows, embedding)
         self.embed_pair = nn.Embedding(rows, embedding)
@@ -142,9 +144,8 @@ class TeamQNetwork(nn.Module):
         self.head = _mlp(2 + rest + 2 * SET_WIDTH + 2 * PAIR_WIDTH, n_actions, hidden)
 
     def _cells(self, scaled: torch.Tensor) -> torch.Tensor:
-        """Offsets (..., 2) scaled by the grid back in whole cells."""
-        span = torch.tensor(self.span, dtype=scaled.dtype)
-        return torch.round(scaled * span)
+        """Offsets (..., 2) scaled by the grid back in whole cells (not saved: weights fit any grid)."""
+        return torch.round(scaled * self.span)
 
     def _rows(self, cells: torch.Tensor) -> torch.Tensor:
         c = cells.long().clamp(-TEAM_REACH, TEAM_REACH) + TEAM_REACH
