@@ -96,16 +96,16 @@ def baselines() -> list[dict[str, Any]]:
     ]
 
 
-def interval(values: list[float]) -> str:
+def interval(values: list[float], digits: int = 3) -> str:
     """Mean and a 95% t-interval over seeds (just the mean for one seed)."""
     import numpy as np
     from scipy import stats
 
     mean = float(np.mean(values))
     if len(values) < 2:
-        return f"{mean:.3f}"
+        return f"{mean:.{digits}f}"
     half = float(stats.t.ppf(0.975, len(values) - 1) * np.std(values, ddof=1) / math.sqrt(len(values)))
-    return f"{mean:.3f} ± {half:.3f}"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
 def main() -> None:
@@ -122,6 +122,11 @@ def main() -> None:
     rows.sort(key=lambda r: (r["config"], r["seed"]))  # type: ignore[arg-type, return-value]
     base = baselines()
     (RESULTS / "random_kcov.json").write_text(json.dumps({"runs": rows, "baselines": base}))
+    report(rows, base)
+
+
+def report(rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> None:
+    """Write ``random_kcov.md`` from the runs and the baselines (``random_kcov.json`` holds both)."""
     lines = [
         "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | mean k-coverage | episodes | minutes (CPU) |",
         "|---|---|---|---|---|---|---|---|",
@@ -131,7 +136,7 @@ def main() -> None:
         for which in ("kept", "last"):
             lines.append(
                 f"| {name}, {which} weights | {len(mine)} | {interval([r[which]['ratio'] for r in mine])} "
-                f"| {interval([r[which]['full'] for r in mine])} | {interval([r[which]['return'] for r in mine])} "
+                f"| {interval([r[which]['full'] for r in mine])} | {interval([r[which]['return'] for r in mine], 0)} "
                 f"| {interval([r[which]['mean_k'] for r in mine])} | {sum(r['episodes'] for r in mine) / len(mine):,.0f} "
                 f"| {sum(r['minutes'] for r in mine) / len(mine):.1f} ({sum(r['cpu_minutes'] for r in mine) / len(mine):.1f}) |"
             )
@@ -141,8 +146,8 @@ def main() -> None:
         )
     header = (
         "# paper-kcov on random layouts: one policy for any layout\n\n"
-        f"Each run trains with a new random layout every episode up to its `train.minutes`, two runs at a time "
-        f"on this 2-core machine (one torch thread each), then plays one greedy episode on each of {LAYOUTS} "
+        f"Each run trains with a new random layout every episode up to its `train.minutes`, two processes at a "
+        f"time on this 2-core machine (one torch thread each), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}) that training never draws. k-coverage / oracle: end-of-episode "
         "k-coverage over the oracle's maximum for the layout; intervals are 95% t-intervals over seeds. Kept "
         "weights come from keep_best on the run's own validation layouts. Written by "
