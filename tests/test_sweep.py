@@ -42,6 +42,11 @@ GRID = "seeds = [0, 1]\n[grid]\nradius = [1.5, 2.0]\n"
         ('[grid]\n"agent.lrr" = [0.1]\n', "agent.lrr"),
         ('[set]\n"train.seed" = 3\n', "seeds are given by the sweep's 'seeds' list"),
         ("seeds = [0, 1\n", "cannot be read as TOML"),
+        # A rule across tables, refused for the second trial before the first one starts.
+        (
+            '[set]\nobservation = "grid"\n[grid]\n"agent.network" = ["auto", "set"]\n',
+            "'agent.network': 'set' reads the vector observation",
+        ),
     ],
 )
 def test_an_invalid_sweep_file_is_refused_before_any_trial_starts(tmp_path, body, message, capsys):

@@ -223,6 +223,12 @@ SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train"
 PER_AGENT = "agents"
 
 
+SET_NETWORKS = ("set", "relational", "team")
+"""The networks that read the vector observation's targets as a set (the grid has its CNN)."""
+EXPLORATION_KEYS = ("epsilon_start", "epsilon_end", "epsilon_decay_episodes", "epsilon_spread")
+"""The per-UAV settings the vdn learner honours: it has one joint update, but each UAV explores alone."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
     """Everything a run needs; written to and read from ``config.toml`` in the run folder."""
@@ -233,6 +239,38 @@ class RunConfig:
     preset: str = "paper-single"
     agents: tuple[AgentConfig, ...] = ()
     """Each UAV's own learning parameters (empty: every UAV uses ``agent``)."""
+
+    def __post_init__(self) -> None:
+        """The rules that tie settings of different tables together, checked here so that a config (and
+        every trial of a sweep) is refused before training starts, never when a learner is built."""
+        sc, learner = self.scenario, self.train.learner
+        own_settings = [(f"{PER_AGENT}.uav_{i}.", a) for i, a in enumerate(self.agents) if a != self.agent]
+        for where, own in [("agent.", self.agent), *own_settings]:
+            require(
+                own.network not in SET_NETWORKS or sc.observation == "vector",
+                where + "network",
+                f"{own.network!r} reads the vector observation; the grid has its CNN",
+            )
+            if own.augment:
+                sc.check_mirrorable()
+        if learner == "shared" and any(a != self.agent for a in self.agents):
+            raise ConfigError(
+                PER_AGENT,
+                "the shared learner has one network and one set of parameters; per-UAV settings need learner "
+                "'independent' (or 'vdn' for exploration)",
+            )
+        if learner == "vdn":
+            for i, own in enumerate(self.agents):
+                changed = [
+                    f.name
+                    for f in dataclasses.fields(own)
+                    if getattr(own, f.name) != getattr(self.agent, f.name) and f.name not in EXPLORATION_KEYS
+                ]
+                require(
+                    not changed,
+                    f"{PER_AGENT}.uav_{i}.{changed[0] if changed else ''}",
+                    f"the vdn learner has one joint update; per-UAV settings are limited to {', '.join(EXPLORATION_KEYS)}",
+                )
 
     def agent_for(self, index: int) -> AgentConfig:
         """The learning parameters of UAV ``index``."""

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from torch import nn
 
 from dqtcp import engine
-from dqtcp.config import AgentConfig, RunConfig
+from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
 from dqtcp.dqn import (
     DQNAgent,
     TargetFeatures,
@@ -36,7 +36,6 @@ from dqtcp.dqn import (
     set_learning_rate,
     sync_targets,
 )
-from dqtcp.errors import ConfigError
 from dqtcp.observation import obs_shape, obs_size, target_slice
 from dqtcp.policies import GreedyPolicy, index_shape, with_index
 from dqtcp.replay import Batch, ReplayBuffer
@@ -95,10 +94,8 @@ def _reward_scale(config: RunConfig) -> float:
 
 def _targets(agent: AgentConfig, scenario: Scenario) -> TargetFeatures | None:
     """Where the targets lie in the vector observation, for the set networks (None: another network)."""
-    if agent.network not in ("set", "relational", "team"):
+    if agent.network not in SET_NETWORKS:
         return None
-    if scenario.observation != "vector":
-        raise ConfigError("agent.network", f"{agent.network!r} reads the vector observation; the grid has its CNN")
     start, count = target_slice(scenario)
     return TargetFeatures(start, count, (scenario.width - 1, scenario.height - 1), obs_size(scenario))
 
@@ -187,11 +184,6 @@ class SharedLearner:
 
     def __init__(self, config: RunConfig, seed: int) -> None:
         sc, tc = config.scenario, config.train
-        if config.agents and any(a != config.agent for a in config.agents):
-            raise ConfigError(
-                "agents",
-                "the shared learner has one network and one set of parameters; per-UAV settings need learner 'independent' (or 'vdn' for exploration)",
-            )
         self.config = config
         self.n = sc.n_uavs
         self.agent = DQNAgent(
@@ -266,9 +258,6 @@ class _Net:
         return self.net(torch.as_tensor(obs)).numpy()
 
 
-EXPLORATION_KEYS = ("epsilon_start", "epsilon_end", "epsilon_decay_episodes", "epsilon_spread")
-
-
 class VDNLearner:
     """Per-UAV Q-networks trained jointly: sum_i Q_i(o_i, a_i) fits the team's TD target.
 
@@ -278,15 +267,6 @@ class VDNLearner:
 
     def __init__(self, config: RunConfig, seed: int) -> None:
         sc, tc, ac = config.scenario, config.train, config.agent
-        for i, own in enumerate(config.agents):
-            changed = [
-                f for f in own.__dataclass_fields__ if getattr(own, f) != getattr(ac, f) and f not in EXPLORATION_KEYS
-            ]
-            if changed:
-                raise ConfigError(
-                    f"agents.uav_{i}.{changed[0]}",
-                    f"the vdn learner has one joint update; per-UAV settings are limited to {', '.join(EXPLORATION_KEYS)}",
-                )
         self.config = config
         self.n = sc.n_uavs
         self.scale = _reward_scale(config)

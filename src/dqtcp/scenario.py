@@ -266,6 +266,16 @@ class Scenario:
         terms = (abs(self.reward_k) + self.k_bonus, abs(self.reward_partial), abs(self.penalty_uncovered), 1e-9)
         return self.n_targets * max(terms)
 
+    def check_mirrorable(self) -> None:
+        """Refuse mirrored replay (``agent.augment``) where a mirror image of a transition would not be one
+        of this world's: with no-fly zones that the vector observation does not show."""
+        require(
+            not (self.observation == "vector" and self.no_fly_mask is not None),
+            "agent.augment",
+            "no-fly zones are not in the vector observation, so a mirrored transition would not be one of "
+            "this world's; use the grid observation, which shows them",
+        )
+
     def replace(self, **changes: Any) -> Scenario:
         """A copy with ``changes`` applied and checked."""
         return from_mapping(changes, base=self)

@@ -22,7 +22,6 @@ import numpy as np
 import torch
 
 from dqtcp import engine
-from dqtcp.errors import ConfigError
 from dqtcp.replay import Batch
 from dqtcp.scenario import Scenario
 
@@ -65,12 +64,7 @@ class Symmetries:
     @classmethod
     def of(cls, scenario: Scenario) -> Symmetries:
         """The symmetries of ``scenario``'s observation; an error where the world itself is not symmetric."""
-        if scenario.observation == "vector" and scenario.no_fly_mask is not None:
-            raise ConfigError(
-                "agent.augment",
-                "no-fly zones are not in the vector observation, so a mirrored transition would not be one of "
-                "this world's; use the grid observation, which shows them",
-            )
+        scenario.check_mirrorable()
         n, m = scenario.n_uavs, scenario.n_targets
         pairs = [0] + [2 + 2 * o for o in range(n - 1)]
         start = 2 + 2 * (n - 1)
