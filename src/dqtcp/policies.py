@@ -227,21 +227,20 @@ class PlacementPolicy:
         ones that will not move out of the way), if that step is free now."""
         parked = [(int(x), int(y)) for (x, y), g in zip(own, goals) if x == g[0] and y == g[1]]
         field = grid_distances(self.scenario, (int(goal[0]), int(goal[1])), parked)
-        here = field[cell[0], cell[1]]
-        for a in (engine.RIGHT, engine.LEFT, engine.UP, engine.DOWN):
-            x, y = (int(v) for v in cell + engine.MOVES[a])
-            if self.scenario.in_grid((x, y)) and field[x, y] < here and (b, x, y) not in held:
-                return [a]
-        return []
+        free = [a for a in self._downhill(field, cell) if (b, *(cell + engine.MOVES[a]).tolist()) not in held]
+        return free[:1]
 
     def _shorter(self, cell: NDArray[np.int64], goal: NDArray[np.int64]) -> list[int]:
         """Moves that shorten the path to ``goal`` around no-fly cells, x moves first."""
-        field = self._distance(goal)
+        return self._downhill(self._distance(goal), cell)
+
+    def _downhill(self, field: NDArray[np.int64], cell: NDArray[np.int64]) -> list[int]:
+        """The moves from ``cell`` to a grid cell of smaller ``field`` distance, x moves first."""
         here = field[cell[0], cell[1]]
         out = []
         for a in (engine.RIGHT, engine.LEFT, engine.UP, engine.DOWN):
-            x, y = cell + engine.MOVES[a]
-            if self.scenario.in_grid((int(x), int(y))) and field[x, y] < here:
+            x, y = (int(v) for v in cell + engine.MOVES[a])
+            if self.scenario.in_grid((x, y)) and field[x, y] < here:
                 out.append(a)
         return out
 
