@@ -1,11 +1,33 @@
-"""What the benchmark scripts share: runs in a process pool with progress, and the written report."""
+"""What the benchmark scripts share: where results go, a stopwatch, runs in a process pool, the written report."""
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+RESULTS = Path(__file__).parent / "results"
+"""Every benchmark writes its tables (Markdown, and JSON where a report is rebuilt from it) and pictures here."""
+
+
+@dataclasses.dataclass
+class Stopwatch:
+    """Wall and CPU seconds since it was made: on a shared machine the two tell load from work."""
+
+    wall0: float = dataclasses.field(default_factory=time.perf_counter)
+    cpu0: float = dataclasses.field(default_factory=time.process_time)
+
+    @property
+    def wall(self) -> float:
+        return time.perf_counter() - self.wall0
+
+    @property
+    def cpu(self) -> float:
+        """CPU seconds of this process (pool workers count their own)."""
+        return time.process_time() - self.cpu0
 
 
 def run_jobs(

@@ -17,7 +17,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS, run_jobs, write_report
+
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PRESETS = ("energy-single", "energy-kcov")
 
@@ -33,7 +34,7 @@ def train_one(job: tuple[str, bool, int, str]) -> dict[str, Any]:
     import torch
 
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
     cfg = config.load(EXAMPLES / f"{name}.toml", overrides=[f"train.seed={seed}"])
@@ -54,7 +55,7 @@ class BatteryBlind:
     three energy values (battery level, offset to a charger), which it never learned to read."""
 
     def __init__(self, policy: Any, scenario: Any) -> None:
-        from dqtcp.observation import target_slice
+        from dqtcp.world.observation import target_slice
 
         start, m = target_slice(scenario)
         self.policy, self.cut = policy, start + 4 * m
@@ -66,7 +67,7 @@ class BatteryBlind:
 
 
 def measure(scenario: Any, policy: Any) -> dict[str, float]:
-    from dqtcp.evaluate import run_episodes
+    from dqtcp.judge.evaluate import run_episodes
 
     s = run_episodes(scenario, policy, 1).summary()
     return {k: s[k] for k in ("k_coverage", "mean_k_coverage", "energy", "uavs_lost", "return")}
@@ -78,10 +79,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/energy"))
     args = parser.parse_args()
-    from benchmarks.common import run_jobs, write_report
-    from dqtcp.policies import PlacementPolicy
-    from dqtcp.runs import load_learner
-    from dqtcp.scenario import preset
+    from dqtcp.judge.policies import PlacementPolicy
+    from dqtcp.learn.train import load_learner
+    from dqtcp.world.scenario import preset
 
     jobs = [(name, energy, seed, str(args.out)) for name in PRESETS for seed in args.seeds for energy in (True, False)]
     runs = run_jobs(

@@ -3,7 +3,7 @@
 Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
 B = 1, 64, 1024 and 8192 environments for n = 1 and n = 4 UAVs, beside one environment at a time
 through our Gymnasium environment (n = 1) or our PettingZoo environment (n = 4), and beside the
-pure-Python reference implementation of the same rules (``benchmarks/reference.py``). Writes
+pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
     python -m benchmarks.engine_throughput            # about half a minute
@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS
+
 BATCHES = (1, 64, 1024, 8192)
 
 
@@ -35,9 +36,9 @@ def rate(step: Callable[[], int], seconds: float) -> float:
 
 
 def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> float:
-    from dqtcp.engine import World
-    from dqtcp.observation import observe
-    from dqtcp.scenario import preset
+    from dqtcp.world.engine import World
+    from dqtcp.world.observation import observe
+    from dqtcp.world.scenario import preset
 
     sc = preset("paper-single" if n == 1 else "paper-kcov")
     world = World(sc, batch=batch, seed=0)
@@ -89,8 +90,9 @@ def pettingzoo_rate(seconds: float) -> float:
 
 
 def reference_rate(n: int, seconds: float) -> float:
-    from benchmarks.reference import ReferenceWorld
-    from dqtcp.scenario import preset
+    from tests.reference import ReferenceWorld
+
+    from dqtcp.world.scenario import preset
 
     sc = preset("paper-single" if n == 1 else "paper-kcov")
     world = ReferenceWorld(sc, list(sc.targets))

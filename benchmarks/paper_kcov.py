@@ -18,7 +18,7 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks.common import run_jobs, write_report
+from benchmarks.common import RESULTS, run_jobs, write_report
 
 COMMON = [
     "train.teacher=none",
@@ -38,12 +38,12 @@ LEARNERS: dict[str, list[str]] = {
     "shared": ["train.learner=shared", "train.updates_per_step=8", *COMMON],
     "vdn": ["train.learner=vdn", "train.updates_per_step=4", *[o for o in COMMON if not o.startswith("credit")]],
 }
-RESULTS = Path(__file__).parent / "results" / "paper_kcov.md"
+REPORT = RESULTS / "paper_kcov.md"
 
 
 def one_run(job: tuple[str, int, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     learner, seed, episodes = job
     overrides = [
@@ -74,9 +74,9 @@ def one_run(job: tuple[str, int, int]) -> dict[str, object]:
 
 
 def baselines() -> list[str]:
-    from dqtcp.evaluate import run_episodes
-    from dqtcp.policies import PlacementPolicy, RandomPolicy
-    from dqtcp.scenario import preset
+    from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+    from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov")
     rows = []
@@ -105,7 +105,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3000)
     p.add_argument("--learners", nargs="*", default=list(LEARNERS), choices=list(LEARNERS))
     p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
     jobs = [(learner, seed, args.episodes) for learner in args.learners for seed in range(args.seeds)]
     start = time.perf_counter()

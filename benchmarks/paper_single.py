@@ -18,7 +18,7 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks.common import run_jobs, write_report
+from benchmarks.common import RESULTS, run_jobs, write_report
 
 VARIANTS: dict[str, list[str]] = {
     "default": [],
@@ -27,12 +27,12 @@ VARIANTS: dict[str, list[str]] = {
     "no Double DQN": ["agent.double=false"],
     "huber loss": ["agent.loss=huber"],
 }
-RESULTS = Path(__file__).parent / "results" / "paper_single.md"
+REPORT = RESULTS / "paper_single.md"
 
 
 def one_run(job: tuple[str, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     variant, seed = job
     cfg = config.build(
@@ -83,7 +83,7 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=10, help="seeds of the default variant (ablations use half)")
     p.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
     jobs = [(v, s) for v in args.variants for s in range(args.seeds if v == "default" else max(1, args.seeds // 2))]
     start = time.perf_counter()

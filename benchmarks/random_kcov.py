@@ -8,7 +8,9 @@ each layout's end-of-episode k-coverage over the oracle's maximum for that layou
 of layouts where it reaches that maximum. Writes ``benchmarks/results/random_kcov.md`` and ``.json``.
 
     python -m benchmarks.random_kcov                          # the recipe, seeds 0 and 1: about 35 minutes
-    python -m benchmarks.random_kcov --configs examples/random-kcov.toml --seeds 0 1 2 3 4
+    python -m benchmarks.random_kcov --configs examples/random-kcov-teacher.toml --seeds 0 1 2 3 4
+
+Runs already in ``random_kcov.json`` for other configs or seeds are kept, so the table grows.
 """
 
 from __future__ import annotations
@@ -17,20 +19,18 @@ import argparse
 import copy
 import json
 import math
-import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
-RESULTS = Path(__file__).parent / "results"
 EXAMPLES = Path(__file__).parent.parent / "examples"
 LAYOUTS, LAYOUT_SEED = 1000, 2026
 
 
 def score(scenario: Any, policy: Any, layouts: Any) -> dict[str, float]:
     """Mean k-coverage ratio, share of layouts at the oracle's maximum, mean return and mean k-coverage."""
-    from dqtcp import heldout
+    from dqtcp.judge import heldout
 
     episodes = heldout.run(scenario, policy, layouts, seed=LAYOUT_SEED)
     ratio = episodes.k_coverage_ratio
@@ -48,8 +48,9 @@ def train_one(job: tuple[str, int, str]) -> dict[str, Any]:
     path, seed, out = job
     import torch
 
-    from dqtcp import config, heldout
-    from dqtcp.train import train
+    from dqtcp import config
+    from dqtcp.judge import heldout
+    from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
     cfg = config.load(Path(path), overrides=[f"train.seed={seed}"])
@@ -59,9 +60,9 @@ def train_one(job: tuple[str, int, str]) -> dict[str, Any]:
         last["state"] = copy.deepcopy(result.learner.state_dict())
         return False
 
-    start = time.process_time()
+    clock = Stopwatch()
     result = train(cfg, out=Path(out) / f"{Path(path).stem}-{seed}", progress=False, stop=remember)
-    cpu = time.process_time() - start
+    cpu = clock.cpu
     layouts = heldout.heldout_layouts(cfg.scenario, LAYOUTS, LAYOUT_SEED)
     row: dict[str, Any] = {
         "config": Path(path).stem,
@@ -79,9 +80,9 @@ def train_one(job: tuple[str, int, str]) -> dict[str, Any]:
 
 
 def baselines() -> list[dict[str, Any]]:
-    from dqtcp import heldout
-    from dqtcp.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
-    from dqtcp.scenario import preset
+    from dqtcp.judge import heldout
+    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov").replace(layout="random")
     layouts = heldout.heldout_layouts(sc, LAYOUTS, LAYOUT_SEED)
@@ -119,9 +120,13 @@ def main() -> None:
     rows = run_jobs(
         train_one, jobs, args.workers, lambda r: f"{r['config']} seed {r['seed']}: {r['kept']['ratio']:.3f}"
     )
+    saved = RESULTS / "random_kcov.json"
+    fresh = {(r["config"], r["seed"]) for r in rows}
+    if saved.is_file():  # runs of other configs or seeds stay in the table
+        rows += [r for r in json.loads(saved.read_text())["runs"] if (r["config"], r["seed"]) not in fresh]
     rows.sort(key=lambda r: (r["config"], r["seed"]))  # type: ignore[arg-type, return-value]
     base = baselines()
-    (RESULTS / "random_kcov.json").write_text(json.dumps({"runs": rows, "baselines": base}))
+    saved.write_text(json.dumps({"runs": rows, "baselines": base}))
     report(rows, base)
 
 

@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS, run_jobs, write_report
+
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
     "relational": EXAMPLES / "random-single.toml",
@@ -43,9 +44,10 @@ def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
     name, minutes, out = job
     import torch
 
-    from dqtcp import config, heldout
-    from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
-    from dqtcp.train import train
+    from dqtcp import config
+    from dqtcp.judge import heldout
+    from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
+    from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
     cfg = config.load(RUNS[name])
@@ -75,7 +77,6 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
     args = parser.parse_args()
-    from benchmarks.common import run_jobs, write_report
 
     jobs = [(name, args.minutes, str(args.out)) for name in args.only]
     rows = run_jobs(

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS
+
 BATCH = 1024
 N_VALUES = (1, 2, 4, 8, 16, 32, 64)
 M_VALUES = (5, 20, 50, 100, 200, 500)
@@ -26,9 +27,9 @@ ORACLE_N = (1, 2, 4, 8, 16)
 
 def step_cost(seconds: float, with_obs: bool, **scenario: object) -> float:
     """Microseconds per environment-step at B = 1024 for a scenario with random layouts."""
-    from dqtcp.engine import World
-    from dqtcp.observation import observe
-    from dqtcp.scenario import Scenario
+    from dqtcp.world.engine import World
+    from dqtcp.world.observation import observe
+    from dqtcp.world.scenario import Scenario
 
     sc = Scenario(layout="random", **scenario)  # type: ignore[arg-type]
     world = World(sc, batch=BATCH, seed=0)
@@ -46,8 +47,8 @@ def step_cost(seconds: float, with_obs: bool, **scenario: object) -> float:
 
 def oracle_cost(n: int) -> float:
     """Seconds to solve the exact placement of n UAVs on paper-kcov's targets."""
-    from dqtcp import oracle
-    from dqtcp.scenario import preset
+    from dqtcp.judge import oracle
+    from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov").replace(n_uavs=n, k=min(2, n))
     start = time.perf_counter()

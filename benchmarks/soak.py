@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS, write_report
 
 
 def rss_mb() -> float:
@@ -32,7 +32,7 @@ def rss_mb() -> float:
 def soak(episodes: int, folder: Path) -> tuple[list[tuple[int, float]], float]:
     """(episode, RSS MB) samples of one long run, and its wall time."""
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     cfg = config.build(
         overrides=[
@@ -58,7 +58,7 @@ def soak(episodes: int, folder: Path) -> tuple[list[tuple[int, float]], float]:
 def checkpoint_cost(folder: Path) -> tuple[float, float]:
     """Wall time of the default paper-single run with its checkpoints, and with one at the end only."""
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     times = []
     for every in (100, 0):
@@ -102,7 +102,6 @@ def main() -> None:
         "is sampled at each of 200 greedy evaluations; the replay buffer (100,000 transitions) is full "
         "long before 20% of the run. Written by `python -m benchmarks.soak`."
     )
-    from benchmarks.common import write_report
 
     write_report(RESULTS / "soak.md", header, table, ("episode", "RSS MB"), [(e, f"{m:.1f}") for e, m in samples[::20]])
     import matplotlib.pyplot as plt

@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
+from benchmarks.common import RESULTS, write_report
+
 SWEEP = """preset = "paper-single"
 seeds = [0, 1, 2, 3, 4, 5, 6, 7]
 [set]
@@ -37,8 +38,8 @@ def ray_start_stop() -> float:
 
 def measure(episodes: int, root: Path) -> dict[str, object]:
     """Wall times of the serial loop and of both 2-worker sweeps, and whether the backends agree."""
-    from dqtcp import sweep
-    from dqtcp.train import train
+    from dqtcp.experiments import sweep
+    from dqtcp.learn.train import train
 
     path = root / f"speed{episodes}.toml"
     path.write_text(SWEEP.format(episodes=episodes))
@@ -86,7 +87,6 @@ def main() -> None:
         f"2-worker sweeps; the ratio is to the serial time. Ray's own start and stop cost {ray_cost:.1f} s of "
         "each Ray sweep. Written by `python -m benchmarks.sweep_speed`."
     )
-    from benchmarks.common import write_report
 
     per_run = [(r["episodes"], *(f"{float(r[k]):.1f}" for k in ("serial", "local", "ray"))) for r in rows]  # type: ignore[arg-type]
     write_report(RESULTS / "sweep.md", header, "\n".join(lines), ("episodes", "serial s", "local s", "ray s"), per_run)

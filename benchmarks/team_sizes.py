@@ -15,7 +15,9 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results" / "team_sizes.md"
+from benchmarks.common import RESULTS
+
+REPORT = RESULTS / "team_sizes.md"
 COMBINATIONS = [  # n, k, m, width = height, max_steps
     (4, 2, 5, 20, 30),
     (2, 1, 3, 16, 30),
@@ -34,9 +36,11 @@ def main() -> None:
     args = parser.parse_args()
     import torch
 
-    from dqtcp import checkpoints, config, heldout
-    from dqtcp.learners import make_learner
-    from dqtcp.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp import config
+    from dqtcp.judge import heldout
+    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp.learn.learners import make_learner
+    from dqtcp.rundir import checkpoints
 
     torch.set_num_threads(1)
     trained = config.load(args.run / "config.toml")
@@ -80,8 +84,8 @@ def main() -> None:
     ).replace("{args.seed}", str(args.seed))
     table = "| combination | policy | k-coverage / oracle | layouts at the maximum | return |\n|---|---|---|---|---|\n"
     table += "\n".join("| " + " | ".join(r) + " |" for r in rows)
-    RESULTS.write_text(f"{header}\n\n{table}\n")
-    print(f"wrote {RESULTS}")
+    REPORT.write_text(f"{header}\n\n{table}\n")
+    print(f"wrote {REPORT}")
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks.common import run_jobs, write_report
+from benchmarks.common import RESULTS, run_jobs, write_report
 
-RESULTS = Path(__file__).parent / "results" / "training.md"
+REPORT = RESULTS / "training.md"
 OURS = {
     "dqtcp default": ["train.episodes=3000", "train.eval_every=20"],
     "dqtcp throughput": [
@@ -41,7 +41,7 @@ OURS = {
 
 def ours(job: tuple[str, int, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     name, seed, _ = job
     cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])
@@ -70,8 +70,8 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     from stable_baselines3.common.callbacks import BaseCallback
 
     import dqtcp
-    from dqtcp import oracle
-    from dqtcp.engine import optimality_score
+    from dqtcp.judge import oracle
+    from dqtcp.world.engine import optimality_score
 
     _, seed, cap = job
     torch.set_num_threads(1)
@@ -145,7 +145,7 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
     runners = [*OURS, "SB3 DQN"]
     jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]

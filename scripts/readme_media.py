@@ -11,12 +11,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from dqtcp import config, render
-from dqtcp.engine import World
-from dqtcp.policies import PlacementPolicy
-from dqtcp.runs import load_learner
-from dqtcp.scenario import preset
-from dqtcp.train import train
+from dqtcp import config
+from dqtcp.envs import render
+from dqtcp.judge.policies import PlacementPolicy
+from dqtcp.learn.train import load_learner, train
+from dqtcp.world.engine import World
+from dqtcp.world.scenario import preset
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"

@@ -8,7 +8,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 import pytest
 from hypothesis import HealthCheck, settings
 
-from dqtcp.scenario import Scenario
+from dqtcp.world.scenario import Scenario
 
 # Fuzz budgets: a fixed number of examples from a fixed seed in the test command, more with
 # --hypothesis-profile=long.

@@ -2,7 +2,7 @@ import pytest
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
-from dqtcp.scenario import PRESETS, Scenario, preset
+from dqtcp.world.scenario import PRESETS, Scenario, preset
 
 
 def test_presets_match_the_spec():
@@ -86,6 +86,18 @@ def test_invalid_input_names_the_key_and_the_allowed_range(overrides, key, words
     assert words in str(err.value)
 
 
+def test_a_choice_built_in_code_is_checked_against_its_type():
+    from dqtcp.settings import choices
+
+    assert choices(config.AgentConfig, "network") == ("auto", "set", "relational", "team")
+    with pytest.raises(ConfigError, match=r"agent\.network.*one of 'auto', 'set'"):
+        config.AgentConfig(network="bogus")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"train\.learner.*'vdn'"):
+        config.TrainConfig(learner="qmix")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="credit"):
+        Scenario(credit="everyone")  # type: ignore[arg-type]
+
+
 def test_unknown_preset_lists_the_presets():
     with pytest.raises(ConfigError, match="paper-single"):
         config.build(preset="paper-double")
@@ -105,7 +117,7 @@ def test_config_file_errors(tmp_path):
 
 
 def test_every_preset_is_valid_and_documented():
-    from dqtcp.scenario import PRESET_NOTES
+    from dqtcp.world.scenario import PRESET_NOTES
 
     assert set(PRESETS) == set(PRESET_NOTES)
     assert set(PRESETS) == set(config.RECIPES) == set(config.RECIPE_NOTES)

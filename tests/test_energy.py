@@ -5,12 +5,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dqtcp import engine, oracle
 from dqtcp.errors import ConfigError
-from dqtcp.evaluate import run_episodes
-from dqtcp.observation import obs_bounds, observe
-from dqtcp.policies import PlacementPolicy, RandomPolicy
-from dqtcp.scenario import Scenario, preset
+from dqtcp.judge import oracle
+from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+from dqtcp.world import engine
+from dqtcp.world.observation import obs_bounds, observe
+from dqtcp.world.scenario import Scenario, preset
 
 
 @st.composite
@@ -148,7 +149,7 @@ def test_with_an_energy_cost_a_learned_policy_spends_less_energy_for_the_same_co
     import dataclasses
 
     from dqtcp import config
-    from dqtcp.train import train
+    from dqtcp.learn.train import train
 
     # Two UAVs, two targets that one UAV covers from one cell: the second UAV adds nothing, and with an
     # energy cost it should learn to stay landed on its charging cell instead of flying about.

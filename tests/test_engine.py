@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from dqtcp import engine
-from dqtcp.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
 from dqtcp.errors import DqtcpError
-from dqtcp.observation import observe
-from dqtcp.scenario import Scenario
+from dqtcp.world import engine
+from dqtcp.world.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
+from dqtcp.world.observation import observe
+from dqtcp.world.scenario import Scenario
 
 
 def world_at(uavs, targets, **kw) -> World:

@@ -12,13 +12,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dqtcp import config, engine
+from dqtcp import config
+from dqtcp.envs.gym_env import TargetCoverageEnv
+from dqtcp.envs.pettingzoo_env import TargetCoverageParallelEnv
 from dqtcp.errors import DqtcpError
-from dqtcp.gym_env import TargetCoverageEnv
-from dqtcp.observation import obs_bounds, observe
-from dqtcp.pettingzoo_env import TargetCoverageParallelEnv
-from dqtcp.scenario import Scenario
 from dqtcp.settings import tomllib
+from dqtcp.world import engine
+from dqtcp.world.observation import obs_bounds, observe
+from dqtcp.world.scenario import Scenario
 
 finite = st.floats(min_value=-100, max_value=100, allow_nan=False)
 

@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from dqtcp import engine, heldout
 from dqtcp.cli import main
 from dqtcp.errors import ConfigError, DqtcpError
-from dqtcp.scenario import Scenario
+from dqtcp.judge import heldout
+from dqtcp.world import engine
+from dqtcp.world.scenario import Scenario
 
 RANDOM = Scenario(width=8, height=8, n_targets=3, radius=2.0, max_steps=12, layout="random", holdout=0.1)
 
@@ -82,7 +83,7 @@ def test_evaluate_heldout_writes_a_histogram_and_per_layout_scores(tmp_path, cap
 
 
 def test_grid_observation_shows_what_the_vector_shows():
-    from dqtcp.observation import decode, obs_bounds, observe
+    from dqtcp.world.observation import decode, obs_bounds, observe
 
     vector = RANDOM.replace(n_uavs=2, k=2)
     grid = vector.replace(observation="grid")
@@ -121,8 +122,8 @@ def test_a_policy_trained_on_random_layouts_beats_the_baselines_on_heldout_layou
     import dataclasses
 
     from dqtcp import config
-    from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
-    from dqtcp.train import train
+    from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
+    from dqtcp.learn.train import train
 
     overrides = [
         "train.episodes=3000",

@@ -6,11 +6,11 @@ import torch
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
-from dqtcp.evaluate import run_episodes
-from dqtcp.learners import make_learner
-from dqtcp.policies import PlacementPolicy, RandomPolicy
-from dqtcp.scenario import Scenario, preset
-from dqtcp.train import train
+from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+from dqtcp.learn.learners import make_learner
+from dqtcp.learn.train import train
+from dqtcp.world.scenario import Scenario, preset
 
 # One target two cells above the base: one UAV reaches it in one move, the other needs three (around
 # it), and only both scanning together earn the k-coverage reward.
@@ -94,8 +94,8 @@ def test_greedy_placement_baseline_reaches_the_oracle_k_coverage():
 @pytest.mark.parametrize("relational", [False, True])
 @pytest.mark.parametrize("embedding", [0, 8])
 def test_set_network_does_not_depend_on_the_order_of_the_targets(relational, embedding):
-    from dqtcp.dqn import TargetFeatures, q_network
-    from dqtcp.observation import obs_size, target_slice
+    from dqtcp.learn.networks import TargetFeatures, q_network
+    from dqtcp.world.observation import obs_size, target_slice
 
     sc = Scenario(n_uavs=2, k=2, n_targets=4)
     start, m = target_slice(sc)
@@ -112,7 +112,7 @@ def test_set_network_does_not_depend_on_the_order_of_the_targets(relational, emb
 
 
 def test_offset_embedding_gives_every_exact_cell_offset_its_own_row():
-    from dqtcp.dqn import TargetFeatures, TargetSetQNetwork
+    from dqtcp.learn.networks import TargetFeatures, TargetSetQNetwork
 
     net = TargetSetQNetwork(10, TargetFeatures(2, 1, (19, 9)), 6, (8,), embedding=4)
     cells = torch.stack(torch.meshgrid(torch.arange(-19, 20), torch.arange(-9, 10), indexing="ij"), -1).reshape(-1, 2)
@@ -132,7 +132,7 @@ def test_grid_observation_gets_a_cnn_and_every_learner_trains_on_it(small):
 
 
 def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
-    from dqtcp.dqn import learning_rate
+    from dqtcp.learn.dqn import learning_rate
 
     base = [
         "scenario.max_steps=8",
@@ -157,17 +157,17 @@ def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
 
 
 def _team_features(sc: Scenario):
-    from dqtcp.dqn import TargetFeatures
-    from dqtcp.observation import obs_size, target_slice
+    from dqtcp.learn.networks import TargetFeatures
+    from dqtcp.world.observation import obs_size, target_slice
 
     start, m = target_slice(sc)
     return TargetFeatures(start, m, (sc.width - 1, sc.height - 1), obs_size(sc))
 
 
 def test_team_network_reads_targets_and_other_uavs_as_sets_with_no_weight_tied_to_n_m_or_grid():
-    from dqtcp import engine
-    from dqtcp.dqn import TeamQNetwork
-    from dqtcp.observation import observe
+    from dqtcp.learn.networks import TeamQNetwork
+    from dqtcp.world import engine
+    from dqtcp.world.observation import observe
 
     sc = Scenario(n_uavs=4, k=2, n_targets=5, layout="random")
     torch.manual_seed(0)
@@ -208,8 +208,8 @@ def test_every_learner_trains_the_team_network():
 
 
 def test_greedy_placement_goes_around_a_uav_parked_in_its_way():
-    from dqtcp import engine
-    from dqtcp.observation import observe
+    from dqtcp.world import engine
+    from dqtcp.world.observation import observe
 
     sc = Scenario(width=9, height=9, n_uavs=2, k=2, layout="explicit", targets=((0, 8),), n_targets=1, base=(4, 4))
     world = engine.World(sc, batch=1)
@@ -222,7 +222,7 @@ def test_greedy_placement_goes_around_a_uav_parked_in_its_way():
 
 
 def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_held_out_layouts():
-    from dqtcp import heldout
+    from dqtcp.judge import heldout
 
     sc = preset("paper-kcov").replace(layout="random")
     episodes = heldout.run(sc, PlacementPolicy(sc, "k_coverage"), heldout.heldout_layouts(sc, 200, 7))
@@ -241,3 +241,20 @@ def test_the_paper_kcov_preset_trains_to_full_k_coverage_by_itself(seed):
     assert "kept_from" not in result.final  # the last weights, not a kept evaluation
     assert result.final["k_coverage"] == 1.0
     assert result.final["return"] >= 0.98 * greedy["return"]
+
+
+def test_every_network_the_config_names_is_built_by_the_registry():
+    from dqtcp.learn.learners import _targets
+    from dqtcp.learn.networks import NETWORKS, network_for
+    from dqtcp.settings import choices
+    from dqtcp.world.observation import obs_size
+
+    assert set(NETWORKS) == set(choices(config.AgentConfig, "network"))
+    sc = Scenario(n_uavs=3, k=2, n_targets=4)
+    x = torch.rand(5, obs_size(sc)) * 2 - 1
+    for name in NETWORKS:
+        agent = config.AgentConfig(network=name, hidden=(16,))
+        net = network_for(agent, obs_size(sc), 6, _targets(agent, sc))
+        assert net(x).shape == (5, 6), name
+    with pytest.raises(ValueError, match="'team' reads the vector observation's targets"):
+        network_for(config.AgentConfig(network="team"), obs_size(sc), 6, None)

@@ -4,10 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from dqtcp import engine, oracle
-from dqtcp.engine import World
 from dqtcp.errors import ConfigError
-from dqtcp.scenario import Scenario, preset
+from dqtcp.judge import oracle
+from dqtcp.world import engine
+from dqtcp.world.engine import World
+from dqtcp.world.scenario import Scenario, preset
 
 
 def replay(scenario: Scenario, actions, targets=None) -> float:

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from benchmarks.reference import ReferenceWorld
+from tests.reference import ReferenceWorld
 
-from dqtcp.engine import World
-from dqtcp.scenario import Scenario
+from dqtcp.world.engine import World
+from dqtcp.world.scenario import Scenario
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -4,9 +4,9 @@ import pytest
 from PIL import Image
 
 import dqtcp
-from dqtcp import engine
 from dqtcp.cli import main
-from dqtcp.render import HEADER_PX, TARGET_K, TARGET_NONE, TARGET_PARTIAL, UAV_COLOURS
+from dqtcp.envs.render import HEADER_PX, TARGET_K, TARGET_NONE, TARGET_PARTIAL, UAV_COLOURS
+from dqtcp.world import engine
 
 PX = 24
 
@@ -71,8 +71,8 @@ def test_render_command_writes_a_gif_with_every_step(policy, tmp_path):
 def test_render_oracle_policy_earns_the_optimum(tmp_path, capsys):
     out = tmp_path / "oracle.gif"
     assert main(["render", "--preset", "paper-single", "--policy", "oracle", "--out", str(out)]) == 0
-    from dqtcp.evaluate import run_episodes
-    from dqtcp.policies import OraclePolicy
+    from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.judge.policies import OraclePolicy
 
     sc = dqtcp.preset("paper-single")
     assert run_episodes(sc, OraclePolicy(sc), 1).summary()["optimality"] == 1.0

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dqtcp.replay import ReplayBuffer
+from dqtcp.learn.replay import ReplayBuffer
 
 
 def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
@@ -78,8 +78,8 @@ def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
     import torch
 
     from dqtcp import config
-    from dqtcp.dqn import demonstration_loss
-    from dqtcp.replay import Batch
+    from dqtcp.learn.dqn import demonstration_loss
+    from dqtcp.learn.replay import Batch
 
     agent = config.build(overrides=["agent.demo_margin=0.5", "agent.demo_weight=2"]).agent
     q = torch.tensor([[1.0, 3.0, 0.0], [1.0, 0.0, 0.2], [5.0, 0.0, 0.0]])

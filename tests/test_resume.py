@@ -14,18 +14,21 @@ import pytest
 import torch
 
 from conftest import SMALL
-from dqtcp import checkpoints, config
+from dqtcp import config
 from dqtcp.cli import main
 from dqtcp.errors import CheckpointError, RunError, TrainingDiverged
-from dqtcp.scenario import Scenario
-from dqtcp.train import resume, train
+from dqtcp.learn.train import resume, train
+from dqtcp.rundir import checkpoints
+from dqtcp.world.scenario import Scenario
 
 # Runs dqtcp's CLI in a fresh process that SIGKILLs itself at a chosen point:
 #   step:N    before the N-th step of the engine batch
 #   write:N   in the N-th atomic write (checkpoint or summary), with the temporary file half written
 RUNNER = """
 import os, signal, sys
-from dqtcp import checkpoints, cli, engine, runs
+from dqtcp.rundir import checkpoints, runs
+from dqtcp import cli
+from dqtcp.world import engine
 
 mode, count = sys.argv[1].split(":")
 count = int(count)

@@ -11,9 +11,10 @@ from pathlib import Path
 import pytest
 
 from conftest import SMALL
-from dqtcp import config, sweep, sweep_report
+from dqtcp import config
 from dqtcp.cli import main
 from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.experiments import sweep, sweep_report
 
 TINY = ["train.episodes=48", "train.eval_every=16", "train.learning_starts=100", "agent.epsilon_decay_episodes=24"]
 

@@ -6,17 +6,18 @@ import numpy as np
 import pytest
 import torch
 
-from dqtcp import config, engine
+from dqtcp import config
 from dqtcp.errors import ConfigError
-from dqtcp.observation import observe
-from dqtcp.replay import Batch
-from dqtcp.scenario import Scenario
-from dqtcp.symmetry import ACTION_MAPS, Symmetries
-from dqtcp.train import train
+from dqtcp.learn.replay import Batch
+from dqtcp.learn.symmetry import ACTION_MAPS, Symmetries
+from dqtcp.learn.train import train
+from dqtcp.world import engine
+from dqtcp.world.observation import observe
+from dqtcp.world.scenario import Scenario
 
 
 def _image(cells: np.ndarray, transforms: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Cells (B, k, 2) under one transform per row, as the docstring of dqtcp.symmetry defines them."""
+    """Cells (B, k, 2) under one transform per row, as the docstring of dqtcp.learn.symmetry defines them."""
     x, y = cells[..., 0].copy(), cells[..., 1].copy()
     swap, flip_x, flip_y = (
         (transforms // 4)[:, None] == 1,

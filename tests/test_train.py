@@ -1,12 +1,13 @@
+import csv
 import dataclasses
 
 import pytest
 import torch
 
 from dqtcp import config
-from dqtcp.evaluate import run_episodes
-from dqtcp.policies import RandomPolicy, ScanInPlacePolicy
-from dqtcp.train import train
+from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
+from dqtcp.learn.train import train
 
 QUICK = ["train.episodes=240", "agent.epsilon_decay_episodes=120", "train.learning_starts=300", "train.eval_every=16"]
 
@@ -57,6 +58,21 @@ def test_run_folder_holds_what_later_tools_read(small, tmp_path):
     rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("episode,return,k_coverage,mean_k_coverage") and len(rows) == 33
     assert config.load(tmp_path / "run" / "config.toml").scenario == small
+
+
+def test_the_logs_carry_every_metric_of_the_vocabulary(small, tmp_path):
+    from dqtcp.world import metrics
+
+    train(quick(small, "train.episodes=32"), out=tmp_path / "run", progress=False)
+    with (tmp_path / "run" / "metrics.csv").open(newline="") as fh:
+        episode_columns = next(csv.reader(fh))
+    with (tmp_path / "run" / "eval.csv").open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        evaluation = list(reader)
+    assert set(metrics.EPISODE) <= set(episode_columns)
+    assert set(metrics.EVALUATION) <= set(reader.fieldnames or ())
+    last = evaluation[-1]  # steps and coverage_per_energy once never reached eval.csv
+    assert float(last["steps"]) == small.max_steps and float(last["coverage_per_energy"]) >= 0
 
 
 def test_several_uavs_train_as_independent_learners():

@@ -13,10 +13,10 @@ import pettingzoo
 from gymnasium.envs.registration import register, registry
 
 from dqtcp.errors import CheckpointError, ConfigError, DqtcpError, RunError
-from dqtcp.scenario import PRESETS, Scenario, preset
+from dqtcp.world.scenario import PRESETS, Scenario, preset
 
 if TYPE_CHECKING:
-    from dqtcp.pettingzoo_env import TargetCoverageParallelEnv
+    from dqtcp.envs.pettingzoo_env import TargetCoverageParallelEnv
 
 __version__ = "0.1.0"
 ENV_ID = "dqtcp/TargetCoverage-v0"
@@ -36,16 +36,16 @@ __all__ = [
 ]
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="dqtcp.gym_env:TargetCoverageEnv")
+    register(id=ENV_ID, entry_point="dqtcp.envs.gym_env:TargetCoverageEnv")
 
 if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
-    pettingzoo.register("parallel", ENV_ID, entry_point="dqtcp.pettingzoo_env:TargetCoverageParallelEnv")
+    pettingzoo.register("parallel", ENV_ID, entry_point="dqtcp.envs.pettingzoo_env:TargetCoverageParallelEnv")
 
 
 def parallel_env(
     scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
 ) -> TargetCoverageParallelEnv:
     """The PettingZoo ParallelEnv of n UAVs; ``scenario`` is a Scenario or a preset name."""
-    from dqtcp.pettingzoo_env import parallel_env as make
+    from dqtcp.envs.pettingzoo_env import parallel_env as make
 
     return make(scenario, render_mode=render_mode, **overrides)

@@ -4,18 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dqtcp import config as config_mod
+from dqtcp import settings
 from dqtcp.errors import DqtcpError, RunError, TrainingInterrupted
-from dqtcp.scenario import PRESET_NOTES, PRESETS
+from dqtcp.world import metrics
+from dqtcp.world.scenario import PRESET_NOTES, PRESETS
 
 if TYPE_CHECKING:
-    from dqtcp.train import TrainResult
+    from dqtcp.learn.train import TrainResult
 
 POLICIES = ("greedy", "random", "placement", "oracle")
 EXAMPLES = {
@@ -34,6 +35,50 @@ EXAMPLES = {
     "sweep-report": "examples:\n  dqtcp sweep-report sweeps/sweep-radius",
     "oracle": "examples:\n  dqtcp oracle --preset paper-single --json\n  dqtcp oracle --preset paper-single --set radius=3",
 }
+
+
+MAX_EPISODES = 100_000
+"""Most episodes (or held-out layouts) one evaluate plays: about a minute of oracle work per 10,000."""
+MAX_RENDERED = 100
+"""Most episodes one GIF holds (each frame is a picture in memory)."""
+
+
+def _count(limit: int) -> Any:
+    """An argparse type: a whole number in [1, limit]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text[:40]!r}") from None
+        if not 1 <= value <= limit:
+            raise argparse.ArgumentTypeError(f"must be in [1, {limit:,}], got {value}")
+        return value
+
+    return parse
+
+
+def _fps(text: str) -> float:
+    """An argparse type: frames per second, a finite number in [0.2, 60]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
+    if not 0.2 <= value <= 60:  # also refuses NaN
+        raise argparse.ArgumentTypeError(f"must be in [0.2, 60], got {text[:40]}")
+    return value
+
+
+def _gif(text: str) -> Path:
+    """An argparse type: a .gif file to write, in a folder that exists."""
+    path = Path(text)
+    if path.suffix.lower() != ".gif":
+        raise argparse.ArgumentTypeError(f"must name a .gif file, got {text[:200]!r}")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text[:200]!r} is a folder; name a .gif file in it")
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"the folder {str(path.parent)[:200]!r} does not exist")
+    return path
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -62,7 +107,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="seed of the run (same as --set train.seed=S)")
     p.add_argument("--episodes", type=int, help="training episodes (same as --set train.episodes=N)")
     p.add_argument(
-        "--learner", choices=("independent", "shared", "vdn"), help="multi-UAV learner (same as --set train.learner=L)"
+        "--learner",
+        choices=settings.choices(config_mod.TrainConfig, "learner"),
+        help="multi-UAV learner (same as --set train.learner=L)",
     )
     p.add_argument("--out", type=Path, help="run folder to write (default runs/PRESET-seedS)")
     p.add_argument("--force", action="store_true", help="replace the run folder if it exists")
@@ -81,7 +128,13 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("run", type=Path, help="run folder written by dqtcp train")
-    p.add_argument("--episodes", "--count", type=int, default=10, help="episodes, or layouts with heldout (default 10)")
+    p.add_argument(
+        "--episodes",
+        "--count",
+        type=_count(MAX_EPISODES),
+        default=10,
+        help=f"episodes, or layouts with heldout (default 10, at most {MAX_EPISODES:,})",
+    )
     p.add_argument(
         "--layouts",
         choices=("fixed", "random", "heldout"),
@@ -126,14 +179,19 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--policy", choices=POLICIES, help="greedy (a run's, the default with a run), random, placement or oracle"
     )
-    p.add_argument("--episodes", type=int, default=1, help="episodes to record (default 1)")
+    p.add_argument(
+        "--episodes",
+        type=_count(MAX_RENDERED),
+        default=1,
+        help=f"episodes to record (default 1, at most {MAX_RENDERED})",
+    )
     p.add_argument(
         "--layouts", choices=("fixed", "random"), default="fixed", help="the scenario's layout or fresh random ones"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of random layouts and the random policy")
-    p.add_argument("--out", type=Path, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)")
+    p.add_argument("--out", type=_gif, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)")
     p.add_argument("--live", action="store_true", help="also show the episodes in a window")
-    p.add_argument("--fps", type=float, default=6.0, help="frames per second (default 6)")
+    p.add_argument("--fps", type=_fps, default=6.0, help="frames per second (default 6, from 0.2 to 60)")
 
     p = sub.add_parser(
         "plot",
@@ -183,7 +241,8 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.Run
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from dqtcp.train import resume, train
+    from dqtcp.learn.train import resume, train
+    from dqtcp.rundir.runs import replace_run_folder
 
     if args.resume is not None:
         given = [
@@ -215,7 +274,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if out.exists():
         if not args.force:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
-        shutil.rmtree(out)
+        replace_run_folder(out)
     return _report(train(cfg, out=out, progress=not args.quiet), out)
 
 
@@ -223,7 +282,7 @@ def _report(result: TrainResult, out: Path) -> int:
     final = result.final
     print(f"trained {result.episodes} episodes in {result.wall_time:.1f} s -> {out}")
     _print_table(
-        {k: final[k] for k in ("return", "optimum", "optimality", "k_coverage", "mean_k_coverage") if k in final},
+        {k: final[k] for k in metrics.HEADLINE if k in final},
         "greedy policy",
     )
     print(f"plots: {out / 'reward.png'}  {out / 'kcoverage.png'}")
@@ -231,8 +290,8 @@ def _report(result: TrainResult, out: Path) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from dqtcp.evaluate import run_episodes
-    from dqtcp.runs import load_learner
+    from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.learn.train import load_learner
 
     if args.episodes < 1:
         raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
@@ -250,7 +309,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> int:
-    from dqtcp import heldout
+    from dqtcp.judge import heldout
 
     if args.layouts_file is not None:
         layouts, source = heldout.read_layouts(args.layouts_file, scenario), str(args.layouts_file)
@@ -284,7 +343,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
 
 
 def cmd_oracle(args: argparse.Namespace) -> int:
-    from dqtcp import oracle
+    from dqtcp.judge import oracle
 
     cfg = _load(args)
     sc = cfg.scenario
@@ -324,16 +383,13 @@ def cmd_oracle(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from dqtcp import engine, render
-    from dqtcp.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+    from dqtcp.envs import render
+    from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+    from dqtcp.world import engine
 
-    if args.episodes < 1:
-        raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.fps <= 0:
-        raise DqtcpError(f"--fps must be > 0, got {args.fps}")
     policy_name = args.policy or ("greedy" if args.run else "placement")
     if args.run is not None:
-        from dqtcp.runs import load_learner
+        from dqtcp.learn.train import load_learner
 
         cfg, learner = load_learner(args.run)
         if args.overrides or args.config or args.preset:
@@ -362,8 +418,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from dqtcp.plots import plot_runs
-    from dqtcp.runs import require_run
+    from dqtcp.rundir.plots import plot_runs
+    from dqtcp.rundir.runs import require_run
 
     folders = [require_run(f) for f in args.runs]
     out = args.out or (folders[0] if len(folders) == 1 else Path("plots"))
@@ -373,7 +429,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dqtcp import sweep, sweep_report
+    from dqtcp.experiments import sweep, sweep_report
 
     plan = sweep.load(args.file, out=args.out)
     width = max(len(t.name) for t in plan.trials)
@@ -398,7 +454,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
-    from dqtcp import sweep_report
+    from dqtcp.experiments import sweep_report
 
     paths = sweep_report.write(args.sweep, args.out)
     print(sweep_report.table(paths[0].parent), end="")
@@ -451,20 +507,59 @@ COMMANDS = {
 }
 
 
+MESSAGE_LIMIT = 600
+"""Characters of an error message shown; a huge bad value is not echoed back whole."""
+
+
+def _say(text: str) -> None:
+    if len(text) > MESSAGE_LIMIT:
+        text = text[:MESSAGE_LIMIT] + f"... ({len(text) - MESSAGE_LIMIT} more characters)"
+    print(text, file=sys.stderr)
+
+
+def _crash_report(exc: BaseException) -> Path | None:
+    """Save the traceback of an unexpected error where the user can find it and send it."""
+    import tempfile
+    import time
+    import traceback
+
+    try:
+        with tempfile.NamedTemporaryFile(
+            "w", prefix=f"dqtcp-crash-{time.strftime('%Y%m%d-%H%M%S')}-", suffix=".txt", delete=False
+        ) as fh:
+            fh.write(f"dqtcp {' '.join(sys.argv)}\n\n" + "".join(traceback.format_exception(exc)))
+    except OSError:
+        return None
+    return Path(fh.name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; a DqtcpError becomes one line on stderr and exit code 2."""
+    """Run the command line: a DqtcpError or a file the system refuses becomes one line on stderr and
+    exit code 2; anything unexpected becomes one line too, with its traceback saved to a file."""
     args = parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
     except TrainingInterrupted as exc:
-        print(f"dqtcp: {exc}", file=sys.stderr)
+        _say(f"dqtcp: {exc}")
         return 130
     except DqtcpError as exc:
-        print(f"dqtcp: error: {exc}", file=sys.stderr)
+        _say(f"dqtcp: error: {exc}")
         return 2
     except KeyboardInterrupt:
-        print("dqtcp: interrupted", file=sys.stderr)
+        _say("dqtcp: interrupted")
         return 130
+    except OSError as exc:
+        where = f": {exc.filename}" if exc.filename else ""
+        _say(f"dqtcp: error: {exc.strerror or exc}{where}")
+        return 2
+    except MemoryError:
+        _say("dqtcp: error: out of memory; ask for fewer episodes, environments or a smaller world")
+        return 2
+    except Exception as exc:
+        report = _crash_report(exc)
+        saved = f"; the traceback is in {report}" if report is not None else ""
+        _say(f"dqtcp: internal error: {type(exc).__name__}: {exc}{saved}. Please report it with that file.")
+        return 3
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 A config file is TOML with up to three tables and an optional base preset::
 
     preset = "paper-single"      # start from a preset (default: paper-single)
-    [scenario]                   # any field of dqtcp.scenario.Scenario
+    [scenario]                   # any field of dqtcp.world.scenario.Scenario
     radius = 5
     [agent]                      # any field of AgentConfig
     lr = 0.001
@@ -25,11 +25,18 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from dqtcp import scenario as scenario_mod
 from dqtcp import settings
 from dqtcp.errors import ConfigError
-from dqtcp.scenario import Scenario
-from dqtcp.settings import require, setting, tomllib
+from dqtcp.settings import check_choices, require, setting
+from dqtcp.world import scenario as scenario_mod
+from dqtcp.world.scenario import Scenario
+
+NetworkName = Literal["auto", "set", "relational", "team"]
+"""Every Q-network (``agent.network``); :mod:`dqtcp.learn.networks` has one builder per name."""
+LearnerName = Literal["independent", "shared", "vdn"]
+"""Every multi-UAV learner (``train.learner``)."""
+SET_NETWORKS: tuple[NetworkName, ...] = ("set", "relational", "team")
+"""The networks that read the vector observation's targets as a set (the grid has its CNN)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +56,7 @@ class AgentConfig:
         "epsilon ** (1 + spread * i / (B - 1)), so some keep exploring while others exploit (0 = one rate)",
     )
     hidden: tuple[int, ...] = setting((128, 128), "hidden layer sizes of the Q-network")
-    network: Literal["auto", "set", "relational", "team"] = setting(
+    network: NetworkName = setting(
         "auto",
         "'auto': an MLP for the vector observation, a CNN for the grid; 'set': the vector's targets read as a "
         "set (one shared encoder per target, summed), so a policy does not depend on the targets' order; "
@@ -83,6 +90,7 @@ class AgentConfig:
     demo_weight: float = setting(1.0, "weight of that large-margin loss beside the TD loss (0 = TD learning only)")
 
     def __post_init__(self) -> None:
+        check_choices(self, "agent")
         require(math.isfinite(self.lr) and self.lr > 0, "agent.lr", f"must be > 0, got {self.lr}")
         require(math.isfinite(self.lr_end) and self.lr_end >= 0, "agent.lr_end", f"must be >= 0, got {self.lr_end}")
         require(self.lr_decay_episodes >= 1, "agent.lr_decay_episodes", f"must be >= 1, got {self.lr_decay_episodes}")
@@ -106,22 +114,16 @@ class AgentConfig:
             f"must be a non-empty list of sizes in [1, 8192], got {list(self.hidden)}",
         )
         require(
-            self.network in ("auto", "set", "relational", "team"),
-            "agent.network",
-            f"must be 'auto', 'set', 'relational' or 'team', got {self.network!r}",
-        )
-        require(
             0 <= self.offset_embedding <= 1024,
             "agent.offset_embedding",
             f"must be in [0, 1024], got {self.offset_embedding}",
         )
         require(
-            self.offset_embedding == 0 or self.network in ("set", "relational", "team"),
+            self.offset_embedding == 0 or self.network in SET_NETWORKS,
             "agent.offset_embedding",
-            f"applies to network = 'set', 'relational' or 'team', not {self.network!r}",
+            f"applies to network = {', '.join(map(repr, SET_NETWORKS[:-1]))} or {SET_NETWORKS[-1]!r}, not {self.network!r}",
         )
         require(1 <= self.batch_size <= 65536, "agent.batch_size", f"must be in [1, 65536], got {self.batch_size}")
-        require(self.loss in ("mse", "huber"), "agent.loss", f"must be 'mse' or 'huber', got {self.loss!r}")
         require(1 <= self.n_step <= 100, "agent.n_step", f"must be in [1, 100], got {self.n_step}")
         require(self.target_update >= 1, "agent.target_update", f"must be >= 1, got {self.target_update}")
         require(0.0 < self.tau <= 1.0, "agent.tau", f"must be in (0, 1], got {self.tau}")
@@ -157,7 +159,7 @@ class TrainConfig:
     eval_every: int = setting(40, "episodes between greedy evaluations (0 = only at the end)")
     eval_episodes: int = setting(1, "episodes per greedy evaluation (more help with random layouts)")
     seed: int = setting(0, "seed of every random generator of the run")
-    learner: Literal["independent", "shared", "vdn"] = setting(
+    learner: LearnerName = setting(
         "independent",
         "'independent': one DQN per UAV (the paper's DQTCP); 'shared': one network for all UAVs with the "
         "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
@@ -187,6 +189,7 @@ class TrainConfig:
     )
 
     def __post_init__(self) -> None:
+        check_choices(self, "train")
         require(1 <= self.episodes <= 100_000_000, "train.episodes", f"must be in [1, 1e8], got {self.episodes}")
         require(
             math.isfinite(self.minutes) and 0 <= self.minutes <= 1e6,
@@ -208,11 +211,6 @@ class TrainConfig:
             f"must be in [1, 100000], got {self.eval_episodes}",
         )
         require(self.seed >= 0, "train.seed", f"must be >= 0, got {self.seed}")
-        require(
-            self.learner in ("independent", "shared", "vdn"),
-            "train.learner",
-            f"must be 'independent', 'shared' or 'vdn', got {self.learner!r}",
-        )
         require(0.0 <= self.teacher_share <= 1.0, "train.teacher_share", f"must be in [0, 1], got {self.teacher_share}")
         require(self.teacher_episodes >= 1, "train.teacher_episodes", f"must be >= 1, got {self.teacher_episodes}")
         require(self.checkpoint_every >= 0, "train.checkpoint_every", f"must be >= 0, got {self.checkpoint_every}")
@@ -223,8 +221,6 @@ SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train"
 PER_AGENT = "agents"
 
 
-SET_NETWORKS = ("set", "relational", "team")
-"""The networks that read the vector observation's targets as a set (the grid has its CNN)."""
 EXPLORATION_KEYS = ("epsilon_start", "epsilon_end", "epsilon_decay_episodes", "epsilon_spread")
 """The per-UAV settings the vdn learner honours: it has one joint update, but each UAV explores alone."""
 
@@ -319,12 +315,7 @@ def toml_value(value: Any) -> str:
 
 def read_toml(path: Path) -> dict[str, Any]:
     """A TOML file as data, or a ConfigError saying why it cannot be read."""
-    try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError("config", f"file {str(path)!r} does not exist") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError("config", f"file {str(path)!r} is not valid TOML: {exc}") from None
+    return settings.parse_toml(settings.read_text(Path(path), "config"), f"config file {str(path)!r}")
 
 
 RECIPES: dict[str, dict[str, dict[str, Any]]] = {

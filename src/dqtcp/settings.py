@@ -13,6 +13,7 @@ import sys
 import types
 import typing
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, TypeVar
 
 from dqtcp.errors import ConfigError
@@ -95,10 +96,15 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
     raise ConfigError(key, f"expected {_type_name(tp)}, got {value!r}")
 
 
+_FIELD_TYPES: dict[type, dict[str, Any]] = {}
+
+
 def field_types(cls: type) -> dict[str, Any]:
-    """Resolved type hints of a settings dataclass."""
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    """Resolved type hints of a settings dataclass (read-only: the dict is shared, resolved once)."""
+    if cls not in _FIELD_TYPES:
+        hints = typing.get_type_hints(cls)
+        _FIELD_TYPES[cls] = {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    return _FIELD_TYPES[cls]
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], section: str = "", base: T | None = None) -> T:
@@ -126,6 +132,41 @@ def to_mapping(obj: Any) -> dict[str, Any]:
     return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if getattr(obj, f.name) is not None}
 
 
+FILE_LIMIT = 16 * 2**20
+"""Largest config, sweep or layouts file read (bytes): a mistaken /dev/zero must not fill the memory."""
+
+
+def read_text(path: Path, what: str) -> str:
+    """The text of a small input file, or a ConfigError naming ``what`` and the problem (missing, a
+    folder, too large, not UTF-8)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = fh.read(FILE_LIMIT + 1)
+    except FileNotFoundError:
+        raise ConfigError(what, f"file {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(what, f"{str(path)!r} is a folder, not a file") from None
+    except OSError as exc:
+        raise ConfigError(what, f"file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    if len(data) > FILE_LIMIT:
+        raise ConfigError(what, f"file {str(path)!r} is larger than {FILE_LIMIT // 2**20} MB; is it the right file?")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(what, f"file {str(path)!r} is not UTF-8 text") from None
+
+
+def parse_toml(text: str, what: str) -> dict[str, Any]:
+    """TOML as data, or a ConfigError naming ``what`` (nesting too deep for the parser included)."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(what, f"is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(what, "is nested too deeply to read") from None
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Split ``key=value`` into the key and a value read as TOML (bare words are strings)."""
     key, sep, raw = text.partition("=")
@@ -135,9 +176,26 @@ def parse_override(text: str) -> tuple[str, Any]:
     raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, ValueError):  # ValueError: an integer past Python's digit limit
         value = raw
     return key, value
+
+
+def choices(cls: type, name: str) -> tuple[Any, ...]:
+    """The values a ``Literal`` setting allows, read from its type: the one list of them."""
+    tp = field_types(cls)[name]
+    if typing.get_origin(tp) is not typing.Literal:
+        raise TypeError(f"{cls.__name__}.{name} is not a choice of values")
+    return typing.get_args(tp)
+
+
+def check_choices(obj: Any, section: str = "") -> None:
+    """A ConfigError for the first ``Literal`` field of ``obj`` whose value its type does not allow
+    (built from code, a settings class skips :func:`coerce`, so ``__post_init__`` calls this)."""
+    prefix = f"{section}." if section else ""
+    for name, tp in field_types(type(obj)).items():
+        if typing.get_origin(tp) is typing.Literal and getattr(obj, name) not in typing.get_args(tp):
+            raise ConfigError(prefix + name, f"expected {_type_name(tp)}, got {getattr(obj, name)!r}")
 
 
 def require(ok: bool, key: str, problem: str) -> None:

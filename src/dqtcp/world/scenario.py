@@ -10,15 +10,9 @@ from typing import Any, Literal
 
 from dqtcp import settings
 from dqtcp.errors import ConfigError
-from dqtcp.settings import require, setting
+from dqtcp.settings import check_choices, require, setting
 
 Cell = tuple[int, int]
-
-LAYOUTS = ("fixed", "random", "explicit")
-SENSING = ("scan", "always")
-OBSERVATIONS = ("vector", "grid")
-CREDITS = ("team", "difference")
-OBJECTIVES = ("reward", "k_coverage")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +85,7 @@ class Scenario:
     )
 
     def __post_init__(self) -> None:
+        check_choices(self)
         require(2 <= self.width <= 4096, "width", f"must be an integer in [2, 4096], got {self.width}")
         require(2 <= self.height <= 4096, "height", f"must be an integer in [2, 4096], got {self.height}")
         cells = self.width * self.height
@@ -112,11 +107,6 @@ class Scenario:
         for key in ("reward_k", "reward_partial", "penalty_uncovered"):
             value = getattr(self, key)
             require(math.isfinite(value), key, f"must be a finite number, got {value}")
-        require(
-            self.observation in OBSERVATIONS,
-            "observation",
-            f"must be one of {', '.join(OBSERVATIONS)}, got {self.observation!r}",
-        )
         require(0 <= self.holdout <= 0.5, "holdout", f"must be in [0, 0.5], got {self.holdout}")
         require(1 <= self.max_steps <= 100_000, "max_steps", f"must be in [1, 100000], got {self.max_steps}")
         if self.base is not None:
@@ -125,14 +115,6 @@ class Scenario:
                 "base",
                 f"must lie in the grid [0, {self.width - 1}] x [0, {self.height - 1}], got {list(self.base)}",
             )
-        require(self.layout in LAYOUTS, "layout", f"must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
-        require(self.sensing in SENSING, "sensing", f"must be one of {', '.join(SENSING)}, got {self.sensing!r}")
-        require(self.credit in CREDITS, "credit", f"must be one of {', '.join(CREDITS)}, got {self.credit!r}")
-        require(
-            self.objective in OBJECTIVES,
-            "objective",
-            f"must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}",
-        )
         if self.layout == "explicit":
             self._check_targets()
         else:

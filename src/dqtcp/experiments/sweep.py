@@ -35,11 +35,12 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any, Literal
 
-from dqtcp import checkpoints
 from dqtcp import config as config_mod
+from dqtcp import settings
 from dqtcp.config import RunConfig, toml_value
 from dqtcp.errors import ConfigError, DqtcpError
-from dqtcp.runs import atomic_write
+from dqtcp.rundir import checkpoints
+from dqtcp.rundir.runs import atomic_write
 from dqtcp.settings import tomllib
 
 KEYS = ("preset", "config", "seeds", "set", "grid")
@@ -88,13 +89,13 @@ def load(path: Path, out: Path | None = None) -> Sweep:
     """Read and check a sweep file; every trial's configuration is built here, so a bad value in any
     trial is refused (naming the trial) before the first one starts."""
     path = Path(path)
+    if not path.exists():
+        raise DqtcpError(f"sweep file {str(path)!r} does not exist")
+    source = settings.read_text(path, "sweep file")
     try:
-        source = path.read_text(encoding="utf-8")
         data = tomllib.loads(source)
-    except FileNotFoundError:
-        raise DqtcpError(f"sweep file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(str(path), f"cannot be read as TOML: {exc}") from None
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise ConfigError(str(path), f"cannot be read as TOML: {exc or 'nested too deeply'}") from None
     unknown = sorted(set(data) - set(KEYS))
     if unknown:
         raise ConfigError(unknown[0], f"no such key in a sweep file; it holds {', '.join(KEYS)}")
@@ -186,7 +187,7 @@ def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
 
     Returns the outcome as plain data; a failure is written to the folder's ``error.txt`` as well.
     """
-    from dqtcp.train import resume, train
+    from dqtcp.learn.train import resume, train
 
     path = Path(folder)
     path.mkdir(parents=True, exist_ok=True)

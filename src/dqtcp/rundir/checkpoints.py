@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from dqtcp.errors import CheckpointError
-from dqtcp.runs import atomic_write
+from dqtcp.rundir.runs import atomic_write
 
 FORMAT = "dqtcp-checkpoint"
 VERSION = 2

@@ -10,18 +10,18 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from dqtcp import engine, observation
+from dqtcp.envs.gym_env import resolve_scenario, step_info
+from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.errors import DqtcpError
-from dqtcp.gym_env import resolve_scenario, step_info
-from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
-from dqtcp.scenario import Scenario
+from dqtcp.world import engine, observation
+from dqtcp.world.scenario import Scenario
 
 
 class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     """n UAVs k-covering static targets, all acting at once (DQTCP's multi-UAV setting, docs/semantics.md).
 
     Agents are ``uav_0`` ... ``uav_{n-1}``; each has ``Discrete(6)`` actions (0 up, 1 down, 2 left,
-    3 right, 4 scan, 5 stay) and the float32 observation of :mod:`dqtcp.observation` (its own cell,
+    3 right, 4 scan, 5 stay) and the float32 observation of :mod:`dqtcp.world.observation` (its own cell,
     the others' offsets, each target's offset, in-range flag and last coverage degree, time left).
     Moves into the grid's edge, a cell another UAV holds, or a cell another UAV moves into are blocked.
     Each agent's reward is the team reward, or its difference reward with ``credit = "difference"``.

@@ -5,13 +5,14 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     config.toml     the resolved configuration, every value explicit
     metrics.csv     one row per training episode
     eval.csv        one row per greedy evaluation during training
-    checkpoint.pt   weights, and while training the whole state to resume from (dqtcp.checkpoints)
+    checkpoint.pt   weights, and while training the whole state to resume from (dqtcp.rundir.checkpoints)
     summary.json    the final evaluation, the oracle's optimum and the wall time
     visits.npy      how often a UAV stood on each cell during training, shape (W, H)
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
     kcoverage.png   k-coverage achievement per episode and the oracle's maximum (the paper's Fig. 6)
     heatmap.png     where the UAVs spent their time
     tb/             TensorBoard event files (with train.tensorboard)
+    .writer.lock    held by the one process writing the folder (dqtcp.rundir.lock)
 """
 
 from __future__ import annotations
@@ -20,39 +21,23 @@ import csv
 import json
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from dqtcp import config as config_mod
 from dqtcp.config import RunConfig
-from dqtcp.engine import METRICS
-from dqtcp.errors import CheckpointError, DqtcpError, RunError
+from dqtcp.errors import DqtcpError, RunError
+from dqtcp.rundir.lock import LOCK_NAME, WriterLock, writing
+from dqtcp.world import metrics
 
-if TYPE_CHECKING:
-    from dqtcp.learners import Learner
-
-EPISODE_COLUMNS = ("episode", *METRICS, "epsilon", "loss")
+EPISODE_COLUMNS = ("episode", *metrics.EPISODE, "epsilon", "loss")
 TEMPORARY_PREFIX = ".tmp-"
 AGENT_COLUMNS = ("return", "blocked_moves", "epsilon", "loss")
-EVAL_COLUMNS = (
-    "episode",
-    "wall_time",
-    "return",
-    "optimality",
-    "optimum",
-    "k_coverage",
-    "mean_k_coverage",
-    "coverage_1",
-    "blocked_moves",
-    "k_coverage_max",
-    "k_coverage_ratio",
-    "energy",
-    "uavs_lost",
-    "kept_from",
-)
+EVAL_COLUMNS = ("episode", "wall_time", *metrics.EVALUATION, "kept_from")
 
 
 def _umask() -> int:
@@ -77,6 +62,60 @@ def atomic_write(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+RUN_FILES = frozenset(
+    {
+        "config.toml",
+        "metrics.csv",
+        "eval.csv",
+        "checkpoint.pt",
+        "summary.json",
+        "visits.npy",
+        "error.txt",
+        ".lock",
+        LOCK_NAME,
+        *(f"{name}.{fmt}" for name in ("reward", "kcoverage", "heatmap") for fmt in ("png", "svg")),
+    }
+)
+"""Every name dqtcp writes in a run folder (sweep trials add ``error.txt`` and ``.lock``), and ``tb/``."""
+
+
+def replace_run_folder(folder: Path) -> None:
+    """Delete the run folder ``folder`` for ``--force``, or a RunError and nothing deleted.
+
+    Only a folder dqtcp wrote goes: it must hold a run's ``config.toml``, nothing but a run's own
+    files, and no live writer; and it is never the working directory or one above it.
+    """
+    folder = Path(folder)
+    if not folder.exists():
+        return
+    where = folder.resolve()
+    if not folder.is_dir():
+        raise RunError(f"--out {str(folder)!r} is a file, not a run folder; nothing was deleted")
+    if where == Path.cwd().resolve() or where in Path.cwd().resolve().parents:
+        raise RunError(f"--force will not delete {str(folder)!r}: it is the working directory or holds it")
+    WriterLock(folder).check()  # a RunError naming the PID while another process trains into it
+    strangers = sorted(
+        p.name
+        for p in folder.iterdir()
+        if not (p.name in RUN_FILES or p.name.startswith(TEMPORARY_PREFIX) or (p.name == "tb" and p.is_dir()))
+    )
+    if not (folder / "config.toml").is_file() or strangers:
+        shown = ", ".join(strangers[:5]) + (", ..." if len(strangers) > 5 else "")
+        why = f"it holds files a run does not write ({shown})" if strangers else "it has no config.toml"
+        raise RunError(
+            f"--force deletes only a dqtcp run folder, and {str(folder)!r} is not one: {why}; nothing was deleted"
+        )
+    try:
+        config_mod.load(folder / "config.toml")
+    except DqtcpError:
+        raise RunError(
+            f"--force deletes only a dqtcp run folder; {str(folder / 'config.toml')!r} is not a dqtcp config, "
+            "so nothing was deleted"
+        ) from None
+    with writing(folder):  # refuses while another process trains into it
+        shutil.rmtree(folder)
 
 
 def remove_temporaries(folder: Path) -> None:
@@ -142,7 +181,7 @@ class RunWriter:
         ]
         self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + own)
         if self._tb is not None:
-            for name in ("return", "k_coverage", "mean_k_coverage", "blocked_moves", "epsilon"):
+            for name in (*metrics.EPISODE, "epsilon"):
                 self._tb.add_scalar(f"charts/{name}", values[name], episode)
             if math.isfinite(values["loss"]):
                 self._tb.add_scalar("losses/td_loss", values["loss"], episode)
@@ -151,7 +190,7 @@ class RunWriter:
         """Append one greedy evaluation."""
         self._eval_csv.writerow([_fmt(report.get(c, math.nan)) for c in EVAL_COLUMNS])
         if self._tb is not None:
-            for name in ("return", "optimality", "k_coverage", "mean_k_coverage", "k_coverage_ratio"):
+            for name in metrics.HEADLINE:
                 if name in report:
                     self._tb.add_scalar(f"eval/{name}", report[name], int(report["episode"]))
             self._tb.add_scalar("charts/wall_time", report["wall_time"], int(report["episode"]))
@@ -177,14 +216,11 @@ class RunWriter:
             self._tb.close()
 
     def finish(self, evaluations: list[dict[str, float]], wall_time: float, visits: np.ndarray) -> None:
-        """Close the logs and write the summary, the visit counts and the plots."""
+        """Close the logs and write the summary and the visit counts (the plots are drawn from these files)."""
         self.close()
         np.save(self.folder / "visits.npy", visits)
         summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
         atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
-        from dqtcp.plots import plot_runs
-
-        plot_runs([self.folder], self.folder)
 
 
 def _fmt(value: float | int) -> str:
@@ -197,25 +233,6 @@ def load_config(folder: Path) -> RunConfig:
     """The resolved configuration of a run folder."""
     folder = require_run(folder)
     return config_mod.load(folder / "config.toml")
-
-
-def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
-    """A run's configuration and its trained learner, ready to act."""
-    from dqtcp import checkpoints
-    from dqtcp.train import new_learner
-
-    config = load_config(folder)
-    payload = checkpoints.load(Path(folder) / checkpoints.NAME)
-    if payload.get("learner") != config.train.learner:
-        raise CheckpointError(
-            f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"
-        )
-    learner = new_learner(config)
-    try:
-        learner.load_state_dict(payload["state"])
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
-    return config, learner
 
 
 def require_run(folder: Path) -> Path:

@@ -21,9 +21,10 @@ import dataclasses
 import numpy as np
 import torch
 
-from dqtcp import engine
-from dqtcp.replay import Batch
-from dqtcp.scenario import Scenario
+from dqtcp.learn.replay import Batch
+from dqtcp.world import engine
+from dqtcp.world.observation import VectorLayout
+from dqtcp.world.scenario import Scenario
 
 
 def _action_maps() -> torch.Tensor:
@@ -65,12 +66,7 @@ class Symmetries:
     def of(cls, scenario: Scenario) -> Symmetries:
         """The symmetries of ``scenario``'s observation; an error where the world itself is not symmetric."""
         scenario.check_mirrorable()
-        n, m = scenario.n_uavs, scenario.n_targets
-        pairs = [0] + [2 + 2 * o for o in range(n - 1)]
-        start = 2 + 2 * (n - 1)
-        pairs += [start + 4 * j for j in range(m)]
-        if scenario.energy:
-            pairs.append(start + 4 * m + 1)
+        pairs = VectorLayout.of(scenario).coordinate_pairs()
         absolute = torch.zeros(len(pairs))
         absolute[0] = 1.0
         cols = torch.tensor(pairs, dtype=torch.int64)

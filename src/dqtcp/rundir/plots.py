@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine, oracle
 from dqtcp.errors import RunError
-from dqtcp.runs import load_config, read_csv
+from dqtcp.judge import oracle
+from dqtcp.rundir.runs import load_config, read_csv
+from dqtcp.world import engine
 
 
 def moving_average(values: NDArray[np.float64], window: int) -> NDArray[np.float64]:

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from dqtcp.errors import RunError
-from dqtcp.runs import atomic_write
+from dqtcp.rundir.runs import atomic_write
+from dqtcp.world.metrics import HEADLINE
 
-METRICS = ("return", "optimality", "k_coverage", "k_coverage_ratio", "mean_k_coverage")
+METRICS = HEADLINE
 
 
 def mean_interval(values: list[float]) -> tuple[float, float]:

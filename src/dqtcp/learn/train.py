@@ -1,6 +1,6 @@
 """Training DQN UAVs over the vectorised engine: the whole loop, top to bottom.
 
-B environments are stepped together; the learner (:mod:`dqtcp.learners`: independent DQNs, one shared
+B environments are stepped together; the learner (:mod:`dqtcp.learn.learners`: independent DQNs, one shared
 DQN, or VDN) picks every UAV's action, stores the step and takes its gradient steps. Episodes are
 counted over the batch, so the count grows by up to B per step.
 """
@@ -21,14 +21,17 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from dqtcp import checkpoints, engine
 from dqtcp.config import RunConfig
 from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingInterrupted
-from dqtcp.evaluate import run_episodes
-from dqtcp.learners import Learner, make_learner
-from dqtcp.observation import observe
-from dqtcp.policies import PlacementPolicy
-from dqtcp.runs import RunWriter, load_config, remove_temporaries
+from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.policies import PlacementPolicy
+from dqtcp.learn.learners import Learner, make_learner
+from dqtcp.rundir import checkpoints
+from dqtcp.rundir.lock import WriterLock, writing
+from dqtcp.rundir.plots import plot_runs
+from dqtcp.rundir.runs import RunWriter, load_config, remove_temporaries
+from dqtcp.world import engine
+from dqtcp.world.observation import observe
 
 
 @dataclasses.dataclass
@@ -63,6 +66,22 @@ def new_learner(config: RunConfig) -> Learner:
     return make_learner(config, seeds(config.train.seed)["agents"])
 
 
+def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
+    """A run's configuration and its trained learner, ready to act."""
+    config = load_config(folder)
+    payload = checkpoints.load(Path(folder) / checkpoints.NAME)
+    if payload.get("learner") != config.train.learner:
+        raise CheckpointError(
+            f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"
+        )
+    learner = new_learner(config)
+    try:
+        learner.load_state_dict(payload["state"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
+    return config, learner
+
+
 def train(
     config: RunConfig,
     out: Path | None = None,
@@ -87,7 +106,10 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     config = load_config(out)
     path = out / checkpoints.NAME
     if not path.exists():
-        return Trainer(config, out).run(progress)
+        with writing(out) as lock:
+            trainer = Trainer(config, None)
+            trainer.attach(out, None, lock)
+            return trainer.run(progress)
     payload = checkpoints.load(path)
     if payload.get("complete"):
         raise RunError(f"run {str(out)!r} has finished; there is nothing to resume")
@@ -105,9 +127,11 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
         have = (out / name).stat().st_size if (out / name).is_file() else -1
         if not isinstance(files.get(name), int) or have < files[name]:
             raise CheckpointError(f"{name} in {str(out)!r} is shorter than its checkpoint says; it was changed by hand")
-    remove_temporaries(out)
-    trainer.attach(out, files)
-    return trainer.run(progress)
+    # Everything was read and checked without a change; from here on this process is the folder's writer.
+    with writing(out) as lock:
+        remove_temporaries(out)
+        trainer.attach(out, files, lock)
+        return trainer.run(progress)
 
 
 class Trainer:
@@ -140,16 +164,26 @@ class Trainer:
         self.elapsed = 0.0
         self.out: Path | None = None
         self.writer: RunWriter | None = None
+        self.lock: WriterLock | None = None
         if out is not None:
             self.attach(Path(out), None)
 
-    def attach(self, out: Path, files: dict[str, int] | None) -> None:
-        """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths)."""
+    def attach(self, out: Path, files: dict[str, int] | None, lock: WriterLock | None = None) -> None:
+        """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths), as its
+        only writer: a RunError, and nothing changed, while another process holds it."""
+        self.lock = (lock or WriterLock(out)).acquire()
         self.out = out
         self.writer = RunWriter(out, self.config, resume_from=files)
 
     def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
         """Train to ``train.episodes`` (or until ``stop``), checkpointing on the way; then finish the folder."""
+        try:
+            return self._run(progress, stop)
+        finally:
+            if self.lock is not None:
+                self.lock.release()
+
+    def _run(self, progress: bool, stop: Callable[[TrainResult], bool] | None) -> TrainResult:
         tc, learner, world, result = self.config.train, self.learner, self.world, self.result
         bar = _progress(tc.episodes, progress, initial=result.episodes)
         start = time.perf_counter() - self.elapsed
@@ -207,6 +241,7 @@ class Trainer:
         result.wall_time = time.perf_counter() - start
         if self.writer is not None and self.out is not None:
             self.writer.finish(result.evaluations, result.wall_time, self.visits)
+            plot_runs([self.out], self.out)
             checkpoints.save(
                 self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from dqtcp.scenario import Scenario
+from dqtcp.world.scenario import Scenario
 
 MOVES = ((0, 1), (0, -1), (-1, 0), (1, 0), (0, 0), (0, 0))
 SCAN = 4

@@ -9,10 +9,10 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from dqtcp import engine, observation
+from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.errors import ConfigError, DqtcpError
-from dqtcp.render import RENDER_FPS, RENDER_MODES, RenderSlot
-from dqtcp.scenario import Scenario, preset
+from dqtcp.world import engine, observation
+from dqtcp.world.scenario import Scenario, preset
 
 
 def resolve_scenario(scenario: Scenario | str | None, **overrides: Any) -> Scenario:
@@ -62,7 +62,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     move off the grid is blocked: the UAV keeps its cell and the move is counted in ``blocked_moves``.
 
     ## Observation space
-    A float32 ``Box`` of size 2 + 4m + 1, documented in :mod:`dqtcp.observation`: the UAV's cell, each
+    A float32 ``Box`` of size 2 + 4m + 1, documented in :mod:`dqtcp.world.observation`: the UAV's cell, each
     target's offset, in-range flag and last coverage degree, and the fraction of the episode left (with
     a battery, three more: the battery level and the offset to the nearest charging cell). With
     ``observation="grid"``, a ``Box`` of planes (channels, W, H) instead, all in [0, 1].
@@ -86,7 +86,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
 
     ## Arguments
     ``gymnasium.make("dqtcp/TargetCoverage-v0", scenario="paper-single", render_mode=None, **overrides)``:
-    ``scenario`` is a :class:`~dqtcp.scenario.Scenario` or a preset name; overrides are scenario fields.
+    ``scenario`` is a :class:`~dqtcp.world.scenario.Scenario` or a preset name; overrides are scenario fields.
     With layout ``random`` the targets are drawn anew at every reset from the seeded generator.
 
     ## Version history

@@ -8,11 +8,12 @@ import functools
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine, oracle
 from dqtcp.errors import DqtcpError
-from dqtcp.observation import observe
-from dqtcp.policies import Policy
-from dqtcp.scenario import Scenario
+from dqtcp.judge import oracle
+from dqtcp.judge.policies import Policy
+from dqtcp.world import engine
+from dqtcp.world.observation import observe
+from dqtcp.world.scenario import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -21,7 +22,7 @@ class Episodes:
 
     scenario: Scenario
     metrics: dict[str, NDArray[np.float64]]
-    """Each metric of :data:`dqtcp.engine.METRICS`, one value per episode."""
+    """Each metric of :data:`dqtcp.world.engine.METRICS`, one value per episode."""
     layouts: NDArray[np.int64]
     """(E, m, 2) the target cells of each episode."""
     optimum: NDArray[np.float64] | None

@@ -11,9 +11,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine
-from dqtcp.observation import GRID_CHANNELS, decode, target_slice
-from dqtcp.scenario import Scenario
+from dqtcp.world import engine
+from dqtcp.world.observation import GRID_CHANNELS, VectorLayout, decode
+from dqtcp.world.scenario import Scenario
 
 
 class Policy(Protocol):
@@ -103,7 +103,7 @@ class PlacementPolicy:
         if key not in self._goals:
             from scipy.optimize import linear_sum_assignment
 
-            from dqtcp.oracle import best_placement
+            from dqtcp.judge.oracle import best_placement
 
             cells = np.array(best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64)
             starts = np.array(self.scenario.start_cells, dtype=np.int64)
@@ -116,7 +116,7 @@ class PlacementPolicy:
         self, goals: NDArray[np.int64], starts: NDArray[np.int64], targets: NDArray[np.int64]
     ) -> NDArray[np.int64]:
         """Each goal moved to the free cell nearest its UAV's start that covers all the goal covers."""
-        from dqtcp.oracle import cover_matrix
+        from dqtcp.judge.oracle import cover_matrix
 
         cells, covers = cover_matrix(self.scenario, targets)
         index = {(int(x), int(y)): c for c, (x, y) in enumerate(cells)}
@@ -282,8 +282,10 @@ def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.f
     """Each UAV's battery as a share of its capacity (B, n), read from its observation."""
     if scenario.observation == "grid":
         return obs[:, :, GRID_CHANNELS + 1, 0, 0].astype(np.float64)
-    start, m = target_slice(scenario)
-    return obs[:, :, start + 4 * m].astype(np.float64)
+    battery = VectorLayout.of(scenario).battery
+    if battery is None:
+        raise ValueError("the scenario has no battery")
+    return obs[:, :, battery].astype(np.float64)
 
 
 class OraclePolicy:
@@ -298,7 +300,7 @@ class OraclePolicy:
         self._plans: dict[bytes, tuple[int, ...]] = {}
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        from dqtcp.oracle import solve_single
+        from dqtcp.judge.oracle import solve_single
 
         _, targets, left = decode(obs, self.scenario)
         steps = self.scenario.max_steps

@@ -12,9 +12,9 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine
 from dqtcp.errors import ConfigError
-from dqtcp.scenario import Cell, Scenario
+from dqtcp.world import engine
+from dqtcp.world.scenario import Cell, Scenario
 
 
 @dataclasses.dataclass(frozen=True)

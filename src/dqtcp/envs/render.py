@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine
 from dqtcp.errors import DqtcpError
+from dqtcp.world import engine
 
 BACKGROUND = (247, 247, 242)
 GRID = (222, 222, 214)
@@ -232,7 +232,7 @@ def record(
     fps: float = RENDER_FPS,
 ) -> list[NDArray[np.uint8]]:
     """Frames of ``episodes`` whole episodes of ``policy`` in a batch-of-one world (shown live if asked)."""
-    from dqtcp.observation import observe
+    from dqtcp.world.observation import observe
 
     if world.batch != 1:
         raise ValueError("record takes a world of one environment")

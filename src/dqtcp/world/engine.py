@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import DqtcpError
-from dqtcp.scenario import Scenario
+from dqtcp.world import metrics as vocabulary
+from dqtcp.world.scenario import Scenario
 
 ACTIONS = ("up", "down", "left", "right", "scan", "stay")
 """Action names, in the paper's order; an action is its index here."""
@@ -212,20 +213,8 @@ class StepResult:
         return self.terminated | self.truncated
 
 
-METRICS = (
-    "return",
-    "k_coverage",
-    "mean_k_coverage",
-    "coverage_1",
-    "blocked_moves",
-    "steps",
-    "energy",
-    "uavs_lost",
-    "coverage_per_energy",
-)
-"""Per-episode metrics, as docs/semantics.md defines them: return, k-coverage achievement (last step), mean k-coverage
-(over the steps), 1-coverage achievement (last step), blocked moves and the episode's length; then the
-energy spent, the UAVs lost and the k-coverage per unit of energy (mean k-coverage x steps / energy)."""
+METRICS = vocabulary.EPISODE
+"""Per-episode metrics, in :mod:`dqtcp.world.metrics`'s words and docs/semantics.md's formulas."""
 
 
 class World:

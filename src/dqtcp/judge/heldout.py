@@ -1,7 +1,7 @@
 """Judging a policy on layouts it never saw: held-out draws, a user's own layouts, and their scores.
 
 The held-out layouts are a fixed share of all layouts (``scenario.holdout``, see
-:func:`dqtcp.engine.is_heldout`) that random-layout training never draws, so no seed can make the two
+:func:`dqtcp.world.engine.is_heldout`) that random-layout training never draws, so no seed can make the two
 sets meet. Each layout is scored against its own oracle: the optimality score with one UAV, the
 k-coverage achievement against the oracle's maximum with several.
 """
@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp import engine
 from dqtcp.errors import ConfigError
-from dqtcp.evaluate import Episodes, run_episodes
-from dqtcp.policies import Policy
-from dqtcp.scenario import Scenario
-from dqtcp.settings import tomllib
+from dqtcp.judge.evaluate import Episodes, run_episodes
+from dqtcp.judge.policies import Policy
+from dqtcp.settings import parse_toml, read_text
+from dqtcp.world import engine
+from dqtcp.world.scenario import Scenario
 
 
 def heldout_layouts(scenario: Scenario, count: int, seed: int) -> NDArray[np.int64]:
@@ -31,12 +31,12 @@ def heldout_layouts(scenario: Scenario, count: int, seed: int) -> NDArray[np.int
 def read_layouts(path: Path, scenario: Scenario) -> NDArray[np.int64]:
     """Layouts from a file: TOML ``layouts = [[[x, y], ...], ...]`` or the same list as JSON."""
     path = Path(path)
+    text = read_text(path, "layouts file")
     try:
-        text = path.read_text(encoding="utf-8")
-        data: Any = tomllib.loads(text)["layouts"] if path.suffix == ".toml" else json.loads(text)
-    except FileNotFoundError:
-        raise ConfigError(str(path), "no such layouts file") from None
-    except (KeyError, ValueError, tomllib.TOMLDecodeError) as exc:
+        data: Any = parse_toml(text, str(path))["layouts"] if path.suffix == ".toml" else json.loads(text)
+    except RecursionError:
+        raise ConfigError(str(path), "is nested too deeply to read") from None
+    except (KeyError, ValueError) as exc:
         raise ConfigError(str(path), f"expected a list of layouts, each a list of [x, y] cells ({exc})") from None
     if not isinstance(data, list) or not data:
         raise ConfigError(str(path), "expected a non-empty list of layouts")

@@ -21,26 +21,29 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from dqtcp import engine
 from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
-from dqtcp.dqn import (
+from dqtcp.judge.policies import GreedyPolicy, index_shape, with_index
+from dqtcp.learn.dqn import (
     DQNAgent,
-    TargetFeatures,
     adam,
+    chosen,
     demonstration_loss,
     epsilon_greedy,
     epsilon_ladder,
+    gradient_step,
     learning_rate,
     linear_epsilon,
-    network_for,
+    next_values,
     set_learning_rate,
     sync_targets,
+    td_loss,
 )
-from dqtcp.observation import obs_shape, obs_size, target_slice
-from dqtcp.policies import GreedyPolicy, index_shape, with_index
-from dqtcp.replay import Batch, ReplayBuffer
-from dqtcp.scenario import Scenario
-from dqtcp.symmetry import Symmetries
+from dqtcp.learn.networks import TargetFeatures, network_for
+from dqtcp.learn.replay import Batch, ReplayBuffer
+from dqtcp.learn.symmetry import Symmetries
+from dqtcp.world import engine
+from dqtcp.world.observation import VectorLayout, obs_shape
+from dqtcp.world.scenario import Scenario
 
 
 class Learner(Protocol):
@@ -96,8 +99,10 @@ def _targets(agent: AgentConfig, scenario: Scenario) -> TargetFeatures | None:
     """Where the targets lie in the vector observation, for the set networks (None: another network)."""
     if agent.network not in SET_NETWORKS:
         return None
-    start, count = target_slice(scenario)
-    return TargetFeatures(start, count, (scenario.width - 1, scenario.height - 1), obs_size(scenario))
+    layout = VectorLayout.of(scenario)
+    return TargetFeatures(
+        layout.targets.start, layout.n_targets, (scenario.width - 1, scenario.height - 1), layout.size
+    )
 
 
 def _sample(buffer: ReplayBuffer, agent: AgentConfig, symmetries: Symmetries | None, rng: np.random.Generator) -> Batch:
@@ -278,6 +283,7 @@ class VDNLearner:
         self.target = copy.deepcopy(self.online)
         for net in self.target:
             net.requires_grad_(False)
+        self.nets = list(zip(self.online, self.target))
         self.params = [p for net in self.online for p in net.parameters()]
         self.optimizer = adam(self.params, ac.lr)
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, *obs_shape(sc)), action_shape=(self.n,))
@@ -314,33 +320,17 @@ class VDNLearner:
         total = 0.0
         for _ in range(self.config.train.updates_per_step):
             batch = _sample(self.buffer, ac, self.symmetries, rng)
-            with torch.no_grad():
-                bootstrap = torch.zeros(ac.batch_size)
-                for i in range(self.n):
-                    next_q = self.target[i](batch.next_obs[:, i])
-                    if ac.double:
-                        best = self.online[i](batch.next_obs[:, i]).argmax(-1, keepdim=True)
-                        bootstrap += next_q.gather(1, best).squeeze(1)
-                    else:
-                        bootstrap += next_q.max(-1).values
-                target = batch.returns * self.scale + batch.discount * bootstrap
-            q_all = [self.online[i](batch.obs[:, i]) for i in range(self.n)]
-            q_total = sum(q.gather(1, batch.actions[:, i, None]).squeeze(1) for i, q in enumerate(q_all))
-            loss = (
-                nn.functional.smooth_l1_loss(q_total, target)
-                if ac.loss == "huber"
-                else nn.functional.mse_loss(q_total, target)
-            )
+            obs, next_obs = batch.obs, batch.next_obs
+            bootstrap = sum(next_values(on, tg, next_obs[:, i], ac.double) for i, (on, tg) in enumerate(self.nets))
+            target = batch.returns * self.scale + batch.discount * bootstrap
+            q_all = [net(obs[:, i]) for i, net in enumerate(self.online)]
+            q_total = sum(chosen(q, batch.actions[:, i]) for i, q in enumerate(q_all))
+            loss = td_loss(q_total, target, ac.loss)  # type: ignore[arg-type]
             for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
                 loss = loss + demonstration_loss(q, dataclasses.replace(batch, actions=batch.actions[:, i]), ac)
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if ac.grad_clip > 0:
-                nn.utils.clip_grad_norm_(self.params, ac.grad_clip)
-            self.optimizer.step()
+            total += gradient_step(self.optimizer, loss, self.params, ac.grad_clip)
             self.updates += 1
             sync_targets(self.online, self.target, ac, self.updates)
-            total += float(loss.item())
         return [total / max(1, self.config.train.updates_per_step)] * self.n
 
     def policy(self) -> GreedyPolicy:

@@ -29,16 +29,63 @@ step needs no bootstrap.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.engine import World
-from dqtcp.scenario import Scenario
+from dqtcp.world.engine import World
+from dqtcp.world.scenario import Scenario
+
+TARGET_FEATURES = 4
+"""Features per target: its offset (x, y), the in-range flag and the coverage degree / n."""
+
+
+@dataclasses.dataclass(frozen=True)
+class VectorLayout:
+    """Where each part of the vector observation lies (the table above): the one place that knows, so
+    the environments, policies, symmetries and networks read parts by name, not by index arithmetic."""
+
+    own: slice
+    """The UAV's cell (x, y) in [0, 1]."""
+    others: slice
+    """The other UAVs' offsets, (x, y) pairs in index order."""
+    targets: slice
+    """TARGET_FEATURES per target, in the scenario's order."""
+    battery: int | None
+    """The battery level's column (None without a battery); the charger offset's pair follows it."""
+    time: int
+    """The time-left column (the last)."""
+    size: int
+    n_targets: int
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> VectorLayout:
+        others = 2 * (scenario.n_uavs - 1)
+        targets = slice(2 + others, 2 + others + TARGET_FEATURES * scenario.n_targets)
+        battery = targets.stop if scenario.energy else None
+        time = targets.stop + 3 * scenario.energy
+        return cls(slice(0, 2), slice(2, 2 + others), targets, battery, time, time + 1, scenario.n_targets)
+
+    @property
+    def charger(self) -> slice | None:
+        """The offset (x, y) to the nearest charging cell (None without a battery)."""
+        return None if self.battery is None else slice(self.battery + 1, self.battery + 3)
+
+    def per_target(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The targets' features of observations (..., D) as (..., m, TARGET_FEATURES)."""
+        return obs[..., self.targets].reshape(*obs.shape[:-1], self.n_targets, TARGET_FEATURES)
+
+    def coordinate_pairs(self) -> list[int]:
+        """The first column of every (x, y) pair: own cell, other UAVs, targets and charger offsets."""
+        pairs = [self.own.start, *range(self.others.start, self.others.stop, 2)]
+        pairs += list(range(self.targets.start, self.targets.stop, TARGET_FEATURES))
+        return pairs if self.charger is None else [*pairs, self.charger.start]
 
 
 def obs_size(scenario: Scenario) -> int:
     """Length of one UAV's observation vector."""
-    return 2 + 2 * (scenario.n_uavs - 1) + 4 * scenario.n_targets + 3 * scenario.energy + 1
+    return VectorLayout.of(scenario).size
 
 
 GRID_CHANNELS = 6
@@ -52,7 +99,7 @@ def grid_channels(scenario: Scenario) -> int:
 
 def target_slice(scenario: Scenario) -> tuple[int, int]:
     """Where the targets' features start in the vector, and how many targets (4 features each)."""
-    return 2 + 2 * (scenario.n_uavs - 1), scenario.n_targets
+    return VectorLayout.of(scenario).targets.start, scenario.n_targets
 
 
 def obs_shape(scenario: Scenario) -> tuple[int, ...]:
@@ -67,10 +114,13 @@ def obs_bounds(scenario: Scenario) -> tuple[NDArray[np.float32], NDArray[np.floa
     if scenario.observation == "grid":
         shape = obs_shape(scenario)
         return np.zeros(shape, dtype=np.float32), np.ones(shape, dtype=np.float32)
-    n, m = scenario.n_uavs, scenario.n_targets
-    energy = [0.0, -1.0, -1.0] if scenario.energy else []
-    low = np.concatenate([np.zeros(2), -np.ones(2 * (n - 1)), np.tile([-1.0, -1.0, 0.0, 0.0], m), energy, [0.0]])
-    return low.astype(np.float32), np.ones(obs_size(scenario), dtype=np.float32)
+    layout = VectorLayout.of(scenario)
+    low = np.zeros(layout.size, dtype=np.float32)
+    low[layout.others] = -1.0
+    low[layout.targets] = np.tile(np.array([-1.0, -1.0, 0.0, 0.0], dtype=np.float32), layout.n_targets)
+    if layout.charger is not None:
+        low[layout.charger] = -1.0
+    return low, np.ones(layout.size, dtype=np.float32)
 
 
 def observe(world: World) -> NDArray[np.float32]:
@@ -79,27 +129,25 @@ def observe(world: World) -> NDArray[np.float32]:
         return observe_grid(world)
     sc = world.scenario
     b, n, m = world.batch, sc.n_uavs, sc.n_targets
+    layout = VectorLayout.of(sc)
     scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float64)
     pos = world.uav_pos
-    out = np.empty((b, n, obs_size(sc)), dtype=np.float32)
-    out[..., 0:2] = pos / scale
-    col = 2
+    out = np.empty((b, n, layout.size), dtype=np.float32)
+    out[..., layout.own] = pos / scale
     if n > 1:
         rel = (pos[:, None, :, :] - pos[:, :, None, :]) / scale  # rel[b, i, o] = pos_o - pos_i
         others = ~np.eye(n, dtype=bool)
-        out[..., col : col + 2 * (n - 1)] = rel[:, others].reshape(b, n, 2 * (n - 1))
-        col += 2 * (n - 1)
+        out[..., layout.others] = rel[:, others].reshape(b, n, 2 * (n - 1))
     diff = world.target_pos[:, None, :, :] - pos[:, :, None, :]  # (B, n, m, 2)
-    per_target = np.empty((b, n, m, 4), dtype=np.float64)
+    per_target = np.empty((b, n, m, TARGET_FEATURES), dtype=np.float64)
     per_target[..., 0:2] = diff / scale
     per_target[..., 2] = (diff * diff).sum(-1) <= world.radius_sq
     per_target[..., 3] = (world.degree / n)[:, None, :]
-    out[..., col : col + 4 * m] = per_target.reshape(b, n, 4 * m)
-    if sc.energy:
-        col += 4 * m
-        out[..., col] = world.battery / sc.battery
-        out[..., col + 1 : col + 3] = nearest_charger(world) / scale
-    out[..., -1] = ((sc.max_steps - world.t) / sc.max_steps)[:, None]
+    out[..., layout.targets] = per_target.reshape(b, n, TARGET_FEATURES * m)
+    if layout.battery is not None and layout.charger is not None:
+        out[..., layout.battery] = world.battery / sc.battery
+        out[..., layout.charger] = nearest_charger(world) / scale
+    out[..., layout.time] = ((sc.max_steps - world.t) / sc.max_steps)[:, None]
     return out
 
 
@@ -158,9 +206,9 @@ def decode(
         cells = np.sort(cells, axis=-1)
         targets = np.stack([cells // scenario.height, cells % scenario.height], axis=-1).astype(np.int64)
         return own, targets, obs[:, 0, 5, 0, 0].astype(np.float64)
+    layout = VectorLayout.of(scenario)
     scale = np.array([scenario.width - 1, scenario.height - 1], dtype=np.float64)
-    own = np.rint(obs[..., 0:2] * scale).astype(np.int64)
-    col = 2 + 2 * (scenario.n_uavs - 1)
-    per_target = obs[:, 0, col : col + 4 * scenario.n_targets].reshape(obs.shape[0], scenario.n_targets, 4)
+    own = np.rint(obs[..., layout.own] * scale).astype(np.int64)
+    per_target = layout.per_target(obs[:, 0])
     targets = own[:, 0, None, :] + np.rint(per_target[..., 0:2] * scale).astype(np.int64)
-    return own, targets, obs[:, 0, -1].astype(np.float64)
+    return own, targets, obs[:, 0, layout.time].astype(np.float64)

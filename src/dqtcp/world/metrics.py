@@ -1,0 +1,44 @@
+"""The metric vocabulary: every number dqtcp reports, once, with what it means.
+
+The engine measures the episode metrics; evaluation adds the judged ones, which need an oracle. The
+training log (``metrics.csv``), the evaluation log (``eval.csv``), TensorBoard, the CLI's table and the
+sweep report all take their columns from here. docs/semantics.md gives the formulas.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    name: str
+    meaning: str
+    judged: bool = False
+    """Needs an oracle, so only evaluation reports it (per layout: the optimum, the k-coverage maximum)."""
+    headline: bool = False
+    """Shown in the CLI's table, the sweep report and TensorBoard."""
+
+
+VOCABULARY = (
+    Metric("return", "the team's summed reward over the episode", headline=True),
+    Metric("optimum", "the oracle's optimal return for the layout (one UAV)", judged=True, headline=True),
+    Metric("optimality", "the return scored against the optimum, 1 = optimal (one UAV)", judged=True, headline=True),
+    Metric("k_coverage", "share of targets k-covered at the last step", headline=True),
+    Metric("k_coverage_max", "the oracle's largest share of targets n UAVs can k-cover at once", judged=True),
+    Metric("k_coverage_ratio", "k_coverage over k_coverage_max, per layout", judged=True, headline=True),
+    Metric("mean_k_coverage", "share of targets k-covered, averaged over the episode's steps", headline=True),
+    Metric("coverage_1", "share of targets covered by at least one UAV at the last step"),
+    Metric("blocked_moves", "moves refused because a cell was held, off the grid or no-fly"),
+    Metric("steps", "the episode's length"),
+    Metric("energy", "energy the team spent"),
+    Metric("uavs_lost", "UAVs whose battery ran out off a charging cell"),
+    Metric("coverage_per_energy", "mean k-coverage x steps / energy"),
+)
+BY_NAME = {m.name: m for m in VOCABULARY}
+EPISODE = tuple(m.name for m in VOCABULARY if not m.judged)
+"""What the engine measures for every finished episode, in the order of the logs' columns."""
+EVALUATION = tuple(m.name for m in VOCABULARY)
+"""What a greedy evaluation reports (its means over episodes): the episode metrics and the judged ones."""
+HEADLINE = tuple(m.name for m in VOCABULARY if m.headline)
+"""The few a reader looks at first."""

@@ -1,0 +1,123 @@
+"""A run folder has one writer, and --force deletes nothing but a dqtcp run folder."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from dqtcp import config
+from dqtcp.cli import main
+from dqtcp.errors import RunError
+from dqtcp.learn.train import resume, train
+from dqtcp.rundir.lock import WriterLock, held_elsewhere
+from test_cli import SMALL
+
+TRAIN = ["train", *SMALL, "--episodes", "8", "--quiet", "--set", "train.eval_every=0"]
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    return out
+
+
+def test_force_replaces_a_finished_run(run_dir, capsys):
+    assert main([*TRAIN, "--seed", "3", "--out", str(run_dir), "--force"]) == 0
+    assert config.load(run_dir / "config.toml").train.seed == 3
+
+
+def test_force_deletes_nothing_that_is_not_a_run_folder(tmp_path, capsys):
+    thesis = tmp_path / "thesis"
+    (thesis / "data").mkdir(parents=True)
+    (thesis / "thesis.tex").write_text("\\documentclass{article}")
+    (thesis / "data" / "results.csv").write_text("1,2\n")
+    before = snapshot(thesis)
+    assert main([*TRAIN, "--out", str(thesis), "--force"]) != 0
+    err = capsys.readouterr().err
+    assert "not one" in err and "thesis.tex" in err and "nothing was deleted" in err and "Traceback" not in err
+    assert snapshot(thesis) == before
+
+
+def test_force_keeps_a_run_folder_holding_a_users_own_file(run_dir, capsys):
+    (run_dir / "notes.md").write_text("what I saw")
+    before = snapshot(run_dir)
+    assert main([*TRAIN, "--out", str(run_dir), "--force"]) != 0
+    assert "notes.md" in capsys.readouterr().err
+    assert snapshot(run_dir) == before
+
+
+def test_force_never_deletes_the_working_directory_or_a_parent(run_dir, monkeypatch, capsys):
+    before = snapshot(run_dir)
+    monkeypatch.chdir(run_dir)
+    assert main([*TRAIN, "--out", ".", "--force"]) != 0
+    assert "working directory" in capsys.readouterr().err
+    (run_dir / "inner").mkdir()
+    monkeypatch.chdir(run_dir / "inner")
+    assert main([*TRAIN, "--out", "..", "--force"]) != 0
+    (run_dir / "inner").rmdir()
+    assert snapshot(run_dir) == before
+
+
+def test_a_foreign_config_toml_is_not_a_run(tmp_path, capsys):
+    other = tmp_path / "project"
+    other.mkdir()
+    (other / "config.toml").write_text("[tool.black]\nline-length = 88\n")
+    assert main([*TRAIN, "--out", str(other), "--force"]) != 0
+    assert "not a dqtcp config" in capsys.readouterr().err
+    assert (other / "config.toml").is_file()
+
+
+def unfinished_run(folder: Path) -> Path:
+    """A run stopped mid-way with a checkpoint to resume from, as a killed one leaves it."""
+    cfg = config.load(run_folder_config(folder))
+    calls = []
+
+    def crash(result: object) -> bool:
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("the machine went down")
+        return False
+
+    with pytest.raises(RuntimeError):
+        train(cfg, out=folder.parent / "unfinished", progress=False, stop=crash)
+    return folder.parent / "unfinished"
+
+
+def run_folder_config(folder: Path) -> Path:
+    text = (folder / "config.toml").read_text().replace("episodes = 8", "episodes = 64")
+    text = text.replace("eval_every = 0", "eval_every = 8").replace("checkpoint_every = 100", "checkpoint_every = 8")
+    (folder.parent / "unfinished.toml").write_text(text)
+    return folder.parent / "unfinished.toml"
+
+
+def test_a_second_writer_is_refused_and_changes_nothing(run_dir, capsys):
+    unfinished = unfinished_run(run_dir)
+    lock = WriterLock(run_dir).acquire()  # stands for a training that is still running
+    other = WriterLock(unfinished).acquire()
+    try:
+        assert held_elsewhere(run_dir)
+        before, before_unfinished = snapshot(run_dir), snapshot(unfinished)
+        with pytest.raises(RunError, match=r"is being written by process \d+"):
+            train(config.load(run_dir / "config.toml"), out=run_dir, progress=False)
+        with pytest.raises(RunError, match="is being written"):
+            resume(unfinished, progress=False)
+        assert main([*TRAIN, "--out", str(run_dir), "--force"]) != 0
+        assert "is being written" in capsys.readouterr().err
+        assert snapshot(run_dir) == before and snapshot(unfinished) == before_unfinished
+    finally:
+        lock.release()
+        other.release()
+    assert not held_elsewhere(run_dir)
+    assert resume(unfinished, progress=False).episodes == 64
+    assert main([*TRAIN, "--out", str(run_dir), "--force"]) == 0  # free again once the writer is gone
