@@ -78,6 +78,12 @@ def test_bad_action_and_bad_scenario_get_clear_errors():
         gym.make("dqtcp/TargetCoverage-v0", raduis=3)
 
 
+def test_an_unknown_keyword_is_a_type_error_as_in_python():
+    with pytest.raises(TypeError, match="no_such_setting") as caught:  # what TorchRL's GymEnv probes for
+        gym.make("dqtcp/TargetCoverage-v0", no_such_setting=1)
+    assert isinstance(caught.value, ConfigError)
+
+
 @pytest.mark.parametrize("overrides", [{"observation": "grid"}, {"battery": 8.0, "recharge": 1.0}])
 def test_whole_grid_and_energy_episodes_stay_in_the_observation_space(overrides):
     env = gym.make("dqtcp/TargetCoverage-v0", scenario="energy-single", max_steps=60, **overrides)

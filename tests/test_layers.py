@@ -17,6 +17,7 @@ import dqtcp
 PACKAGE = Path(dqtcp.__file__).parent
 RANK = {
     "errors": 0,
+    "version": 0,
     "settings": 1,
     "world": 2,
     "config": 3,

@@ -121,3 +121,40 @@ def test_a_second_writer_is_refused_and_changes_nothing(run_dir, capsys):
     assert not held_elsewhere(run_dir)
     assert resume(unfinished, progress=False).episodes == 64
     assert main([*TRAIN, "--out", str(run_dir), "--force"]) == 0  # free again once the writer is gone
+
+
+def test_readers_refuse_a_checkpoint_of_another_run_or_with_nan_weights(run_dir, tmp_path, capsys):
+    import shutil
+
+    import torch
+
+    other = tmp_path / "other"
+    assert main([*TRAIN, "--seed", "9", "--set", "radius=3.0", "--out", str(other)]) == 0
+    shutil.copy(other / "checkpoint.pt", run_dir / "checkpoint.pt")
+    capsys.readouterr()
+    for command in (
+        ["evaluate", str(run_dir), "--episodes", "2"],
+        ["render", str(run_dir), "--out", str(tmp_path / "x.gif")],
+    ):
+        assert main(command) == 2
+        assert "another configuration" in capsys.readouterr().err
+    payload = torch.load(other / "checkpoint.pt", weights_only=True)
+    payload["config"] = (run_dir / "config.toml").read_text()
+    weights = payload["state"]["agents"][0]["online"]
+    next(iter(weights.values())).fill_(float("nan"))
+    torch.save(payload, run_dir / "checkpoint.pt")
+    assert main(["evaluate", str(run_dir), "--episodes", "2"]) == 2
+    assert "NaN or infinite weights" in capsys.readouterr().err
+
+
+def test_plot_averages_seeds_of_one_setting_only(run_dir, tmp_path, capsys):
+    other = tmp_path / "other"
+    assert main([*TRAIN, "--set", "radius=3.0", "--out", str(other)]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(run_dir), str(other), "--out", str(tmp_path / "plots")]) == 2
+    assert "differ in scenario.radius" in capsys.readouterr().err
+    again = tmp_path / "again"
+    assert main([*TRAIN, "--out", str(again)]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(run_dir), str(again), "--out", str(tmp_path / "plots")]) == 0
+    assert "share seeds" in capsys.readouterr().err

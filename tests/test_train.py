@@ -60,6 +60,18 @@ def test_run_folder_holds_what_later_tools_read(small, tmp_path):
     assert config.load(tmp_path / "run" / "config.toml").scenario == small
 
 
+def test_a_run_records_where_it_came_from(small, tmp_path):
+    import json
+
+    from dqtcp.version import __version__
+
+    train(quick(small, "train.episodes=8", "train.seed=11"), out=tmp_path / "run", progress=False)
+    record = json.loads((tmp_path / "run" / "provenance.json").read_text())
+    assert record["dqtcp"] == __version__ and record["seed"] == 11
+    assert record["torch"] == torch.__version__ and record["python"].count(".") == 2
+    assert isinstance(record["command"], list)
+
+
 def test_the_logs_carry_every_metric_of_the_vocabulary(small, tmp_path):
     from dqtcp.world import metrics
 

@@ -12,13 +12,14 @@ from typing import TYPE_CHECKING, Any
 import pettingzoo
 from gymnasium.envs.registration import register, registry
 
-from dqtcp.errors import CheckpointError, ConfigError, DqtcpError, RunError
+from dqtcp.errors import CheckpointError, ConfigError, DqtcpError, RunError, UnknownSettingError
+from dqtcp.version import __version__
 from dqtcp.world.scenario import PRESETS, Scenario, preset
 
 if TYPE_CHECKING:
     from dqtcp.envs.pettingzoo_env import TargetCoverageParallelEnv
 
-__version__ = "0.1.0"
+
 ENV_ID = "dqtcp/TargetCoverage-v0"
 """The id of both environments: Gymnasium's (one UAV) and PettingZoo's parallel registry (n UAVs)."""
 
@@ -30,6 +31,7 @@ __all__ = [
     "DqtcpError",
     "RunError",
     "Scenario",
+    "UnknownSettingError",
     "__version__",
     "parallel_env",
     "preset",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -12,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 from dqtcp import config as config_mod
 from dqtcp import settings
 from dqtcp.errors import DqtcpError, RunError, TrainingInterrupted
+from dqtcp.version import __version__
 from dqtcp.world import metrics
 from dqtcp.world.scenario import PRESET_NOTES, PRESETS
 
@@ -97,6 +99,7 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
 def parser() -> argparse.ArgumentParser:
     """The argument parser of the ``dqtcp`` command."""
     top = argparse.ArgumentParser(prog="dqtcp", description="Deep Q-learning for target k-coverage by UAVs (DQTCP).")
+    top.add_argument("--version", action="version", version=f"dqtcp {__version__}")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     fmt = argparse.RawDescriptionHelpFormatter
@@ -423,7 +426,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     folders = [require_run(f) for f in args.runs]
     out = args.out or (folders[0] if len(folders) == 1 else Path("plots"))
-    for path in plot_runs(folders, out, args.format):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        paths = plot_runs(folders, out, args.format)
+    for warning in caught:
+        _say(f"dqtcp: warning: {warning.message}")
+    for path in paths:
         print(path)
     return 0
 

@@ -16,6 +16,11 @@ class ConfigError(DqtcpError, ValueError):
         super().__init__(f"config key '{key}': {problem}")
 
 
+class UnknownSettingError(ConfigError, TypeError):
+    """A setting that does not exist. Also a TypeError, as an unexpected keyword argument is in Python,
+    so wrappers that probe an env's keywords (TorchRL's GymEnv, for one) see what they expect."""
+
+
 class RunError(DqtcpError):
     """A run folder that is missing, incomplete or not a ``dqtcp`` run."""
 

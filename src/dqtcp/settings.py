@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from dqtcp.errors import ConfigError
+from dqtcp.errors import ConfigError, UnknownSettingError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -114,7 +114,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], section: str = "", base:
     for key in data:
         if key not in types_:
             known = ", ".join(sorted(types_))
-            raise ConfigError(prefix + key, f"no such setting; known settings are: {known}")
+            raise UnknownSettingError(prefix + key, f"no such setting; known settings are: {known}")
     values = {k: coerce(v, types_[k], prefix + k) for k, v in data.items()}
     if base is not None:
         return dataclasses.replace(base, **values)  # type: ignore[type-var]

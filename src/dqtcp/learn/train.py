@@ -70,6 +70,13 @@ def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
     """A run's configuration and its trained learner, ready to act."""
     config = load_config(folder)
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
+    if payload["config"] != (Path(folder) / "config.toml").read_text(encoding="utf-8"):
+        raise CheckpointError(
+            f"checkpoint in {str(folder)!r} was written by another configuration than its config.toml; "
+            "it belongs to another run"
+        )
+    if not checkpoints.finite(payload["state"]):
+        raise CheckpointError(f"checkpoint in {str(folder)!r} holds NaN or infinite weights; the run diverged")
     if payload.get("learner") != config.train.learner:
         raise CheckpointError(
             f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"

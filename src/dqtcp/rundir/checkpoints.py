@@ -17,6 +17,7 @@ be opened without running their code. Its keys::
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +73,9 @@ def load(path: Path) -> dict[str, Any]:
     """A checkpoint's contents, read as data only, or one CheckpointError saying what is wrong."""
     path = Path(path)
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch's long warning on a refused pickle; our one line says it
+            warnings.simplefilter("ignore")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
     except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from dqtcp.config import RunConfig
 from dqtcp.errors import RunError
 from dqtcp.judge import oracle
 from dqtcp.rundir.runs import load_config, read_csv
@@ -51,6 +54,29 @@ def run_k_max(folder: Path) -> float | None:
     return None
 
 
+def check_comparable(folders: list[Path], configs: list[RunConfig]) -> None:
+    """A RunError unless the runs differ only in their seeds (what a mean over seeds means); a warning
+    for repeated seeds, whose band would be no interval at all."""
+    first = configs[0]
+    for folder, cfg in zip(folders[1:], configs[1:]):
+        for section in ("scenario", "agent"):
+            a, b = getattr(first, section), getattr(cfg, section)
+            diff = [f.name for f in dataclasses.fields(a) if getattr(a, f.name) != getattr(b, f.name)]
+            if diff:
+                raise RunError(
+                    f"{str(folder)!r} and {str(folders[0])!r} differ in {section}.{diff[0]}; "
+                    "dqtcp plot averages seeds of one setting only"
+                )
+        if (cfg.train.learner, cfg.train.episodes) != (first.train.learner, first.train.episodes):
+            raise RunError(
+                f"{str(folder)!r} and {str(folders[0])!r} differ in their learner or episodes; "
+                "dqtcp plot averages seeds of one setting only"
+            )
+    seeds = [c.train.seed for c in configs]
+    if len(set(seeds)) < len(seeds):
+        warnings.warn(f"runs share seeds ({sorted(seeds)}): the band over them understates the spread", stacklevel=2)
+
+
 def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     """Write ``reward``, ``kcoverage`` and ``heatmap`` figures for one run or several seeds into ``out``.
 
@@ -63,6 +89,7 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
 
     folders = [Path(f) for f in folders]
     configs = [load_config(f) for f in folders]
+    check_comparable(folders, configs)
     columns = [read_csv(f / "metrics.csv") for f in folders]
     if not all(columns):
         empty = next(f for f, c in zip(folders, columns) if not c)

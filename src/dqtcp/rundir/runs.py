@@ -7,6 +7,7 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     eval.csv        one row per greedy evaluation during training
     checkpoint.pt   weights, and while training the whole state to resume from (dqtcp.rundir.checkpoints)
     summary.json    the final evaluation, the oracle's optimum and the wall time
+    provenance.json the dqtcp version and git commit, Python, torch and numpy, the command line, the seed
     visits.npy      how often a UAV stood on each cell during training, shape (W, H)
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
     kcoverage.png   k-coverage achievement per episode and the oracle's maximum (the paper's Fig. 6)
@@ -73,12 +74,55 @@ RUN_FILES = frozenset(
         "summary.json",
         "visits.npy",
         "error.txt",
+        "provenance.json",
         ".lock",
         LOCK_NAME,
         *(f"{name}.{fmt}" for name in ("reward", "kcoverage", "heatmap") for fmt in ("png", "svg")),
     }
 )
 """Every name dqtcp writes in a run folder (sweep trials add ``error.txt`` and ``.lock``), and ``tb/``."""
+
+
+PROVENANCE = "provenance.json"
+
+
+def provenance(config: RunConfig) -> dict[str, Any]:
+    """Where a run came from: the software that wrote it, the command line and the seed."""
+    import platform
+    import subprocess
+    import sys
+
+    import torch
+
+    from dqtcp.version import __version__
+
+    source = Path(__file__).resolve().parents[1]
+    commit = None
+    try:
+        git = subprocess.run(
+            ["git", "-C", str(source), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False
+        )
+        if git.returncode == 0:
+            dirty = subprocess.run(
+                ["git", "-C", str(source), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+                check=False,
+            ).stdout.strip()
+            commit = git.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {
+        "dqtcp": __version__,
+        "commit": commit,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "command": sys.argv,
+        "seed": config.train.seed,
+    }
 
 
 def replace_run_folder(folder: Path) -> None:
@@ -139,6 +183,7 @@ class RunWriter:
         self.folder.mkdir(parents=True, exist_ok=True)
         if resume_from is None:
             atomic_write(self.folder / "config.toml", config.to_toml().encode())
+            atomic_write(self.folder / PROVENANCE, (json.dumps(provenance(config), indent=2) + "\n").encode())
         else:
             for name in self.FILES:
                 with (self.folder / name).open("r+b") as fh:
