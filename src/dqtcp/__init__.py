@@ -1,6 +1,7 @@
 """dqtcp: deep Q-learning for target k-coverage by UAVs (DQTCP), with exact oracles to judge it.
 
-Importing the package registers the Gymnasium environment ``dqtcp/TargetCoverage-v0`` (one UAV) and,
+Importing the package registers the Gymnasium environment ``dqtcp/TargetCoverage-v0`` (one UAV; with
+``gymnasium.make_vec`` the batched :class:`~dqtcp.envs.vector_env.TargetCoverageVectorEnv`) and,
 with PettingZoo's registry, the parallel environment of the same id (n UAVs); ``dqtcp.parallel_env``
 builds the latter directly.
 """
@@ -38,7 +39,11 @@ __all__ = [
 ]
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="dqtcp.envs.gym_env:TargetCoverageEnv")
+    register(
+        id=ENV_ID,
+        entry_point="dqtcp.envs.gym_env:TargetCoverageEnv",
+        vector_entry_point="dqtcp.envs.vector_env:TargetCoverageVectorEnv",
+    )
 
 if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
     pettingzoo.register("parallel", ENV_ID, entry_point="dqtcp.envs.pettingzoo_env:TargetCoverageParallelEnv")
