@@ -258,3 +258,23 @@ def test_every_network_the_config_names_is_built_by_the_registry():
         assert net(x).shape == (5, 6), name
     with pytest.raises(ValueError, match="'team' reads the vector observation's targets"):
         network_for(config.AgentConfig(network="team"), obs_size(sc), 6, None)
+
+
+def test_loading_a_learner_to_act_builds_no_optimiser_and_resumes_the_same(tmp_path):
+    from dqtcp.learn.train import load_learner
+
+    for learner in ("independent", "vdn"):
+        out = tmp_path / learner
+        cfg = config.build(
+            preset="paper-kcov", overrides=[f"train.learner={learner}", "train.episodes=24", "train.learning_starts=64"]
+        )
+        trained = train(cfg, out=out, progress=False)
+        _, loaded = load_learner(out)
+        adams = [a._adam for a in loaded.agents] if learner == "independent" else [loaded._adam]
+        assert all(a._built is None for a in adams)  # acting and evaluating need no optimiser
+        run_episodes(cfg.scenario, loaded.policy(), 2)
+        assert all(a._built is None for a in adams)
+        saved, again = trained.learner.state_dict(), loaded.state_dict()  # the pending state round-trips
+        first = saved["agents"][0]["optimizer"] if learner == "independent" else saved["optimizer"]
+        second = again["agents"][0]["optimizer"] if learner == "independent" else again["optimizer"]
+        assert first["state"].keys() == second["state"].keys() and first["state"]

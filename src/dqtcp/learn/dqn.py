@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -47,6 +48,38 @@ def learning_rate(config: AgentConfig, episode: float) -> float:
     if config.lr_end <= 0:
         return config.lr
     return _linear(config.lr, config.lr_end, episode, config.lr_decay_episodes)
+
+
+class LazyAdam:
+    """Adam, built the first time it is needed: loading a run to act or evaluate never builds one (the
+    first fused Adam imports ``torch._dynamo``, seconds of a short command). A saved state loaded before
+    then waits and is applied when it is built."""
+
+    def __init__(self, params: Iterable[nn.Parameter], lr: float) -> None:
+        self._params = list(params)
+        self._lr = lr
+        self._built: torch.optim.Optimizer | None = None
+        self._pending: dict[str, Any] | None = None
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        if self._built is None:
+            self._built = adam(self._params, self._lr)
+            if self._pending is not None:
+                self._built.load_state_dict(self._pending)
+                self._pending = None
+        return self._built
+
+    def state_dict(self) -> dict[str, Any]:
+        if self._built is None and self._pending is not None:
+            return self._pending
+        return self.optimizer.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if self._built is None:
+            self._pending = state
+        else:
+            self._built.load_state_dict(state)
 
 
 def set_learning_rate(optimizer: torch.optim.Optimizer, lr: float) -> None:
@@ -161,8 +194,12 @@ class DQNAgent:
             self.online = network_for(config, obs_shape, n_actions, targets)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self.optimizer = adam(self.online.parameters(), config.lr)
+        self._adam = LazyAdam(self.online.parameters(), config.lr)
         self.updates = 0
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        return self._adam.optimizer
 
     @torch.no_grad()
     def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -192,7 +229,7 @@ class DQNAgent:
         return {
             "online": self.online.state_dict(),
             "target": self.target.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self._adam.state_dict(),
             "updates": self.updates,
         }
 
@@ -200,5 +237,5 @@ class DQNAgent:
         """Restore what :meth:`state_dict` saved."""
         self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
         self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
-        self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+        self._adam.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
         self.updates = int(state["updates"])  # type: ignore[call-overload]

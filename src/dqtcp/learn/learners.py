@@ -25,7 +25,7 @@ from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
 from dqtcp.judge.policies import GreedyPolicy, index_shape, with_index
 from dqtcp.learn.dqn import (
     DQNAgent,
-    adam,
+    LazyAdam,
     chosen,
     demonstration_loss,
     epsilon_greedy,
@@ -285,16 +285,21 @@ class VDNLearner:
             net.requires_grad_(False)
         self.nets = list(zip(self.online, self.target))
         self.params = [p for net in self.online for p in net.parameters()]
-        self.optimizer = adam(self.params, ac.lr)
+        self._adam = LazyAdam(self.params, ac.lr)
         self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, *obs_shape(sc)), action_shape=(self.n,))
         self.symmetries = _symmetries(ac, sc)
         self.updates = 0
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        """The team's one optimiser, built at the first gradient step (evaluation never builds it)."""
+        return self._adam.optimizer
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
-        set_learning_rate(self.optimizer, learning_rate(self.config.agent, episode))
+        set_learning_rate(self._adam.optimizer, learning_rate(self.config.agent, episode))
         greedy = self.policy().act(obs)
         actions, epsilons = np.empty_like(greedy), []
         for i in range(self.n):
@@ -328,7 +333,7 @@ class VDNLearner:
             loss = td_loss(q_total, target, ac.loss)  # type: ignore[arg-type]
             for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
                 loss = loss + demonstration_loss(q, dataclasses.replace(batch, actions=batch.actions[:, i]), ac)
-            total += gradient_step(self.optimizer, loss, self.params, ac.grad_clip)
+            total += gradient_step(self._adam.optimizer, loss, self.params, ac.grad_clip)
             self.updates += 1
             sync_targets(self.online, self.target, ac, self.updates)
         return [total / max(1, self.config.train.updates_per_step)] * self.n
@@ -343,7 +348,7 @@ class VDNLearner:
         return {
             "online": [net.state_dict() for net in self.online],
             "target": [net.state_dict() for net in self.target],
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self._adam.state_dict(),
             "updates": self.updates,
         }
 
@@ -353,7 +358,7 @@ class VDNLearner:
                 raise ValueError(f"checkpoint holds {len(state[key])} networks, the config {len(nets)}")
             for net, s in zip(nets, state[key]):
                 net.load_state_dict(s)
-        self.optimizer.load_state_dict(state["optimizer"])
+        self._adam.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
 
 
