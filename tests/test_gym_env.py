@@ -94,3 +94,15 @@ def test_whole_grid_and_energy_episodes_stay_in_the_observation_space(overrides)
         if terminated or truncated:
             break
     assert truncated and "uavs_lost" in info["metrics"]
+
+
+def test_stepping_past_the_end_of_an_episode_is_refused():
+    env = gym.make("dqtcp/TargetCoverage-v0", max_steps=3).unwrapped
+    env.reset(seed=0)
+    for _ in range(3):
+        *_, truncated, _ = env.step(4)
+    assert truncated
+    with pytest.raises(DqtcpError, match="finished episode; call reset"):
+        env.step(4)
+    env.reset(seed=0)
+    env.step(4)

@@ -158,3 +158,11 @@ def test_plot_averages_seeds_of_one_setting_only(run_dir, tmp_path, capsys):
     capsys.readouterr()
     assert main(["plot", str(run_dir), str(again), "--out", str(tmp_path / "plots")]) == 0
     assert "share seeds" in capsys.readouterr().err
+
+
+def test_resume_refuses_a_finished_run_whose_checkpoint_was_deleted(run_dir):
+    (run_dir / "checkpoint.pt").unlink()
+    before = snapshot(run_dir)
+    with pytest.raises(RunError, match="has finished but its checkpoint is gone"):
+        resume(run_dir, progress=False)
+    assert snapshot(run_dir) == before

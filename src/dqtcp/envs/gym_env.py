@@ -131,6 +131,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         if not self.action_space.contains(action):
             raise DqtcpError(f"action {action!r} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})")
+        if self._last is not None and bool(self._last.done[0]):
+            raise DqtcpError("step() called on a finished episode; call reset() first")
         result = self._world.step(np.array([[int(action)]]))
         self._last = result
         obs = observation.observe(self._world)[0, 0]

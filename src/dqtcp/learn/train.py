@@ -113,7 +113,13 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     config = load_config(out)
     path = out / checkpoints.NAME
     if not path.exists():
+        if (out / "summary.json").exists():
+            raise RunError(
+                f"run {str(out)!r} has finished but its checkpoint is gone; there is nothing to resume "
+                "(train it again with --force)"
+            )
         with writing(out) as lock:
+            remove_temporaries(out)
             trainer = Trainer(config, None)
             trainer.attach(out, None, lock)
             return trainer.run(progress)
@@ -313,9 +319,13 @@ class Trainer:
             return
         state = self.learner.state_dict()
         if not checkpoints.finite(state):
-            raise TrainingDiverged(
-                f"training diverged by episode {self.result.episodes}: the networks hold NaN or infinite weights; "
+            kept = (
                 f"the last good checkpoint in {str(self.out)!r} is kept"
+                if (self.out / checkpoints.NAME).exists()
+                else "no checkpoint had been written yet"
+            )
+            raise TrainingDiverged(
+                f"training diverged by episode {self.result.episodes}: the networks hold NaN or infinite weights; {kept}"
             )
         training = self.training_state()
         training["files"] = self.writer.sync(self.result.episodes)
