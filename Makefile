@@ -3,20 +3,26 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+RUN_STAMP := $(VENV)/.installed-run
 
 .PHONY: install demo test test-fast fuzz soak bench clean
 
-$(STAMP): pyproject.toml
+# The demo needs only the package (a few hundred MB with the CPU torch); the tests need the dev stack too.
+$(RUN_STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	# The CPU build of PyTorch, pinned: a looser requirement can pull a multi-GB CUDA build.
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e . torch==2.13.0
+	touch $(RUN_STAMP)
+
+$(STAMP): $(RUN_STAMP)
+	$(BIN)/python -m pip install -q -e '.[dev]' torch==2.13.0
 	touch $(STAMP)
 
 install: $(STAMP)
 
-demo: $(STAMP)
+demo: $(RUN_STAMP)
 	$(BIN)/dqtcp train --preset paper-single --seed 0 --out runs/demo --force
 	$(BIN)/dqtcp evaluate runs/demo
 	@echo "Fig. 5-style plot: runs/demo/reward.png"

@@ -166,3 +166,10 @@ def test_resume_refuses_a_finished_run_whose_checkpoint_was_deleted(run_dir):
     with pytest.raises(RunError, match="has finished but its checkpoint is gone"):
         resume(run_dir, progress=False)
     assert snapshot(run_dir) == before
+
+
+def test_force_replaces_a_run_that_later_commands_wrote_into(run_dir, capsys):
+    assert main(["evaluate", str(run_dir), "--layouts", "heldout", "--count", "3"]) == 0
+    assert main(["render", str(run_dir)]) == 0
+    assert {"heldout.png", "heldout.csv", "episode.gif"} <= {p.name for p in run_dir.iterdir()}
+    assert main([*TRAIN, "--out", str(run_dir), "--force"]) == 0

@@ -50,9 +50,13 @@ if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parall
 
 
 def parallel_env(
-    scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
+    scenario: Scenario | str | None = "paper-kcov",
+    render_mode: str | None = None,
+    metrics_info: bool = True,
+    **overrides: Any,
 ) -> TargetCoverageParallelEnv:
-    """The PettingZoo ParallelEnv of n UAVs; ``scenario`` is a Scenario or a preset name."""
+    """The PettingZoo ParallelEnv of n UAVs; ``scenario`` is a Scenario or a preset name
+    (``metrics_info=False`` for TorchRL, see the class)."""
     from dqtcp.envs.pettingzoo_env import parallel_env as make
 
-    return make(scenario, render_mode=render_mode, **overrides)
+    return make(scenario, render_mode=render_mode, metrics_info=metrics_info, **overrides)

@@ -10,7 +10,11 @@ class DqtcpError(Exception):
 class ConfigError(DqtcpError, ValueError):
     """A configuration key or value that does not exist or lies outside its allowed range."""
 
-    def __init__(self, key: str, problem: str) -> None:
+    def __init__(self, key: str, problem: str | None = None) -> None:
+        if problem is None:  # one message, as libraries that re-raise an error with more text build it
+            self.key, self.problem = "", key
+            super().__init__(key)
+            return
         self.key = key
         self.problem = problem
         super().__init__(f"config key '{key}': {problem}")

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
-from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.errors import ConfigError, DqtcpError, UnknownSettingError
 from dqtcp.world import engine, observation
 from dqtcp.world.scenario import Scenario, preset
 
@@ -23,7 +23,10 @@ def resolve_scenario(scenario: Scenario | str | None, **overrides: Any) -> Scena
         scenario = preset(scenario)
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", f"expected a Scenario or a preset name, got {type(scenario).__name__}")
-    return scenario.replace(**overrides) if overrides else scenario
+    try:
+        return scenario.replace(**overrides) if overrides else scenario
+    except UnknownSettingError as exc:  # in the words Python uses, which wrappers such as TorchRL's match
+        raise UnknownSettingError(exc.key, f"unexpected keyword argument {exc.key!r}: {exc.problem}") from None
 
 
 def step_info(world: engine.World, result: engine.StepResult | None, index: int = 0) -> dict[str, Any]:

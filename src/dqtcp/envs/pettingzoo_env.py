@@ -31,7 +31,9 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     All agents finish together: truncated at ``max_steps`` (or terminated by full coverage).
 
     ``dqtcp.parallel_env(scenario="paper-kcov", **overrides)`` builds one; ``scenario`` is a Scenario
-    or a preset name.
+    or a preset name. At an episode's end ``info`` also holds the episode's ``metrics`` (a dict);
+    ``metrics_info=False`` leaves them out, so every step's info has the same keys and shapes, which is
+    what TorchRL's ``PettingZooWrapper`` needs.
     """
 
     metadata = {
@@ -42,9 +44,14 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     }
 
     def __init__(
-        self, scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
+        self,
+        scenario: Scenario | str | None = "paper-kcov",
+        render_mode: str | None = None,
+        metrics_info: bool = True,
+        **overrides: Any,
     ) -> None:
         self.scenario = resolve_scenario(scenario, **overrides)
+        self.metrics_info = metrics_info
         self._render = RenderSlot(render_mode, RENDER_FPS)
         self.render_mode = render_mode
         self.possible_agents = [f"uav_{i}" for i in range(self.scenario.n_uavs)]
@@ -112,6 +119,8 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         terminated = dict.fromkeys(agents, bool(result.terminated[0]))
         truncated = dict.fromkeys(agents, bool(result.truncated[0]))
         observations = {a: obs[i] for i, a in enumerate(agents)}
+        if not self.metrics_info:
+            info.pop("metrics", None)
         infos = {a: info for a in agents}
         if result.done[0]:
             self.agents = []
@@ -136,7 +145,10 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
 
 
 def parallel_env(
-    scenario: Scenario | str | None = "paper-kcov", render_mode: str | None = None, **overrides: Any
+    scenario: Scenario | str | None = "paper-kcov",
+    render_mode: str | None = None,
+    metrics_info: bool = True,
+    **overrides: Any,
 ) -> TargetCoverageParallelEnv:
     """The PettingZoo ParallelEnv of a scenario (a Scenario or a preset name, with overrides)."""
-    return TargetCoverageParallelEnv(scenario, render_mode=render_mode, **overrides)
+    return TargetCoverageParallelEnv(scenario, render_mode=render_mode, metrics_info=metrics_info, **overrides)

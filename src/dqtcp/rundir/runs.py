@@ -75,12 +75,16 @@ RUN_FILES = frozenset(
         "visits.npy",
         "error.txt",
         "provenance.json",
+        "heldout.png",
+        "heldout.csv",
+        "episode.gif",
         ".lock",
         LOCK_NAME,
         *(f"{name}.{fmt}" for name in ("reward", "kcoverage", "heatmap") for fmt in ("png", "svg")),
     }
 )
-"""Every name dqtcp writes in a run folder (sweep trials add ``error.txt`` and ``.lock``), and ``tb/``."""
+"""Every name dqtcp writes in a run folder, training or later (``evaluate --layouts heldout``, ``render``,
+``plot``; sweep trials add ``error.txt`` and ``.lock``), and ``tb/``."""
 
 
 PROVENANCE = "provenance.json"
