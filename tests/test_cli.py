@@ -109,3 +109,15 @@ def test_presets_lists_both(capsys):
     assert main(["presets"]) == 0
     out = capsys.readouterr().out
     assert "paper-single" in out and "paper-kcov" in out
+
+
+def test_evaluate_states_the_spread_of_its_means(run_dir, capsys):
+    capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--json", "--episodes", "6", "--layouts", "random", "--seed", "4"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["seed"] == 4 and report["std"]["return"] >= 0 and report["ci95"]["return"] >= 0
+    assert report["ci95"]["return"] == pytest.approx(2.5706 * report["std"]["return"] / 6**0.5, rel=1e-4)  # t(0.975, 5)
+    assert main(["evaluate", str(run_dir), "--episodes", "6", "--layouts", "random"]) == 0
+    assert "±" in capsys.readouterr().out
+    assert main(["evaluate", str(run_dir), "--json", "--episodes", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["std"]["return"] is None  # strict JSON, no NaN

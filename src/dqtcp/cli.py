@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -303,11 +304,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return _evaluate_layouts(args, cfg.scenario, learner.policy())
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
     episodes = run_episodes(scenario, learner.policy(), args.episodes, seed=args.seed)
-    summary = episodes.summary()
+    summary, spread = episodes.summary(), episodes.spread()
     if args.json:
-        print(json.dumps({"run": str(args.run), "layouts": args.layouts, **summary}, indent=2))
+        report = {"run": str(args.run), "layouts": args.layouts, "seed": args.seed, **summary, **spread}
+        print(_json(report))
     else:
-        _print_table(summary, f"greedy policy of {args.run} on {args.layouts} layouts")
+        print(f"greedy policy of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval")
+        for key, value in summary.items():
+            half = spread["ci95"].get(key, math.nan)
+            print(f"  {key:18s} {value:10.4g}" + (f" ± {half:.3g}" if math.isfinite(half) else ""))
     return 0
 
 
@@ -335,7 +340,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
     ]
     (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
     if args.json:
-        print(json.dumps({"run": str(args.run), "layouts": source, **summary}, indent=2))
+        print(_json({"run": str(args.run), "layouts": source, "seed": args.seed, **summary}))
     else:
         _print_table(
             {k: v for k, v in summary.items() if k != "score"},
@@ -363,7 +368,7 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     if sc.n_uavs == 1:
         report["single"] = oracle.solve_single(sc).to_dict()
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(_json(report))
         return 0
     if sc.n_uavs == 1:
         plan = report["single"]
@@ -494,6 +499,21 @@ def _runs_of(actions: list[str]) -> list[str]:
         else:
             out.append(a)
     return out
+
+
+def _json(value: Any) -> str:
+    """Strict JSON: a number that is not finite (a spread of one episode) becomes null."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(value), indent=2, allow_nan=False)
 
 
 def _print_table(values: dict[str, Any], title: str) -> None:

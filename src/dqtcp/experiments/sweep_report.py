@@ -13,23 +13,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from dqtcp.errors import RunError
 from dqtcp.rundir.runs import atomic_write
-from dqtcp.world.metrics import HEADLINE
+from dqtcp.world.metrics import HEADLINE, mean_interval
 
 METRICS = HEADLINE
-
-
-def mean_interval(values: list[float]) -> tuple[float, float]:
-    """The mean and the half-width of its 95% t-interval (NaN for one value)."""
-    arr = np.asarray(values, dtype=np.float64)
-    if arr.size < 2:
-        return float(arr.mean()), math.nan
-    from scipy import stats
-
-    return float(arr.mean()), float(stats.t.ppf(0.975, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
 
 
 def collect(folder: Path) -> tuple[dict[str, list[Any]], list[dict[str, Any]]]:

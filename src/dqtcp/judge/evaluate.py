@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,6 +13,7 @@ from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
 from dqtcp.judge.policies import Policy
 from dqtcp.world import engine
+from dqtcp.world.metrics import mean_interval
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
@@ -45,6 +47,19 @@ class Episodes:
             return None
         reachable = self.k_max > 0
         return np.where(reachable, self.metrics["k_coverage"] / np.where(reachable, self.k_max, 1.0), 1.0)
+
+    def spread(self) -> dict[str, dict[str, float]]:
+        """Each per-episode metric's (and score's) standard deviation and the half-width of the 95%
+        interval of its mean, over the episodes: what the mean of :meth:`summary` is worth."""
+        values = dict(self.metrics)
+        if self.optimality is not None:
+            values["optimality"] = self.optimality
+        if self.k_coverage_ratio is not None:
+            values["k_coverage_ratio"] = self.k_coverage_ratio
+        return {
+            "std": {k: float(np.std(v, ddof=1)) if len(v) > 1 else math.nan for k, v in values.items()},
+            "ci95": {k: mean_interval(v)[1] for k, v in values.items()},
+        }
 
     def summary(self) -> dict[str, float]:
         """Means over the episodes (and the oracle's mean optimum and the mean optimality score)."""

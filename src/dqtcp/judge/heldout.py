@@ -9,6 +9,7 @@ k-coverage achievement against the oracle's maximum with several.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from dqtcp.judge.evaluate import Episodes, run_episodes
 from dqtcp.judge.policies import Policy
 from dqtcp.settings import parse_toml, read_text
 from dqtcp.world import engine
+from dqtcp.world.metrics import mean_interval
 from dqtcp.world.scenario import Scenario
 
 
@@ -76,10 +78,13 @@ def scores(episodes: Episodes) -> tuple[str, NDArray[np.float64]]:
 
 
 def summarize(values: NDArray[np.float64]) -> dict[str, float]:
-    """Mean, median, 5th percentile and the share of layouts at >= 99% of their oracle."""
+    """Mean (with its standard deviation and 95% interval), median, 5th percentile and the share of
+    layouts at >= 99% of their oracle."""
     return {
         "layouts": float(values.size),
         "mean": float(values.mean()),
+        "std": float(values.std(ddof=1)) if values.size > 1 else math.nan,
+        "ci95": mean_interval(values)[1],
         "median": float(np.median(values)),
         "p5": float(np.percentile(values, 5)),
         "at_least_0.99": float((values >= 0.99 - 1e-9).mean()),

@@ -8,6 +8,10 @@ sweep report all take their columns from here. docs/semantics.md gives the formu
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,3 +46,14 @@ EVALUATION = tuple(m.name for m in VOCABULARY)
 """What a greedy evaluation reports (its means over episodes): the episode metrics and the judged ones."""
 HEADLINE = tuple(m.name for m in VOCABULARY if m.headline)
 """The few a reader looks at first."""
+
+
+def mean_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """The mean and the half-width of its 95% Student-t interval (NaN for one value): the one way every
+    table, report and ``evaluate`` states a spread."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size < 2:
+        return float(arr.mean()), math.nan
+    from scipy import stats
+
+    return float(arr.mean()), float(stats.t.ppf(0.975, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
