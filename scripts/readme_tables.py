@@ -1,4 +1,5 @@
-"""Copy the benchmark tables from ``benchmarks/results/*.md`` into the README's marked places.
+"""Copy the benchmark tables from ``benchmarks/results/*.md`` into the marked places of the README and
+docs/results.md.
 
 .venv/bin/python scripts/readme_tables.py
 """
@@ -20,7 +21,12 @@ def first_table(text: str) -> str:
 
 
 def main() -> None:
-    readme = ROOT / "README.md"
+    for page in (ROOT / "README.md", ROOT / "docs" / "results.md"):
+        fill(page)
+
+
+def fill(readme: Path) -> None:
+    """Replace every ``<!-- table:NAME -->`` block of ``readme`` with the first table of NAME.md."""
     text = readme.read_text()
     for name in re.findall(r"<!-- table:(\w+) -->", text):
         table = first_table((ROOT / "benchmarks" / "results" / f"{name}.md").read_text())

@@ -169,6 +169,15 @@ def parser() -> argparse.ArgumentParser:
     )
     _scenario_args(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument(
+        "--episode",
+        action="store_true",
+        help="with several UAVs, also plan the whole episode (travel and blocking included): the team's "
+        "optimal return and the most targets k-covered at the last step, by an integer program",
+    )
+    p.add_argument(
+        "--time-limit", type=float, default=120.0, help="seconds per episode program (default 120); past it, the gap"
+    )
 
     p = sub.add_parser(
         "render",
@@ -352,6 +361,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
 
 def cmd_oracle(args: argparse.Namespace) -> int:
     from dqtcp.judge import oracle
+    from dqtcp.world import engine
 
     cfg = _load(args)
     sc = cfg.scenario
@@ -367,6 +377,13 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     }
     if sc.n_uavs == 1:
         report["single"] = oracle.solve_single(sc).to_dict()
+    elif args.episode:
+        from dqtcp.judge import team_oracle
+
+        report["episode"] = team_oracle.episode_optimum(sc, time_limit=args.time_limit).to_dict()
+        report["episode_k_coverage"] = team_oracle.episode_optimum(
+            sc, objective="k_coverage", time_limit=args.time_limit
+        ).to_dict()
     if args.json:
         print(_json(report))
         return 0
@@ -382,6 +399,14 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets})"
     )
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
+    if "episode" in report:
+        best, most_end = report["episode"], report["episode_k_coverage"]
+        proven = "optimal" if best["optimal"] else f"best found, bound {best['bound']:g}, gap {best['gap']:.1%}"
+        print(f"best episode return, travel included: {best['value']:g} ({proven}, {best['seconds']:.0f} s)")
+        proven = "optimal" if most_end["optimal"] else f"bound {most_end['bound']:g}"
+        print(f"most targets {sc.k}-covered at the last step: {most_end['value']:g} of {sc.n_targets} ({proven})")
+        for u in range(sc.n_uavs):
+            print(f"  uav_{u}: " + " ".join(_runs_of([engine.ACTIONS[int(a[u])] for a in best["actions"]])))
     if sc.energy:
         print(
             "batteries are not modelled by the oracles: the optimal return and the placement above are "

@@ -1,0 +1,291 @@
+"""The team's exact episode optimum: n UAVs over T steps, travel and blocking included (an integer program).
+
+The static placement (:func:`dqtcp.judge.oracle.best_placement`) bounds one step and ignores the way
+there. This program plans the whole episode in a time-expanded network of cells:
+
+- ``X[c, t]``: a UAV holds cell c at time t (0 or 1, the start cells at t = 0);
+- ``F[c, a, t]``: the UAV on c takes action a at step t (stay, scan, or a move to a free neighbour);
+- flow: the UAV on c takes one action, and the UAVs on c at t + 1 are exactly those that moved or
+  stayed into it;
+- no blocking: a cell held at t receives no move at t, and no cell receives two. A blocked move leaves
+  the same positions and sensing as staying, so some optimal plan never makes one, and the optimum
+  over these plans is the optimum over all;
+- coverage: the degree of target j at step t is the number of UAVs sensing within R of it, with the
+  reward of docs/semantics.md read off two indicators per target and step (covered at all, k-covered).
+
+UAVs are alike except for their start cells, so one flow carries them all; the plan per UAV is read back
+by following each start cell's flow. HiGHS solves it. Where it stops at the time limit the result
+carries the best plan found, the solver's bound and the gap, never a silent approximation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dqtcp.errors import ConfigError
+from dqtcp.judge.oracle import best_placement, cover_matrix
+from dqtcp.world import engine
+from dqtcp.world.scenario import Scenario
+
+OBJECTIVES = ("reward", "k_coverage")
+
+
+@dataclasses.dataclass(frozen=True)
+class TeamPlan:
+    """The best joint plan found for one layout, and how far from optimal it can be."""
+
+    value: float
+    """The plan's objective: its episode return, or with the k-coverage objective the targets it
+    k-covers at the last step."""
+    bound: float
+    """The solver's upper bound on the optimal objective (equal to ``value`` when solved)."""
+    actions: NDArray[np.int64]
+    """(T, n) the plan's joint actions; replayed in the engine they earn ``episode_return``."""
+    episode_return: float
+    k_covered_end: int
+    """Targets k-covered at the last step of the plan."""
+    seconds: float
+
+    @property
+    def gap(self) -> float:
+        """(bound - value) / max(1, |bound|): 0 when the plan is proven optimal."""
+        return max(0.0, self.bound - self.value) / max(1.0, abs(self.bound))
+
+    @property
+    def optimal(self) -> bool:
+        return self.gap <= 1e-6
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "value": self.value,
+            "bound": self.bound,
+            "gap": self.gap,
+            "optimal": self.optimal,
+            "episode_return": self.episode_return,
+            "k_covered_end": self.k_covered_end,
+            "seconds": self.seconds,
+            "actions": self.actions.tolist(),
+        }
+
+
+def _check(scenario: Scenario) -> None:
+    if scenario.battery > 0 or scenario.energy_cost != 0:
+        raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
+    if scenario.terminate_on_full_coverage:
+        raise ConfigError("terminate_on_full_coverage", "the team episode oracle plans episodes of max_steps steps")
+
+
+def episode_optimum(
+    scenario: Scenario,
+    targets: NDArray[np.integer] | None = None,
+    objective: str = "reward",
+    time_limit: float = 60.0,
+) -> TeamPlan:
+    """The best joint plan of the scenario's n UAVs over its ``max_steps`` steps on one layout.
+
+    ``objective`` is ``"reward"`` (the largest episode return) or ``"k_coverage"`` (the most targets
+    k-covered at the last step, ties broken by return): the reachable maximum of the paper's Fig. 6
+    metric, travel included.
+    """
+    from scipy import sparse
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    _check(scenario)
+    started = time.perf_counter()
+    layout = np.asarray(engine.fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+    cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
+    n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
+    index = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
+    # The actions worth planning from each cell: moves to a cell in the grid (off it is a blocked move),
+    # scan, and stay; with sensing "always" staying and scanning are the same and stay is dropped.
+    options: list[list[tuple[int, int]]] = []
+    for x, y in cells:
+        here = []
+        for a in (engine.UP, engine.DOWN, engine.LEFT, engine.RIGHT):
+            dest = index.get((int(x + engine.MOVES[a][0]), int(y + engine.MOVES[a][1])))
+            if dest is not None:
+                here.append((a, dest))
+        here.append((engine.SCAN, index[(int(x), int(y))]))
+        if scenario.sensing == "scan":
+            here.append((engine.STAY, index[(int(x), int(y))]))
+        options.append(here)
+    starts = [index[(int(x), int(y))] for x, y in scenario.start_cells]
+    reach = _reachable(options, starts, steps)  # (T + 1, C) cells some UAV can hold at time t
+
+    # Variable numbering: X[c, t] for reachable (c, t), then F[c, a, t], then z1[j, t], zk[j, t].
+    x_id = -np.ones((steps + 1, n_cells), dtype=np.int64)
+    x_id[reach] = np.arange(int(reach.sum()))
+    count = int(reach.sum())
+    f_rows: list[tuple[int, int, int, int]] = []  # (variable, t, from cell, to cell)
+    f_action: list[int] = []
+    for t in range(steps):
+        for c in np.flatnonzero(reach[t]):
+            for a, dest in options[c]:
+                if reach[t + 1, dest]:
+                    f_rows.append((count, t, int(c), dest))
+                    f_action.append(a)
+                    count += 1
+    f = np.array(f_rows, dtype=np.int64).reshape(-1, 4)
+    acts = np.array(f_action, dtype=np.int64)
+    z1 = count + np.arange(steps * m).reshape(steps, m)
+    count += steps * m
+    two_levels = k > 1
+    zk = count + np.arange(steps * m).reshape(steps, m) if two_levels else z1
+    count += steps * m if two_levels else 0
+
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    lo: list[float] = []
+    hi: list[float] = []
+
+    def constraint(entries: list[tuple[int, float]], low: float, high: float) -> None:
+        r = len(lo)
+        for col, val in entries:
+            rows.append(r)
+            cols.append(int(col))
+            vals.append(val)
+        lo.append(low)
+        hi.append(high)
+
+    by_source: dict[tuple[int, int], list[int]] = {}
+    by_dest: dict[tuple[int, int], list[int]] = {}
+    arrivals: dict[tuple[int, int], list[int]] = {}
+    sensing: dict[tuple[int, int], list[int]] = {}  # (t, cell) -> variables that sense from it at step t
+    for (var, t, src, dest), a in zip(f, acts):
+        by_source.setdefault((t, src), []).append(var)
+        by_dest.setdefault((t, dest), []).append(var)
+        if src != dest:
+            arrivals.setdefault((t, dest), []).append(var)
+        if scenario.sensing == "always" or a == engine.SCAN:
+            sensing.setdefault((t, dest), []).append(var)
+    for t in range(steps + 1):
+        for c in np.flatnonzero(reach[t]):
+            xv = int(x_id[t, c])
+            if t == 0:
+                held = float(starts.count(int(c)))
+                constraint([(xv, 1.0)], held, held)
+            if t < steps:  # the UAV on c takes one action
+                constraint([(xv, 1.0)] + [(v, -1.0) for v in by_source.get((t, int(c)), [])], 0.0, 0.0)
+                # no blocking: a held cell receives no move, no cell receives two
+                constraint([(xv, 1.0)] + [(v, 1.0) for v in arrivals.get((t, int(c)), [])], 0.0, 1.0)
+            if t > 0:  # the UAVs on c at t came from step t - 1
+                constraint([(xv, 1.0)] + [(v, -1.0) for v in by_dest.get((t - 1, int(c)), [])], 0.0, 0.0)
+    for t in range(steps):
+        for j in range(m):
+            degree = [(v, 1.0) for c in np.flatnonzero(covers[:, j]) for v in sensing.get((t, int(c)), [])]
+            constraint([*degree, (int(z1[t, j]), -1.0)], 0.0, np.inf)  # covered only if degree >= 1
+            if two_levels:
+                constraint([*degree, (int(zk[t, j]), -float(k))], 0.0, np.inf)  # k-covered only if degree >= k
+                constraint([(int(zk[t, j]), 1.0), (int(z1[t, j]), -1.0)], -np.inf, 0.0)
+
+    gain_partial = scenario.reward_partial - scenario.penalty_uncovered
+    gain_k = scenario.reward_k - scenario.reward_partial
+    reward = np.zeros(count)
+    if two_levels:
+        reward[z1.ravel()] = gain_partial
+        reward[zk.ravel()] = gain_k
+    else:
+        reward[z1.ravel()] = scenario.reward_k - scenario.penalty_uncovered
+    base = steps * m * scenario.penalty_uncovered
+    if objective == "reward":
+        cost = -reward
+    else:
+        scale = 0.5 / (float(np.abs(reward).sum()) + 1.0)  # the whole return counts less than one target
+        cost = -scale * reward
+        cost[zk[-1]] -= 1.0
+    matrix = sparse.csr_array((vals, (rows, cols)), shape=(len(lo), count))
+    res = milp(
+        cost,
+        constraints=LinearConstraint(matrix, lo, hi),
+        integrality=np.ones(count),
+        bounds=Bounds(0, 1),
+        options={"time_limit": float(time_limit), "disp": False},
+    )
+    if res.x is not None:
+        plan = _read_plan(f, acts, res.x > 0.5, starts, steps)
+    else:  # out of time before any plan: the greedy baseline's episode is one
+        plan = _greedy_plan(scenario, layout, objective)
+    episode_return, k_end = _replay(scenario, layout, plan)
+    solved = res.status == 0
+    raw = getattr(res, "mip_dual_bound", None)
+    dual = float(raw) if raw is not None and np.isfinite(raw) else np.nan
+    static = best_placement(scenario, layout, objective)  # the best single step bounds every step
+    if objective == "reward":
+        value = episode_return
+        bound = min(base - dual if np.isfinite(dual) else np.inf, static.step_reward * steps)
+    else:  # the scaled return adds less than one target, so the k-covered count is at most -dual
+        value = float(k_end)
+        bound = min(float(np.floor(-dual + 1e-6)) if np.isfinite(dual) else np.inf, float(static.k_covered))
+    bound = value if solved else max(bound, value)
+    return TeamPlan(value, bound, plan, episode_return, k_end, time.perf_counter() - started)
+
+
+def _reachable(options: list[list[tuple[int, int]]], starts: list[int], steps: int) -> NDArray[np.bool_]:
+    reach = np.zeros((steps + 1, len(options)), dtype=bool)
+    reach[0, starts] = True
+    for t in range(steps):
+        for c in np.flatnonzero(reach[t]):
+            for _, dest in options[c]:
+                reach[t + 1, dest] = True
+    return reach
+
+
+def _read_plan(
+    f: NDArray[np.int64], acts: NDArray[np.int64], chosen: NDArray[np.bool_], starts: list[int], steps: int
+) -> NDArray[np.int64]:
+    """Each UAV's actions, by following the one flow from its start cell (cells hold one UAV at most)."""
+    taken = {(int(t), int(src)): (int(a), int(dest)) for (var, t, src, dest), a in zip(f, acts) if chosen[var]}
+    plan = np.empty((steps, len(starts)), dtype=np.int64)
+    where = list(starts)
+    for t in range(steps):
+        for u, c in enumerate(where):
+            a, dest = taken[(t, c)]
+            plan[t, u] = a
+            where[u] = dest
+    return plan
+
+
+def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) -> NDArray[np.int64]:
+    """The greedy placement baseline's joint actions on this layout (a feasible plan, if not a good one)."""
+    from dqtcp.judge.policies import PlacementPolicy
+    from dqtcp.world.observation import observe
+
+    fixed = scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
+    world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
+    plan = np.empty((scenario.max_steps, scenario.n_uavs), dtype=np.int64)
+    for t in range(scenario.max_steps):
+        plan[t] = policy.act(observe(world))[0]
+        world.step(plan[t][None, :])
+    return plan
+
+
+def _replay(scenario: Scenario, layout: NDArray[np.int64], plan: NDArray[np.int64]) -> tuple[float, int]:
+    """The plan played in the engine: its return and the targets k-covered at the last step."""
+    world = engine.World(scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout]), batch=1)
+    for actions in plan:
+        world.step(actions[None, :])
+    return float(world.ep_return[0]), int((world.degree[0] >= scenario.k).sum())
+
+
+def exhaustive_optimum(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> float:
+    """The best episode return by playing every joint action sequence in the engine (tiny cases only)."""
+    _check(scenario)
+    n, steps = scenario.n_uavs, scenario.max_steps
+    joint = engine.N_ACTIONS**n
+    if joint**steps > 3_000_000:
+        raise ValueError("too many joint plans to enumerate; use episode_optimum")
+    layout = np.asarray(engine.fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+    sc = scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
+    plans = np.array(np.unravel_index(np.arange(joint**steps), (joint,) * steps)).T  # (P, T) joint indices
+    world = engine.World(sc, batch=len(plans))
+    for t in range(steps):
+        per_uav = np.array(np.unravel_index(plans[:, t], (engine.N_ACTIONS,) * n)).T  # (P, n)
+        world.step(per_uav)
+    return float(world.ep_return.max())

@@ -1,0 +1,83 @@
+"""The team's episode optimum as a specification: equal to exhaustive search where that is possible,
+never beaten by any policy, and its plan earns what it says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dqtcp.errors import ConfigError
+from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum
+from dqtcp.world.scenario import Scenario
+
+TINY = Scenario(width=4, height=4, n_uavs=2, k=2, n_targets=2, radius=1.0, max_steps=3, layout="random", base=(0, 0))
+
+
+def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
+    from dqtcp.world import engine
+
+    return list(engine.draw_targets(scenario, np.random.default_rng(seed), count, pool="train"))
+
+
+@pytest.mark.parametrize("sensing", ["scan", "always"])
+@pytest.mark.parametrize("k", [1, 2])
+def test_equals_exhaustive_search_on_tiny_worlds(sensing, k):
+    sc = TINY.replace(sensing=sensing, k=k)
+    for targets in layouts(sc, 4, seed=k):
+        plan = episode_optimum(sc, targets)
+        assert plan.optimal and plan.value == exhaustive_optimum(sc, targets)
+
+
+def test_a_hand_worked_optimum():
+    # Two UAVs start at (0, 0) and (1, 0); one target at (3, 0), k = 2, R = 1, four steps, scanning.
+    # The target is seen from (2, 0), (4, 0), (3, 1) and (3, 0). The second UAV is at (2, 0) after one
+    # move and can scan steps 2-4: -10 + 3 x 10 = 20. Two covers need the first UAV in range too: round
+    # by row 1 to (3, 1) is four moves (no step left to scan); along row 0 it must wait a step for (1, 0)
+    # to be free, the second going on to (3, 0), and both then scan only at step 4:
+    # -10 - 10 + 10 (the second alone at step 3) + 20 = 10. So the optimum is 20, with one cover.
+    sc = Scenario(
+        width=5,
+        height=3,
+        n_uavs=2,
+        k=2,
+        n_targets=1,
+        radius=1.0,
+        max_steps=4,
+        base=(0, 0),
+        layout="explicit",
+        targets=((3, 0),),
+    )
+    assert sc.start_cells[:2] == ((0, 0), (1, 0))
+    plan = episode_optimum(sc)
+    assert plan.optimal and plan.value == 20.0 == plan.episode_return == exhaustive_optimum(sc)
+    assert plan.actions[0, 1] == 3 and (plan.actions[1:, 1] == 4).all()  # right, then scan, scan, scan
+    most = episode_optimum(sc, objective="k_coverage")
+    assert most.k_covered_end == 1 and most.episode_return == 10.0  # the 2-cover at the end costs 10
+
+
+def test_no_policy_beats_it_and_the_k_coverage_objective_reaches_the_most_at_the_end():
+    sc = Scenario(width=7, height=7, n_uavs=3, k=2, n_targets=3, radius=2.0, max_steps=8, layout="random")
+    for i, targets in enumerate(layouts(sc, 3, seed=5)):
+        best = episode_optimum(sc, targets)
+        most = episode_optimum(sc, targets, objective="k_coverage")
+        assert best.optimal and most.optimal
+        fixed = sc.replace(layout="explicit", targets=[list(map(int, t)) for t in targets])
+        for policy in (PlacementPolicy(fixed, "reward"), PlacementPolicy(fixed, "k_coverage"), RandomPolicy(i)):
+            episodes = run_episodes(fixed, policy, 4, seed=i, with_oracle=False)
+            assert episodes.metrics["return"].max() <= best.value + 1e-9
+            assert (episodes.metrics["k_coverage"] * sc.n_targets).max() <= most.value + 1e-9
+        assert most.k_covered_end >= best.k_covered_end and most.episode_return <= best.episode_return
+
+
+def test_a_time_limit_reports_the_bound_and_the_gap():
+    sc = Scenario(n_uavs=4, k=2, n_targets=5, max_steps=30)
+    plan = episode_optimum(sc, time_limit=0.5)
+    assert plan.bound >= plan.value and (plan.optimal or plan.gap > 0)
+    assert plan.actions.shape == (30, 4)
+
+
+def test_batteries_are_refused_by_name():
+    with pytest.raises(ConfigError, match="battery"):
+        episode_optimum(TINY.replace(battery=10.0, layout="fixed"))
