@@ -75,6 +75,11 @@ class TeamPlan:
 def _check(scenario: Scenario) -> None:
     if scenario.battery > 0 or scenario.energy_cost != 0:
         raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
+    if not scenario.penalty_uncovered <= scenario.reward_partial <= scenario.reward_k:
+        raise ConfigError(
+            "reward_partial",
+            "the team episode oracle needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
+        )
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the team episode oracle plans episodes of max_steps steps")
 
@@ -102,8 +107,8 @@ def episode_optimum(
     cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
     n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
     index = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
-    # The actions worth planning from each cell: moves to a cell in the grid (off it is a blocked move),
-    # scan, and stay; with sensing "always" staying and scanning are the same and stay is dropped.
+    # The actions worth planning from each cell: moves to a cell in the grid (off it is a blocked move)
+    # and scan. Staying is scanning without the sensing, and sensing only ever adds reward here.
     options: list[list[tuple[int, int]]] = []
     for x, y in cells:
         here = []
@@ -112,8 +117,6 @@ def episode_optimum(
             if dest is not None:
                 here.append((a, dest))
         here.append((engine.SCAN, index[(int(x), int(y))]))
-        if scenario.sensing == "scan":
-            here.append((engine.STAY, index[(int(x), int(y))]))
         options.append(here)
     starts = [index[(int(x), int(y))] for x, y in scenario.start_cells]
     reach = _reachable(options, starts, steps)  # (T + 1, C) cells some UAV can hold at time t
@@ -208,12 +211,12 @@ def episode_optimum(
         bounds=Bounds(0, 1),
         options={"time_limit": float(time_limit), "disp": False},
     )
-    if res.x is not None:
-        plan = _read_plan(f, acts, res.x > 0.5, starts, steps)
-    else:  # out of time before any plan: the greedy baseline's episode is one
-        plan = _greedy_plan(scenario, layout, objective)
-    episode_return, k_end = _replay(scenario, layout, plan)
     solved = res.status == 0
+    candidates = [] if res.x is None else [_read_plan(f, acts, res.x > 0.5, starts, steps)]
+    if not solved:  # out of time: the greedy baseline's episode may be the better plan
+        candidates.append(_greedy_plan(scenario, layout, objective))
+    scored = [(_replay(scenario, layout, plan), plan) for plan in candidates]
+    (episode_return, k_end), plan = max(scored, key=lambda s: s[0][0] if objective == "reward" else (s[0][1], s[0][0]))
     raw = getattr(res, "mip_dual_bound", None)
     dual = float(raw) if raw is not None and np.isfinite(raw) else np.nan
     static = best_placement(scenario, layout, objective)  # the best single step bounds every step
