@@ -121,3 +121,17 @@ def test_evaluate_states_the_spread_of_its_means(run_dir, capsys):
     assert "±" in capsys.readouterr().out
     assert main(["evaluate", str(run_dir), "--json", "--episodes", "1"]) == 0
     assert json.loads(capsys.readouterr().out)["std"]["return"] is None  # strict JSON, no NaN
+
+
+def test_oracle_plans_a_teams_whole_episode(capsys):
+    small = ["--preset", "paper-kcov", "--set", "width=6", "--set", "height=6", "--set", "layout=fixed"]
+    small += ["--set", "n_targets=2", "--set", "max_steps=5", "--set", "radius=1.5", "--set", "base=[0, 0]"]
+    assert main(["oracle", *small, "--episode", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    best, most = report["episode"], report["episode_k_coverage"]
+    assert best["optimal"] and best["value"] <= report["return_bound"]
+    assert len(best["actions"]) == 5 and len(best["actions"][0]) == 4
+    assert most["value"] <= report["k_coverage_placement"]["k_covered"]
+    assert main(["oracle", *small, "--episode"]) == 0
+    text = capsys.readouterr().out
+    assert "best episode return, travel included" in text and "uav_3:" in text
