@@ -6,6 +6,7 @@ import pytest
 from dqtcp.errors import DqtcpError
 from dqtcp.world import engine
 from dqtcp.world.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
+from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
@@ -180,7 +181,7 @@ def test_random_layouts_are_distinct_cells_off_the_start_cells_and_seeded():
 def test_fixed_layout_comes_from_the_scenario_seed():
     sc = Scenario(layout="fixed", seed=5)
     assert np.array_equal(World(sc, batch=3, seed=1).target_pos[0], World(sc, batch=1, seed=2).target_pos[0])
-    assert not np.array_equal(engine.fixed_layout(sc), engine.fixed_layout(sc.replace(seed=6)))
+    assert not np.array_equal(fixed_layout(sc), fixed_layout(sc.replace(seed=6)))
 
 
 @pytest.mark.parametrize("bad", [np.array([[6]]), np.array([[-1]]), np.array([[0.5]]), np.array([[0, 1]])])

@@ -9,6 +9,7 @@ from dqtcp.cli import main
 from dqtcp.errors import ConfigError, DqtcpError
 from dqtcp.judge import heldout
 from dqtcp.world import engine
+from dqtcp.world.layouts import draw_targets, is_heldout
 from dqtcp.world.scenario import Scenario
 
 RANDOM = Scenario(width=8, height=8, n_targets=3, radius=2.0, max_steps=12, layout="random", holdout=0.1)
@@ -29,8 +30,8 @@ def test_training_and_heldout_layouts_never_meet():
     assert not seen & held
     # The split is a property of the cells, whatever their order.
     layout = heldout.heldout_layouts(RANDOM, 1, seed=2)
-    assert engine.is_heldout(layout, RANDOM).all() and engine.is_heldout(layout[:, ::-1], RANDOM).all()
-    share = engine.is_heldout(engine.draw_targets(RANDOM, np.random.default_rng(3), 20000), RANDOM).mean()
+    assert is_heldout(layout, RANDOM).all() and is_heldout(layout[:, ::-1], RANDOM).all()
+    share = is_heldout(draw_targets(RANDOM, np.random.default_rng(3), 20000), RANDOM).mean()
     assert share == pytest.approx(0.1, abs=0.01)
 
 
@@ -108,8 +109,8 @@ def test_grid_observation_shows_what_the_vector_shows():
 def test_a_world_too_small_to_hold_layouts_out_says_so():
     # Three free cells and three targets: one layout, which is either held out or not.
     tiny = Scenario(width=2, height=2, n_targets=3, layout="random", holdout=0.5, max_steps=3)
-    only = engine.draw_targets(tiny, np.random.default_rng(0), 1)
-    if engine.is_heldout(only, tiny).all():
+    only = draw_targets(tiny, np.random.default_rng(0), 1)
+    if is_heldout(only, tiny).all():
         make = lambda: engine.World(tiny, batch=4, seed=0)  # noqa: E731
     else:
         make = lambda: heldout.heldout_layouts(tiny, 5, seed=0)  # noqa: E731

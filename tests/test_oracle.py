@@ -8,6 +8,7 @@ from dqtcp.errors import ConfigError
 from dqtcp.judge import oracle
 from dqtcp.world import engine
 from dqtcp.world.engine import World
+from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
 
 
@@ -54,13 +55,13 @@ def test_oracle_matches_brute_force_on_tiny_grids(seed, sensing):
         sensing=sensing,
         terminate_on_full_coverage=bool(seed % 2),
     )
-    targets = engine.draw_targets(sc, rng, 1)[0]
+    targets = draw_targets(sc, rng, 1)[0]
     assert oracle.optimal_return(sc, targets) == brute_force(sc, targets)
 
 
 def test_many_layouts_at_once_equal_one_at_a_time():
     sc = Scenario(width=8, height=8, n_targets=4, radius=2.0, max_steps=10, layout="random")
-    layouts = engine.draw_targets(sc, np.random.default_rng(0), 5)
+    layouts = draw_targets(sc, np.random.default_rng(0), 5)
     values = oracle.optimal_returns(sc, layouts)
     assert values.tolist() == [oracle.optimal_return(sc, t) for t in layouts]
 
@@ -87,7 +88,7 @@ def test_placement_program_equals_exhaustive_search(seed):
         base=(0, 0),
         reward_partial=float(rng.choice([10.0, 5.0, -20.0])),
     )
-    targets = engine.draw_targets(sc, rng, 1)[0]
+    targets = draw_targets(sc, rng, 1)[0]
     for objective in ("reward", "k_coverage"):
         ilp = oracle.best_placement(sc, targets, objective)
         brute = oracle.exhaustive_placement(sc, targets, objective)

@@ -10,15 +10,15 @@ from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum
+from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario
 
 TINY = Scenario(width=4, height=4, n_uavs=2, k=2, n_targets=2, radius=1.0, max_steps=3, layout="random", base=(0, 0))
 
 
 def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
-    from dqtcp.world import engine
 
-    return list(engine.draw_targets(scenario, np.random.default_rng(seed), count, pool="train"))
+    return list(draw_targets(scenario, np.random.default_rng(seed), count, pool="train"))
 
 
 @pytest.mark.parametrize("sensing", ["scan", "always"])

@@ -13,6 +13,7 @@ from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
 from dqtcp.judge.policies import Policy
 from dqtcp.world import engine
+from dqtcp.world.layouts import Pool
 from dqtcp.world.metrics import mean_interval
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
@@ -84,7 +85,7 @@ def run_episodes(
     episodes: int,
     seed: int = 0,
     with_oracle: bool = True,
-    pool: engine.Pool = "train",
+    pool: Pool = "train",
     layouts: NDArray[np.int64] | None = None,
 ) -> Episodes:
     """Run ``episodes`` episodes of ``policy`` side by side.

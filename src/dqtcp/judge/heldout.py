@@ -1,7 +1,7 @@
 """Judging a policy on layouts it never saw: held-out draws, a user's own layouts, and their scores.
 
 The held-out layouts are a fixed share of all layouts (``scenario.holdout``, see
-:func:`dqtcp.world.engine.is_heldout`) that random-layout training never draws, so no seed can make the two
+:func:`dqtcp.world.is_heldout`) that random-layout training never draws, so no seed can make the two
 sets meet. Each layout is scored against its own oracle: the optimality score with one UAV, the
 k-coverage achievement against the oracle's maximum with several.
 """
@@ -20,14 +20,14 @@ from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import Episodes, run_episodes
 from dqtcp.judge.policies import Policy
 from dqtcp.settings import parse_toml, read_text
-from dqtcp.world import engine
+from dqtcp.world.layouts import draw_targets
 from dqtcp.world.metrics import mean_interval
 from dqtcp.world.scenario import Scenario
 
 
 def heldout_layouts(scenario: Scenario, count: int, seed: int) -> NDArray[np.int64]:
     """``count`` held-out layouts (count, m, 2), the same for the same seed."""
-    return engine.draw_targets(scenario, np.random.default_rng(seed), count, pool="heldout")
+    return draw_targets(scenario, np.random.default_rng(seed), count, pool="heldout")
 
 
 def read_layouts(path: Path, scenario: Scenario) -> NDArray[np.int64]:

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
 from dqtcp.world import engine
+from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Cell, Scenario
 
 
@@ -69,7 +70,7 @@ def _layouts(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray
     if targets is None:
         if scenario.layout == "random":
             raise ConfigError("layout", "a random layout has no single optimum; pass the targets of one episode")
-        targets = engine.fixed_layout(scenario)
+        targets = fixed_layout(scenario)
     arr = np.asarray(targets, dtype=np.int64)
     return arr[None] if arr.ndim == 2 else arr
 
@@ -187,7 +188,7 @@ def _placement_layout(scenario: Scenario, targets: NDArray[np.integer] | None) -
     if targets is None:
         if scenario.layout == "random":
             raise ConfigError("layout", "a random layout has no single placement; pass the targets of one episode")
-        targets = engine.fixed_layout(scenario)
+        targets = fixed_layout(scenario)
     return np.asarray(targets, dtype=np.int64).reshape(-1, 2)
 
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from dqtcp.errors import ConfigError
 from dqtcp.judge.oracle import best_placement, cover_matrix
 from dqtcp.world import engine
+from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Scenario
 
 OBJECTIVES = ("reward", "k_coverage")
@@ -103,7 +104,7 @@ def episode_optimum(
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     _check(scenario)
     started = time.perf_counter()
-    layout = np.asarray(engine.fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+    layout = np.asarray(fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
     cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
     n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
     index = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
@@ -284,7 +285,7 @@ def exhaustive_optimum(scenario: Scenario, targets: NDArray[np.integer] | None =
     joint = engine.N_ACTIONS**n
     if joint**steps > 3_000_000:
         raise ValueError("too many joint plans to enumerate; use episode_optimum")
-    layout = np.asarray(engine.fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+    layout = np.asarray(fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
     sc = scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
     plans = np.array(np.unravel_index(np.arange(joint**steps), (joint,) * steps)).T  # (P, T) joint indices
     world = engine.World(sc, batch=len(plans))

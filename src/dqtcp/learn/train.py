@@ -31,6 +31,7 @@ from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
 from dqtcp.rundir.runs import RunWriter, load_config, remove_temporaries
 from dqtcp.world import engine
+from dqtcp.world.layouts import Pool
 from dqtcp.world.observation import observe
 
 
@@ -434,7 +435,7 @@ def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str,
     """Mean metrics of the learner's greedy policy over ``train.eval_episodes`` episodes (on held-out
     layouts when training draws random ones, so the curve shows generalisation, not memory)."""
     sc = config.scenario
-    pool: engine.Pool = "heldout" if sc.layout == "random" and sc.holdout > 0 else "train"
+    pool: Pool = "heldout" if sc.layout == "random" and sc.holdout > 0 else "train"
     episodes = run_episodes(sc, learner.policy(), config.train.eval_episodes, seed=seed, pool=pool)
     return episodes.summary()
 

@@ -15,7 +15,7 @@ from dqtcp.config import RunConfig
 from dqtcp.errors import RunError
 from dqtcp.judge import oracle
 from dqtcp.rundir.runs import load_config, read_csv
-from dqtcp.world import engine
+from dqtcp.world.layouts import fixed_layout
 
 
 def moving_average(values: NDArray[np.float64], window: int) -> NDArray[np.float64]:
@@ -164,7 +164,7 @@ def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
     image = ax.imshow(np.log1p(visits.T), origin="lower", cmap="magma")
     fig.colorbar(image, ax=ax, label="log(1 + UAV-steps on the cell)")
     if config.scenario.layout != "random":
-        targets = engine.fixed_layout(config.scenario)
+        targets = fixed_layout(config.scenario)
         ax.scatter(
             targets[:, 0], targets[:, 1], marker="s", s=40, facecolor="none", edgecolor="#3c3", lw=1.5, label="targets"
         )
