@@ -321,6 +321,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"greedy policy of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval")
         for key, value in summary.items():
             half = spread["ci95"].get(key, math.nan)
+            half = 0.0 if abs(half) <= 1e-9 * max(1.0, abs(value)) else half  # rounding noise of equal values
             print(f"  {key:18s} {value:10.4g}" + (f" ± {half:.3g}" if math.isfinite(half) else ""))
     return 0
 
