@@ -11,7 +11,7 @@ from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum
 from dqtcp.world.layouts import draw_targets
-from dqtcp.world.scenario import Scenario
+from dqtcp.world.scenario import Scenario, preset
 
 TINY = Scenario(width=4, height=4, n_uavs=2, k=2, n_targets=2, radius=1.0, max_steps=3, layout="random", base=(0, 0))
 
@@ -72,10 +72,11 @@ def test_no_policy_beats_it_and_the_k_coverage_objective_reaches_the_most_at_the
 
 
 def test_a_time_limit_reports_the_bound_and_the_gap():
-    sc = Scenario(n_uavs=4, k=2, n_targets=5, max_steps=30)
-    plan = episode_optimum(sc, time_limit=0.5)
-    assert plan.bound >= plan.value and (plan.optimal or plan.gap > 0)
-    assert plan.actions.shape == (30, 4)
+    sc = preset("paper-kcov")
+    plan = episode_optimum(sc, time_limit=0.5)  # the proof takes minutes (2400, docs/results.md)
+    assert not plan.optimal and plan.gap > 0 and plan.actions.shape == (30, 4)
+    assert plan.value >= 2270  # at worst the greedy baseline's plan, which it falls back to
+    assert plan.value < plan.bound <= 30 * 100  # never above the static bound: 30 steps at the best placement
 
 
 def test_batteries_are_refused_by_name():

@@ -306,8 +306,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.judge.evaluate import run_episodes
     from dqtcp.learn.train import load_learner
 
-    if args.episodes < 1:
-        raise DqtcpError(f"--episodes must be >= 1, got {args.episodes}")
     cfg, learner = load_learner(args.run)
     if args.layouts == "heldout" or args.layouts_file is not None:
         return _evaluate_layouts(args, cfg.scenario, learner.policy())

@@ -73,6 +73,16 @@ class TeamPlan:
         }
 
 
+def _layout(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray[np.int64]:
+    """The target cells (m, 2) to plan for: ``targets``, or the scenario's own layout."""
+    return np.asarray(fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+
+
+def _pinned(scenario: Scenario, layout: NDArray[np.int64]) -> Scenario:
+    """The scenario with ``layout`` as its explicit targets, for the engine to replay plans on."""
+    return scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
+
+
 def _check(scenario: Scenario) -> None:
     if scenario.battery > 0 or scenario.energy_cost != 0:
         raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
@@ -104,7 +114,7 @@ def episode_optimum(
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     _check(scenario)
     started = time.perf_counter()
-    layout = np.asarray(fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
+    layout = _layout(scenario, targets)
     cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
     n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
     index = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
@@ -261,7 +271,7 @@ def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) 
     from dqtcp.judge.policies import PlacementPolicy
     from dqtcp.world.observation import observe
 
-    fixed = scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
+    fixed = _pinned(scenario, layout)
     world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
     plan = np.empty((scenario.max_steps, scenario.n_uavs), dtype=np.int64)
     for t in range(scenario.max_steps):
@@ -272,7 +282,7 @@ def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) 
 
 def _replay(scenario: Scenario, layout: NDArray[np.int64], plan: NDArray[np.int64]) -> tuple[float, int]:
     """The plan played in the engine: its return and the targets k-covered at the last step."""
-    world = engine.World(scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout]), batch=1)
+    world = engine.World(_pinned(scenario, layout), batch=1)
     for actions in plan:
         world.step(actions[None, :])
     return float(world.ep_return[0]), int((world.degree[0] >= scenario.k).sum())
@@ -285,8 +295,7 @@ def exhaustive_optimum(scenario: Scenario, targets: NDArray[np.integer] | None =
     joint = engine.N_ACTIONS**n
     if joint**steps > 3_000_000:
         raise ValueError("too many joint plans to enumerate; use episode_optimum")
-    layout = np.asarray(fixed_layout(scenario) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
-    sc = scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
+    sc = _pinned(scenario, _layout(scenario, targets))
     plans = np.array(np.unravel_index(np.arange(joint**steps), (joint,) * steps)).T  # (P, T) joint indices
     world = engine.World(sc, batch=len(plans))
     for t in range(steps):
