@@ -14,23 +14,22 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS
+from benchmarks.common import RESULTS, Stopwatch
 
 BATCHES = (1, 64, 1024, 8192)
 
 
 def rate(step: Callable[[], int], seconds: float) -> float:
     """UAV-steps per second of ``step`` (which returns how many it made), over about ``seconds``."""
-    done, start = 0, time.perf_counter()
+    done, clock = 0, Stopwatch()
     while True:
         done += step()
-        elapsed = time.perf_counter() - start
+        elapsed = clock.wall
         if elapsed >= seconds:
             return done / elapsed
 

@@ -15,10 +15,9 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import statistics
-import time
 from pathlib import Path
 
-from benchmarks.common import RESULTS, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 COMMON = [
     "train.teacher=none",
@@ -108,7 +107,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
     jobs = [(learner, seed, args.episodes) for learner in args.learners for seed in range(args.seeds)]
-    start = time.perf_counter()
+    clock = Stopwatch()
     rows = run_jobs(
         one_run,
         jobs,
@@ -146,7 +145,7 @@ def main() -> None:
     header = (
         "# paper-kcov: k-coverage achievement (k = 2, n = 4) against the oracle's maximum\n\n"
         f"{args.episodes} training episodes per run, {args.seeds} seeds, {args.workers} run(s) at once on {mp.cpu_count()} cores, "
-        f"one torch thread each; settings per learner in `benchmarks/paper_kcov.py`. Total {time.perf_counter() - start:.0f} s. "
+        f"one torch thread each; settings per learner in `benchmarks/paper_kcov.py`. Total {clock.wall:.0f} s. "
         f"Command: `python -m benchmarks.paper_kcov --workers {args.workers}`."
     )
     columns = ("learner", "seed", "episodes to 80%", "episodes to 95%", "kept / oracle", "last / oracle", "return", "s")

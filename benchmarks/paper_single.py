@@ -15,10 +15,9 @@ import argparse
 import multiprocessing as mp
 import platform
 import statistics
-import time
 from pathlib import Path
 
-from benchmarks.common import RESULTS, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 VARIANTS: dict[str, list[str]] = {
     "default": [],
@@ -86,7 +85,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
     jobs = [(v, s) for v in args.variants for s in range(args.seeds if v == "default" else max(1, args.seeds // 2))]
-    start = time.perf_counter()
+    clock = Stopwatch()
     rows = run_jobs(
         one_run,
         jobs,
@@ -98,7 +97,7 @@ def main() -> None:
         f"# paper-single: episodes and seconds until the greedy policy scores >= 0.99\n\n"
         f"Machine: {platform.processor() or platform.machine()}, {mp.cpu_count()} cores; one torch thread per run, "
         f"{args.workers} run(s) at once; 600 training episodes per run (8 environments), greedy evaluation every 20 episodes. "
-        f"Total {time.perf_counter() - start:.0f} s. Command: `python -m benchmarks.paper_single --workers {args.workers}`.\n\n"
+        f"Total {clock.wall:.0f} s. Command: `python -m benchmarks.paper_single --workers {args.workers}`.\n\n"
     )
     per_seed = [
         (r["variant"], r["seed"], r["episodes_to_099"], _seconds(r["seconds_to_099"]), f"{r['final']:.3f}")

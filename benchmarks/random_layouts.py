@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
@@ -51,8 +50,8 @@ def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     cfg = config.load(RUNS[name])
-    start = time.perf_counter()
-    result = train(cfg, out=Path(out) / name, progress=False, stop=lambda r: time.perf_counter() - start > 60 * minutes)
+    clock = Stopwatch()
+    result = train(cfg, out=Path(out) / name, progress=False, stop=lambda r: clock.wall > 60 * minutes)
     layouts = heldout.heldout_layouts(cfg.scenario, LAYOUTS, LAYOUT_SEED)
     row: dict[str, Any] = {"name": name, "episodes": result.episodes, "minutes": result.wall_time / 60}
     for label, policy in (

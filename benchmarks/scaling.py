@@ -11,12 +11,11 @@ fitted over the larger half of the sizes. Writes ``benchmarks/results/scaling.md
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS
+from benchmarks.common import RESULTS, Stopwatch
 
 BATCH = 1024
 N_VALUES = (1, 2, 4, 8, 16, 32, 64)
@@ -34,15 +33,15 @@ def step_cost(seconds: float, with_obs: bool, **scenario: object) -> float:
     sc = Scenario(layout="random", **scenario)  # type: ignore[arg-type]
     world = World(sc, batch=BATCH, seed=0)
     rng = np.random.default_rng(0)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+    steps, clock = 0, Stopwatch()
+    while clock.wall < seconds:
         res = world.step(rng.integers(0, 6, size=(BATCH, sc.n_uavs)))
         if with_obs:
             observe(world)
         if res.done.any():
             world.reset(res.done)
         steps += 1
-    return 1e6 * (time.perf_counter() - start) / (steps * BATCH)
+    return 1e6 * clock.wall / (steps * BATCH)
 
 
 def oracle_cost(n: int) -> float:
@@ -51,9 +50,9 @@ def oracle_cost(n: int) -> float:
     from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov").replace(n_uavs=n, k=min(2, n))
-    start = time.perf_counter()
+    clock = Stopwatch()
     oracle.best_placement(sc, objective="k_coverage")
-    return time.perf_counter() - start
+    return clock.wall
 
 
 def growth(xs: tuple[int, ...], ys: list[float]) -> float:

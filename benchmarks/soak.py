@@ -14,10 +14,9 @@ from __future__ import annotations
 import argparse
 import resource
 import tempfile
-import time
 from pathlib import Path
 
-from benchmarks.common import RESULTS, write_report
+from benchmarks.common import RESULTS, Stopwatch, write_report
 
 
 def rss_mb() -> float:
@@ -50,9 +49,9 @@ def soak(episodes: int, folder: Path) -> tuple[list[tuple[int, float]], float]:
         samples.append((result.episodes, rss_mb()))  # type: ignore[attr-defined]
         return False
 
-    start = time.perf_counter()
+    clock = Stopwatch()
     train(cfg, out=folder / "soak", progress=True, stop=sample)
-    return samples, time.perf_counter() - start
+    return samples, clock.wall
 
 
 def checkpoint_cost(folder: Path) -> tuple[float, float]:
@@ -63,9 +62,9 @@ def checkpoint_cost(folder: Path) -> tuple[float, float]:
     times = []
     for every in (100, 0):
         cfg = config.build(overrides=[f"train.checkpoint_every={every}"])
-        start = time.perf_counter()
+        clock = Stopwatch()
         train(cfg, out=folder / f"every{every}", progress=False)
-        times.append(time.perf_counter() - start)
+        times.append(clock.wall)
     return times[0], times[1]
 
 

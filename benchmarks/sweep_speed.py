@@ -14,10 +14,9 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
-from benchmarks.common import RESULTS, write_report
+from benchmarks.common import RESULTS, Stopwatch, write_report
 
 SWEEP = """preset = "paper-single"
 seeds = [0, 1, 2, 3, 4, 5, 6, 7]
@@ -30,10 +29,10 @@ seeds = [0, 1, 2, 3, 4, 5, 6, 7]
 def ray_start_stop() -> float:
     import ray
 
-    start = time.perf_counter()
+    clock = Stopwatch()
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     ray.shutdown()
-    return time.perf_counter() - start
+    return clock.wall
 
 
 def measure(episodes: int, root: Path) -> dict[str, object]:
@@ -44,16 +43,16 @@ def measure(episodes: int, root: Path) -> dict[str, object]:
     path = root / f"speed{episodes}.toml"
     path.write_text(SWEEP.format(episodes=episodes))
     plan = sweep.load(path, out=root / f"serial{episodes}")
-    start = time.perf_counter()
+    clock = Stopwatch()
     for trial in plan.trials:
         train(trial.config, out=plan.trial_folder(trial), progress=False)
-    row: dict[str, object] = {"episodes": episodes, "serial": time.perf_counter() - start}
+    row: dict[str, object] = {"episodes": episodes, "serial": clock.wall}
     metrics = {}
     for backend in ("local", "ray"):
         plan = sweep.load(path, out=root / f"{backend}{episodes}")
-        start = time.perf_counter()
+        clock = Stopwatch()
         outcomes = sweep.run(plan, backend, workers=2)  # type: ignore[arg-type]
-        row[backend] = time.perf_counter() - start
+        row[backend] = clock.wall
         assert all(o.status == "done" for o in outcomes), outcomes
         metrics[backend] = [(plan.trial_folder(t) / "metrics.csv").read_text() for t in plan.trials]
         print(f"{episodes} episodes, {backend}: {row[backend]:.1f} s", flush=True)

@@ -20,10 +20,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 from pathlib import Path
 
-from benchmarks.common import RESULTS, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 REPORT = RESULTS / "training.md"
 OURS = {
@@ -80,7 +79,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v0", scenario=scenario), lambda r: 0.01 * r)
     probe = gym.make("dqtcp/TargetCoverage-v0", scenario=scenario)
     marks: dict[float, tuple[float, float]] = {}
-    start = time.perf_counter()
+    clock = Stopwatch()
 
     class Probe(BaseCallback):
         def _on_step(self) -> bool:
@@ -96,7 +95,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
             score = float(optimality_score(total, optimum, scenario))
             for level in (0.95, 0.99):
                 if score >= level and level not in marks:
-                    marks[level] = (self.num_timesteps / scenario.max_steps, time.perf_counter() - start)
+                    marks[level] = (self.num_timesteps / scenario.max_steps, clock.wall)
             self.last_score = score
             return score < 0.99
 
@@ -112,7 +111,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     )
     probe_cb = Probe()
     model.learn(total_timesteps=cap, callback=probe_cb)
-    wall = time.perf_counter() - start
+    wall = clock.wall
     steps = model.num_timesteps
     return {
         "runner": "SB3 DQN",
@@ -149,7 +148,7 @@ def main() -> None:
     args = p.parse_args()
     runners = [*OURS, "SB3 DQN"]
     jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]
-    start = time.perf_counter()
+    clock = Stopwatch()
     rows = run_jobs(
         one_run,
         jobs,
@@ -174,7 +173,7 @@ def main() -> None:
     header = (
         "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
         f"{args.seeds} seeds per runner, {args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
-        f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps. Total {time.perf_counter() - start:.0f} s. "
+        f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps. Total {clock.wall:.0f} s. "
         f"Command: `python -m benchmarks.training --workers {args.workers}`."
     )
     columns = ("runner", "seed", "env steps/s", "s to 0.99", "episodes to 0.99", "final score")

@@ -156,6 +156,30 @@ def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
     assert learning_rate(config.build(overrides=["agent.lr=0.001"]).agent, 10**6) == 0.001
 
 
+def test_acting_builds_no_optimiser_only_learning_does():
+    """The learning rate is set where it is used: exploring (as a rollout worker or an evaluation does)
+    leaves every learner without an optimiser, and the first gradient step builds it."""
+    from dqtcp.learn.train import new_learner
+    from dqtcp.world import engine
+    from dqtcp.world.observation import observe
+
+    base = ["train.num_envs=2", "train.learning_starts=2", "agent.batch_size=2", "agent.lr_end=0.0001"]
+    for learner in ("independent", "shared", "vdn"):
+        cfg = config.build(preset="paper-kcov", overrides=[*base, f"train.learner={learner}"])
+        trained = new_learner(cfg)
+        owners = {"independent": lambda: trained.agents, "shared": lambda: [trained.agent], "vdn": lambda: [trained]}
+        adams = [a._adam for a in owners[learner]()]
+        world = engine.World(cfg.scenario, batch=2, seed=0)
+        rng = np.random.default_rng(0)
+        obs = observe(world)
+        actions, _ = trained.act(obs, 0, rng)
+        step = world.step(actions)
+        trained.store(obs, actions, step, observe(world))
+        assert all(a._built is None for a in adams), learner
+        assert trained.update(rng, episode=10**6) is not None
+        assert all(g["lr"] == pytest.approx(1e-4) for a in adams for g in a.optimizer.param_groups), learner
+
+
 def _team_features(sc: Scenario):
     from dqtcp.learn.networks import TargetFeatures
     from dqtcp.world.observation import obs_size, target_slice

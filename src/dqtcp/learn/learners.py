@@ -52,8 +52,7 @@ class Learner(Protocol):
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
-        """Exploring actions (B, n) and each UAV's exploration rate; the learning rate follows the same
-        episode count."""
+        """Exploring actions (B, n) and each UAV's exploration rate after ``episode`` episodes."""
         ...
 
     def store(
@@ -67,8 +66,9 @@ class Learner(Protocol):
         """Keep one step of the batch; ``expert`` (B,) marks the environments a teacher drove."""
         ...
 
-    def update(self, rng: np.random.Generator) -> list[float] | None:
-        """Gradient steps; each UAV's loss, or None before learning starts."""
+    def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
+        """Gradient steps at the learning rate of ``episode`` episodes; each UAV's loss, or None before
+        learning starts."""
         ...
 
     def policy(self) -> GreedyPolicy:
@@ -143,7 +143,6 @@ class IndependentLearner:
     ) -> tuple[NDArray[np.int64], list[float]]:
         actions, epsilons = [], []
         for i, agent in enumerate(self.agents):
-            set_learning_rate(agent.optimizer, learning_rate(agent.config, episode))
             rates, epsilon = _rates(agent.config, episode, obs.shape[0])
             actions.append(agent.act(obs[:, i], rates, rng))
             epsilons.append(epsilon)
@@ -161,9 +160,11 @@ class IndependentLearner:
         for i, buffer in enumerate(self.buffers):
             buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], step.done, step.done, expert)
 
-    def update(self, rng: np.random.Generator) -> list[float] | None:
+    def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         if not _ready(self.buffers[0], self.config, self.agents[0].config):
             return None
+        for agent in self.agents:
+            set_learning_rate(agent.optimizer, learning_rate(agent.config, episode))
         losses = np.zeros(len(self.agents))
         for _ in range(self.config.train.updates_per_step):
             for i, (agent, buffer) in enumerate(zip(self.agents, self.buffers)):
@@ -206,7 +207,6 @@ class SharedLearner:
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
-        set_learning_rate(self.agent.optimizer, learning_rate(self.agent.config, episode))
         rates, epsilon = _rates(self.agent.config, episode, b)
         flat = _per_uav(obs)
         actions = self.agent.act(flat, np.repeat(rates, self.n), rng).reshape(b, self.n)
@@ -231,10 +231,11 @@ class SharedLearner:
             None if expert is None else np.repeat(expert, self.n),
         )
 
-    def update(self, rng: np.random.Generator) -> list[float] | None:
+    def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         cfg = self.agent.config
         if not _ready(self.buffer, self.config, cfg):
             return None
+        set_learning_rate(self.agent.optimizer, learning_rate(cfg, episode))
         steps = self.config.train.updates_per_step
         loss = sum(self.agent.update(_sample(self.buffer, cfg, self.symmetries, rng)) for _ in range(steps))
         return [loss / max(1, steps)] * self.n
@@ -299,7 +300,6 @@ class VDNLearner:
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
-        set_learning_rate(self._adam.optimizer, learning_rate(self.config.agent, episode))
         greedy = self.policy().act(obs)
         actions, epsilons = np.empty_like(greedy), []
         for i in range(self.n):
@@ -318,10 +318,11 @@ class VDNLearner:
     ) -> None:
         self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done, expert)
 
-    def update(self, rng: np.random.Generator) -> list[float] | None:
+    def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         ac = self.config.agent
         if not _ready(self.buffer, self.config, ac):
             return None
+        set_learning_rate(self._adam.optimizer, learning_rate(ac, episode))
         total = 0.0
         for _ in range(self.config.train.updates_per_step):
             batch = _sample(self.buffer, ac, self.symmetries, rng)

@@ -55,6 +55,66 @@ class TrainResult:
         return next((e for e in self.evaluations if e.get(key, -math.inf) >= threshold), None)
 
 
+@dataclasses.dataclass
+class LoopState:
+    """The training loop's own state between steps, beside the learner, the world and the random
+    streams: when to evaluate and checkpoint next, which environments the teacher drives, the visit
+    counts, the recent returns and losses, the time spent, and the best weights kept so far."""
+
+    next_eval: int
+    next_checkpoint: int
+    teaching: NDArray[np.bool_]
+    """(B,) whether the teacher drives each environment's current episode."""
+    visits: NDArray[np.int64]
+    """(W, H) how often a UAV stood on each cell."""
+    losses: list[float]
+    """Each UAV's last TD loss (NaN before learning starts)."""
+    recent: list[float] = dataclasses.field(default_factory=list)
+    """The last 100 episodes' returns, for the progress bar."""
+    elapsed: float = 0.0
+    """Wall seconds of training before this process (a resumed run goes on from them)."""
+    best: tuple[tuple[float, ...], dict[str, Any]] | None = None
+    """keep_best's merit and the learner state that earned it."""
+
+    def saved(self, result: TrainResult) -> dict[str, Any]:
+        """The checkpoint's ``loop``, ``best`` and ``visits`` entries (with the result's counters)."""
+        return {
+            "loop": {
+                "episodes": result.episodes,
+                "evaluations": [dict(e) for e in result.evaluations],
+                "next_eval": self.next_eval,
+                "next_checkpoint": self.next_checkpoint,
+                "recent": list(self.recent),
+                "losses": list(self.losses),
+                "elapsed": self.elapsed,
+                "teaching": self.teaching.copy(),
+            },
+            "best": None if self.best is None else {"merit": list(self.best[0]), "state": self.best[1]},
+            "visits": self.visits,
+        }
+
+    def restore(self, training: dict[str, Any], result: TrainResult) -> None:
+        """Take back what :meth:`saved` wrote (the teaching flags come with the teacher's random stream)."""
+        loop = training["loop"]
+        result.episodes = int(loop["episodes"])
+        result.evaluations = [{k: float(v) for k, v in e.items()} for e in loop["evaluations"]]
+        self.next_eval, self.next_checkpoint = int(loop["next_eval"]), int(loop["next_checkpoint"])
+        self.recent = [float(v) for v in loop["recent"]]
+        losses = [float(v) for v in loop["losses"]]
+        if len(losses) != len(self.losses):
+            raise ValueError(f"checkpoint holds losses for {len(losses)} UAVs, the config has {len(self.losses)}")
+        self.losses = losses
+        self.elapsed = float(loop["elapsed"])
+        best = training["best"]
+        if best is not None:  # checkpoints before objective 'k_coverage' kept the return alone
+            merit = best["merit"] if "merit" in best else [best["return"]]
+            self.best = (tuple(float(v) for v in merit), best["state"])
+        visits = np.asarray(training["visits"])
+        if visits.shape != self.visits.shape:
+            raise ValueError(f"checkpoint's visit counts have shape {visits.shape}, the grid {self.visits.shape}")
+        self.visits = visits.astype(np.int64)
+
+
 def seeds(seed: int) -> dict[str, int]:
     """Independent seeds for each random stream of a run, all derived from one."""
     names = ("world", "act", "replay", "eval", "agents", "teacher")
@@ -149,7 +209,8 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
 
 
 class Trainer:
-    """One training run: the batch of worlds, the learner, the random streams and the loop's counters.
+    """One training run: the batch of worlds, the learner, the random streams and the loop's state
+    (:class:`LoopState`).
 
     Everything here is saved by :meth:`training_state` and restored by :meth:`load_state_dict`, which
     is what makes a resumed run the same, episode for episode and weight for weight.
@@ -167,15 +228,14 @@ class Trainer:
         self.teacher = PlacementPolicy(sc, sc.objective) if tc.teacher == "placement" else None
         self.teacher_rng = np.random.default_rng(self.seed["teacher"])
         self.result = TrainResult(learner=self.learner, episodes=0, wall_time=0.0, evaluations=[])
-        self.teaching = np.zeros(tc.num_envs, dtype=bool)
+        self.loop = LoopState(
+            next_eval=tc.eval_every or tc.episodes,
+            next_checkpoint=tc.checkpoint_every or tc.episodes,
+            teaching=np.zeros(tc.num_envs, dtype=bool),
+            visits=np.zeros((sc.width, sc.height), dtype=np.int64),
+            losses=[math.nan] * sc.n_uavs,
+        )
         self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
-        self.next_eval = tc.eval_every or tc.episodes
-        self.next_checkpoint = tc.checkpoint_every or tc.episodes
-        self.recent: list[float] = []
-        self.losses = [math.nan] * sc.n_uavs
-        self.best: tuple[tuple[float, ...], dict[str, Any]] | None = None
-        self.visits = np.zeros((sc.width, sc.height), dtype=np.int64)
-        self.elapsed = 0.0
         self.out: Path | None = None
         self.writer: RunWriter | None = None
         self.lock: WriterLock | None = None
@@ -200,19 +260,20 @@ class Trainer:
     def _run(self, progress: bool, stop: Callable[[TrainResult], bool] | None) -> TrainResult:
         tc, learner, world, result = self.config.train, self.learner, self.world, self.result
         bar = _progress(tc.episodes, progress, initial=result.episodes)
-        start = time.perf_counter() - self.elapsed
+        start = time.perf_counter() - self.loop.elapsed
         interrupted = _Interrupt()
         budget = 60.0 * tc.minutes
         try:
             obs = observe(world)
             while result.episodes < tc.episodes:
-                actions, epsilons = learner.act(obs, result.episodes, self.act_rng)
-                if self.teacher is not None and self.teaching.any():
-                    actions[self.teaching] = self.teacher.act(obs[self.teaching])
+                episode = result.episodes
+                actions, epsilons = learner.act(obs, episode, self.act_rng)
+                if self.teacher is not None and self.loop.teaching.any():
+                    actions[self.loop.teaching] = self.teacher.act(obs[self.loop.teaching])
                 step = world.step(actions)
-                np.add.at(self.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
+                np.add.at(self.loop.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
                 next_obs = observe(world)
-                learner.store(obs, actions, step, next_obs, self.teaching if self.teacher is not None else None)
+                learner.store(obs, actions, step, next_obs, self.loop.teaching if self.teacher is not None else None)
 
                 if step.done.any():
                     self._log_episodes(step.done, epsilons)
@@ -220,24 +281,24 @@ class Trainer:
                     self._draw_teaching(step.done)
                     next_obs = observe(world)
                     bar.update(int(step.done.sum()))
-                    bar.set_postfix(ret=f"{np.mean(self.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
+                    bar.set_postfix(ret=f"{np.mean(self.loop.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
                 obs = next_obs
 
-                losses = learner.update(self.replay_rng)
+                losses = learner.update(self.replay_rng, episode)
                 if losses is not None:
                     self._check_finite(losses)
-                    self.losses = losses
+                    self.loop.losses = losses
 
                 out_of_time = budget > 0 and time.perf_counter() - start >= budget
-                if result.episodes >= self.next_eval or result.episodes >= tc.episodes or out_of_time:
+                if result.episodes >= self.loop.next_eval or result.episodes >= tc.episodes or out_of_time:
                     self._evaluate(start)
                     stopping = stop is not None and stop(result)
                     if out_of_time or stopping:
                         break
-                if result.episodes >= self.next_checkpoint or interrupted:
-                    if result.episodes >= self.next_checkpoint:
-                        self.next_checkpoint = _next(result.episodes, tc.checkpoint_every, tc.episodes)
-                    self.elapsed = time.perf_counter() - start
+                if result.episodes >= self.loop.next_checkpoint or interrupted:
+                    if result.episodes >= self.loop.next_checkpoint:
+                        self.loop.next_checkpoint = _next(result.episodes, tc.checkpoint_every, tc.episodes)
+                    self.loop.elapsed = time.perf_counter() - start
                     self._checkpoint()
                     if interrupted:
                         where = f"; go on with: dqtcp train --resume {self.out}" if self.out is not None else ""
@@ -250,11 +311,11 @@ class Trainer:
             interrupted.restore()
             bar.close()
 
-        if self.best is not None:
+        if self.loop.best is not None:
             self._restore_best(start)
         result.wall_time = time.perf_counter() - start
         if self.writer is not None and self.out is not None:
-            self.writer.finish(result.evaluations, result.wall_time, self.visits)
+            self.writer.finish(result.evaluations, result.wall_time, self.loop.visits)
             plot_runs([self.out], self.out)
             checkpoints.save(
                 self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
@@ -267,17 +328,17 @@ class Trainer:
             return
         tc = self.config.train
         share = tc.teacher_share * max(0.0, 1.0 - self.result.episodes / tc.teacher_episodes)
-        self.teaching[starting] = self.teacher_rng.random(int(starting.sum())) < share
+        self.loop.teaching[starting] = self.teacher_rng.random(int(starting.sum())) < share
 
     def _log_episodes(self, done: NDArray[np.bool_], epsilons: list[float]) -> None:
         finished, per_uav = self.world.episode_metrics(), self.world.agent_metrics()
         for env in np.flatnonzero(done):
             self.result.episodes += 1
             row = {name: float(values[env]) for name, values in finished.items()}
-            self.recent = [*self.recent, row["return"]][-100:]
+            self.loop.recent = [*self.loop.recent, row["return"]][-100:]
             if self.writer is not None:
                 uavs = {name: values[env].tolist() for name, values in per_uav.items()}
-                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.losses)
+                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.loop.losses)
 
     def _check_finite(self, losses: list[float]) -> None:
         bad = next(((i, v) for i, v in enumerate(losses) if not math.isfinite(v)), None)
@@ -295,21 +356,21 @@ class Trainer:
 
     def _evaluate(self, start: float) -> None:
         tc, result = self.config.train, self.result
-        self.next_eval = _next(result.episodes, tc.eval_every, tc.episodes)
+        self.loop.next_eval = _next(result.episodes, tc.eval_every, tc.episodes)
         report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
         result.evaluations.append(report)
         if self.writer is not None:
             self.writer.evaluation(report)
-        if tc.keep_best and (self.best is None or _merit(self.config, report) >= self.best[0]):
-            self.best = (_merit(self.config, report), copy.deepcopy(self.learner.state_dict()))
+        if tc.keep_best and (self.loop.best is None or _merit(self.config, report) >= self.loop.best[0]):
+            self.loop.best = (_merit(self.config, report), copy.deepcopy(self.learner.state_dict()))
 
     def _restore_best(self, start: float) -> None:
-        assert self.best is not None
+        assert self.loop.best is not None
         result = self.result
-        self.learner.load_state_dict(self.best[1])
+        self.learner.load_state_dict(self.loop.best[1])
         report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
-        kept = next(e["episode"] for e in reversed(result.evaluations) if _merit(self.config, e) == self.best[0])
+        kept = next(e["episode"] for e in reversed(result.evaluations) if _merit(self.config, e) == self.loop.best[0])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
         result.evaluations.append(report)
         if self.writer is not None:
@@ -336,18 +397,7 @@ class Trainer:
         """Everything but the learner's weights that the run needs to go on exactly."""
         keep_replay = self.config.train.checkpoint_replay
         return {
-            "loop": {
-                "episodes": self.result.episodes,
-                "evaluations": [dict(e) for e in self.result.evaluations],
-                "next_eval": self.next_eval,
-                "next_checkpoint": self.next_checkpoint,
-                "recent": list(self.recent),
-                "losses": list(self.losses),
-                "elapsed": self.elapsed,
-                "teaching": self.teaching.copy(),
-            },
-            "best": None if self.best is None else {"merit": list(self.best[0]), "state": self.best[1]},
-            "visits": self.visits,
+            **self.loop.saved(self.result),
             "world": self.world.state_dict(),
             "replay": [b.state_dict() for b in self.learner.replays()] if keep_replay else None,
             "rngs": {
@@ -361,25 +411,7 @@ class Trainer:
     def load_state_dict(self, state: dict[str, Any], training: dict[str, Any]) -> None:
         """Restore the learner's ``state`` and the ``training`` state of :meth:`training_state`."""
         self.learner.load_state_dict(state)
-        loop = training["loop"]
-        self.result.episodes = int(loop["episodes"])
-        self.result.evaluations = [{k: float(v) for k, v in e.items()} for e in loop["evaluations"]]
-        self.next_eval, self.next_checkpoint = int(loop["next_eval"]), int(loop["next_checkpoint"])
-        self.recent = [float(v) for v in loop["recent"]]
-        self.losses = [float(v) for v in loop["losses"]]
-        if len(self.losses) != self.config.scenario.n_uavs:
-            raise ValueError(
-                f"checkpoint holds losses for {len(self.losses)} UAVs, the config has {self.config.scenario.n_uavs}"
-            )
-        self.elapsed = float(loop["elapsed"])
-        best = training["best"]
-        if best is not None:  # checkpoints before objective 'k_coverage' kept the return alone
-            merit = best["merit"] if "merit" in best else [best["return"]]
-            self.best = (tuple(float(v) for v in merit), best["state"])
-        visits = np.asarray(training["visits"])
-        if visits.shape != self.visits.shape:
-            raise ValueError(f"checkpoint's visit counts have shape {visits.shape}, the grid {self.visits.shape}")
-        self.visits = visits.astype(np.int64)
+        self.loop.restore(training, self.result)
         self.world.load_state_dict(training["world"])
         replays = self.learner.replays()
         if training["replay"] is not None:
@@ -394,7 +426,7 @@ class Trainer:
         self.replay_rng.bit_generator.state = rngs["replay"]
         if "teacher" in rngs:  # checkpoints from before teachers have neither
             self.teacher_rng.bit_generator.state = rngs["teacher"]
-            self.teaching = np.asarray(loop["teaching"], dtype=bool).copy()
+            self.loop.teaching = np.asarray(training["loop"]["teaching"], dtype=bool).copy()
         torch.set_rng_state(rngs["torch"])
 
 
