@@ -167,8 +167,8 @@ def test_acting_builds_no_optimiser_only_learning_does():
     for learner in ("independent", "shared", "vdn"):
         cfg = config.build(preset="paper-kcov", overrides=[*base, f"train.learner={learner}"])
         trained = new_learner(cfg)
-        owners = {"independent": lambda: trained.agents, "shared": lambda: [trained.agent], "vdn": lambda: [trained]}
-        adams = [a._adam for a in owners[learner]()]
+        owners = trained.agents if learner == "independent" else [trained.agent] if learner == "shared" else [trained]
+        adams = [a._adam for a in owners]
         world = engine.World(cfg.scenario, batch=2, seed=0)
         rng = np.random.default_rng(0)
         obs = observe(world)
