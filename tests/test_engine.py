@@ -7,7 +7,7 @@ from dqtcp.errors import DqtcpError
 from dqtcp.world import engine
 from dqtcp.world.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
 from dqtcp.world.layouts import fixed_layout
-from dqtcp.world.observation import observe
+from dqtcp.world.observation import nearest_charger, observe
 from dqtcp.world.scenario import Scenario
 
 
@@ -202,3 +202,46 @@ def test_radius_compares_exactly_not_through_a_rounded_root():
     w = world_at([(0, 0)], [(2, 3)], width=6, height=6, base=(0, 0), radius=3.6055512754639896)
     assert w.step(np.array([[SCAN]])).degree[0, 0] == 1
     assert observe(w)[0, 0, 2 + 2] == 1.0
+
+
+def _observe_float64(world: World) -> np.ndarray:
+    """The vector observation by its formulas in float64, cast at the end (docs/semantics.md's table)."""
+    sc = world.scenario
+    scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float64)
+    rows = []
+    for e in range(world.batch):
+        per_env = []
+        for i in range(sc.n_uavs):
+            me = world.uav_pos[e, i]
+            parts = [me / scale]
+            parts += [(world.uav_pos[e, o] - me) / scale for o in range(sc.n_uavs) if o != i]
+            for j in range(sc.n_targets):
+                d = world.target_pos[e, j] - me
+                parts.append(np.r_[d / scale, float(d @ d <= world.radius_sq), world.degree[e, j] / sc.n_uavs])
+            if sc.energy:
+                parts.append(np.r_[world.battery[e, i] / sc.battery, nearest_charger(world)[e, i] / scale])
+            parts.append(np.r_[(sc.max_steps - world.t[e]) / sc.max_steps])
+            per_env.append(np.concatenate(parts))
+        rows.append(per_env)
+    return np.array(rows).astype(np.float32)
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        Scenario(layout="random"),
+        Scenario(n_uavs=4, k=2, layout="random"),
+        Scenario(n_uavs=3, k=2, n_targets=9, width=4096, height=37, radius=900.0, layout="random"),
+        Scenario(n_uavs=2, battery=40.0, chargers=((0, 0), (19, 19)), layout="random", max_steps=17),
+    ],
+    ids=["single", "kcov", "wide", "battery"],
+)
+def test_float32_observations_equal_the_float64_formulas_bit_for_bit(scenario):
+    world = World(scenario, batch=6, seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(scenario.max_steps + 3):
+        got = observe(world)
+        assert got.dtype == np.float32
+        np.testing.assert_array_equal(got, _observe_float64(world))
+        result = world.step(rng.integers(0, 6, size=(6, scenario.n_uavs)))
+        world.reset(result.done)

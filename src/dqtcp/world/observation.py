@@ -124,30 +124,40 @@ def obs_bounds(scenario: Scenario) -> tuple[NDArray[np.float32], NDArray[np.floa
 
 
 def observe(world: World) -> NDArray[np.float32]:
-    """Observations of every UAV in every environment, shape (B, n, *obs_shape)."""
+    """Observations of every UAV in every environment, shape (B, n, *obs_shape).
+
+    Built in float32 from int32 cell offsets: every quotient is of small integers, and float32 division
+    of those rounds exactly as float64 division followed by rounding to float32 does (53 >= 2 * 24 + 2
+    bits), so this is bit for bit what the plain float64 formulas give, at half the memory traffic.
+    """
     if world.scenario.observation == "grid":
         return observe_grid(world)
     sc = world.scenario
     b, n, m = world.batch, sc.n_uavs, sc.n_targets
     layout = VectorLayout.of(sc)
-    scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float64)
-    pos = world.uav_pos
+    scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float32)
+    pos = world.uav_pos.astype(np.int32)
     out = np.empty((b, n, layout.size), dtype=np.float32)
-    out[..., layout.own] = pos / scale
+    np.divide(pos, scale, out=out[..., layout.own], dtype=np.float32)
     if n > 1:
-        rel = (pos[:, None, :, :] - pos[:, :, None, :]) / scale  # rel[b, i, o] = pos_o - pos_i
+        rel = pos[:, None, :, :] - pos[:, :, None, :]  # rel[b, i, o] = pos_o - pos_i
         others = ~np.eye(n, dtype=bool)
-        out[..., layout.others] = rel[:, others].reshape(b, n, 2 * (n - 1))
-    diff = world.target_pos[:, None, :, :] - pos[:, :, None, :]  # (B, n, m, 2)
-    per_target = np.empty((b, n, m, TARGET_FEATURES), dtype=np.float64)
-    per_target[..., 0:2] = diff / scale
-    per_target[..., 2] = (diff * diff).sum(-1) <= world.radius_sq
-    per_target[..., 3] = (world.degree / n)[:, None, :]
-    out[..., layout.targets] = per_target.reshape(b, n, TARGET_FEATURES * m)
+        np.divide(
+            rel[:, others].reshape(b, n, n - 1, 2),
+            scale,
+            out=out[..., layout.others].reshape(b, n, n - 1, 2),
+            dtype=np.float32,
+        )
+    per_target = out[..., layout.targets].reshape(b, n, m, TARGET_FEATURES)  # a view into out
+    diff = world.target_pos.astype(np.int32)[:, None, :, :] - pos[:, :, None, :]  # (B, n, m, 2)
+    np.divide(diff, scale, out=per_target[..., 0:2], dtype=np.float32)
+    per_target[..., 2] = np.einsum("...i,...i->...", diff, diff) <= world.radius_sq
+    per_target[..., 3] = (world.degree.astype(np.float32) / np.float32(n))[:, None, :]
     if layout.battery is not None and layout.charger is not None:
         out[..., layout.battery] = world.battery / sc.battery
-        out[..., layout.charger] = nearest_charger(world) / scale
-    out[..., layout.time] = ((sc.max_steps - world.t) / sc.max_steps)[:, None]
+        out[..., layout.charger] = nearest_charger(world) / scale.astype(np.float64)
+    left = (sc.max_steps - world.t).astype(np.float32) / np.float32(sc.max_steps)
+    out[..., layout.time] = left[:, None]
     return out
 
 
