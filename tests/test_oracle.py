@@ -92,16 +92,54 @@ def test_placement_program_equals_exhaustive_search(seed):
     for objective in ("reward", "k_coverage"):
         ilp = oracle.best_placement(sc, targets, objective)
         brute = oracle.exhaustive_placement(sc, targets, objective)
-        if objective == "reward":
-            assert ilp.step_reward == brute.step_reward
-        else:
-            assert (ilp.k_covered, ilp.step_reward) == (brute.k_covered, brute.step_reward)
+        useful = oracle.best_placement(sc, targets, objective, useful_only=True)
+        for found in (ilp, useful):
+            if objective == "reward":
+                assert found.step_reward == brute.step_reward and found.optimal
+            else:
+                assert (found.k_covered, found.step_reward) == (brute.k_covered, brute.step_reward)
         assert len(set(ilp.cells)) == n
+        if objective == "k_coverage":
+            assert oracle.max_k_covered(sc, targets) == brute.k_covered
         # The placement's own numbers agree with the engine's coverage of its cells.
         w = World(sc.replace(layout="explicit", targets=[tuple(t) for t in targets.tolist()]), batch=1)
         w.uav_pos[0] = np.array(ilp.cells)
         res = w.step(np.full((1, n), engine.SCAN))
         assert res.reward[0] == ilp.step_reward and tuple(res.degree[0]) == ilp.degree
+
+
+def test_useful_cells_keep_the_optimum_of_larger_random_placements():
+    """Beyond what exhaustive search reaches: the program over the useful cells alone, and the k-coverage
+    count with its shortcuts, equal the full program's optimum."""
+    rng = np.random.default_rng(7)
+    for n, k, m in ((1, 1, 12), (3, 1, 8), (5, 2, 10), (6, 3, 9), (8, 2, 5)):
+        sc = Scenario(width=14, height=14, n_uavs=n, k=k, n_targets=m, radius=3.0, layout="random")
+        for targets in draw_targets(sc, rng, 3):
+            full = oracle.best_placement(sc, targets, "k_coverage")
+            useful = oracle.best_placement(sc, targets, "k_coverage", useful_only=True)
+            assert (useful.k_covered, useful.step_reward) == (full.k_covered, full.step_reward)
+            assert oracle.max_k_covered(sc, targets) == full.k_covered
+            reward = oracle.best_placement(sc, targets, useful_only=True).step_reward
+            assert reward == oracle.best_placement(sc, targets).step_reward
+    assert (
+        len(
+            oracle.useful_cells(oracle.cover_matrix(preset("paper-kcov"), np.array(preset("paper-kcov").targets))[1], 4)
+        )
+        < 20
+    )
+
+
+def test_a_placement_program_out_of_time_answers_with_its_best_and_a_proven_bound():
+    sc = Scenario(width=40, height=40, n_uavs=32, k=3, n_targets=200, layout="random")
+    targets = draw_targets(sc, np.random.default_rng(0), 1)[0]
+    _, covers = oracle.cover_matrix(sc, targets)
+    greedy = int((covers[oracle.greedy_cells(sc, covers, "k_coverage")].sum(0) >= sc.k).sum())
+    found = oracle.best_placement(sc, targets, "k_coverage", time_limit=1.0)
+    assert not found.optimal and found.bound is not None
+    assert greedy <= found.k_covered < found.bound <= sc.n_targets
+    assert len(set(found.cells)) == sc.n_uavs and sum(d >= sc.k for d in found.degree) == found.k_covered
+    report = found.to_dict()
+    assert report["optimal"] is False and report["bound"] == found.bound
 
 
 def test_paper_kcov_placement_two_covers_every_target():

@@ -176,7 +176,10 @@ def parser() -> argparse.ArgumentParser:
         "optimal return and the most targets k-covered at the last step, by an integer program",
     )
     p.add_argument(
-        "--time-limit", type=float, default=120.0, help="seconds per episode program (default 120); past it, the gap"
+        "--time-limit",
+        type=float,
+        default=120.0,
+        help="seconds per integer program, placement or episode (default 120); past it, the best found and its gap",
     )
 
     p = sub.add_parser(
@@ -364,14 +367,14 @@ def cmd_oracle(args: argparse.Namespace) -> int:
 
     cfg = _load(args)
     sc = cfg.scenario
-    placement = oracle.best_placement(sc)
-    most = oracle.best_placement(sc, objective="k_coverage")
+    placement = oracle.best_placement(sc, time_limit=args.time_limit)
+    most = oracle.best_placement(sc, objective="k_coverage", time_limit=args.time_limit)
     report: dict[str, Any] = {
         "preset": cfg.preset,
         "placement": placement.to_dict(),
         "k_coverage_max": most.k_fraction,
         "k_coverage_placement": most.to_dict(),
-        "return_bound": placement.step_reward * sc.max_steps,
+        "return_bound": (placement.step_reward if placement.bound is None else placement.bound) * sc.max_steps,
         "bounds_only": sc.energy,
     }
     if sc.n_uavs == 1:
@@ -391,11 +394,17 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         print(f"optimal return: {plan['value']:g} (never sensing: {sc.no_coverage_return:g})")
         print("plan: " + " ".join(_runs_of(plan["actions"])))
     cells = " ".join(f"({x},{y})" for x, y in placement.cells)
-    print(
-        f"best static placement of {sc.n_uavs} UAV(s), all sensing: {cells}, team reward {placement.step_reward:g} per step"
+    unproven = (
+        ""
+        if placement.optimal
+        else f" (best found in {args.time_limit:g} s; no placement earns over {placement.bound:g})"
     )
     print(
-        f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets})"
+        f"best static placement of {sc.n_uavs} UAV(s), all sensing: {cells}, team reward {placement.step_reward:g} per step{unproven}"
+    )
+    unproven = "" if most.optimal else f" (best found in {args.time_limit:g} s; at most {most.bound:g})"
+    print(
+        f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets}){unproven}"
     )
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
     if "episode" in report:

@@ -132,4 +132,4 @@ def _optimal_return(scenario: Scenario, layout: bytes) -> float:
 @functools.lru_cache(maxsize=4096)
 def _k_max(scenario: Scenario, layout: bytes) -> float:
     """The largest k-coverable fraction of a layout, kept like the optimum."""
-    return oracle.best_placement(scenario, _layout(scenario, layout), objective="k_coverage").k_fraction
+    return oracle.max_k_covered(scenario, _layout(scenario, layout)) / max(1, scenario.n_targets)
