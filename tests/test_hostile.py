@@ -50,6 +50,14 @@ CASES = {
     "plot --out a file": ["plot", "{run}", "--out", "{root}/a-file"],
     "train a huge replay": ["train", "--set", "train.buffer_size=100000000000", "--out", "{root}/big"],
     "train --force over a file": ["train", "--out", "{root}/a-file", "--force"],
+    "train --force a replay no machine holds": [
+        "train",
+        "--set",
+        "train.buffer_size=3000000000",
+        "--out",
+        "{run}",
+        "--force",
+    ],
     "train a 50 MB value": ["train", "--set", "radius=" + "9" * 50_000_000, "--out", "{root}/r"],
 }
 

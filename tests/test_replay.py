@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from dqtcp.errors import ConfigError
 from dqtcp.learn.replay import ReplayBuffer
 
 
@@ -90,3 +91,22 @@ def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
     # more than the margin -> 0. Row 2 is the learner's own -> not counted. Mean over the batch, times 2.
     assert demonstration_loss(q, batch, agent).item() == pytest.approx(2 * 2.5 / 3)
     assert demonstration_loss(q, Batch(q, actions, torch.zeros(3), q, torch.ones(3)), agent).item() == 0
+
+
+@pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
+def test_the_memory_estimate_is_what_the_learner_allocates(learner):
+    from dqtcp import config
+    from dqtcp.learn.learners import make_learner
+    from dqtcp.learn.memory import check_memory, memory_needed, replay_bytes, replay_layout
+
+    cfg = config.build(
+        preset="paper-kcov", overrides=[f"train.learner={learner}", "train.buffer_size=999", "train.num_envs=3"]
+    )
+    buffers = make_learner(cfg, 0).replays()
+    arrays = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "expert")
+    held = sum(getattr(b, name).nbytes for b in buffers for name in arrays)
+    assert held == sum(replay_bytes(*spec) for spec in replay_layout(cfg))
+    assert memory_needed(cfg) > held
+    check_memory(cfg, available=10 * memory_needed(cfg))
+    with pytest.raises(ConfigError, match=r"train.buffer_size.*GiB of memory"):
+        check_memory(cfg, available=memory_needed(cfg))

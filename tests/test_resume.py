@@ -271,3 +271,16 @@ def test_checkpoints_hold_only_data(tmp_path):
     with pytest.raises(CheckpointError, match="not a dqtcp checkpoint"):
         torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
         checkpoints.load(tmp_path / "other.pt")
+    # The same archive with its entries deflated (how a small file could unpack to gigabytes) is refused
+    # before torch reads it.
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "run" / checkpoints.NAME) as plain:
+        entries = [(info, plain.read(info)) for info in plain.infolist()]
+    with zipfile.ZipFile(tmp_path / "packed.pt", "w", compression=zipfile.ZIP_DEFLATED) as packed:
+        for info, data in entries:
+            packed.writestr(info.filename, data)
+    with pytest.raises(CheckpointError, match="compressed entries"):
+        checkpoints.load(tmp_path / "packed.pt")
+    with pytest.raises(CheckpointError, match="is a folder"):
+        checkpoints.load(tmp_path)

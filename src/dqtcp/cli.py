@@ -257,6 +257,7 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.Run
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from dqtcp.learn.memory import check_memory
     from dqtcp.learn.train import resume, train
     from dqtcp.rundir.runs import replace_run_folder
 
@@ -286,6 +287,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.learner is not None:
         extra.append(f"train.learner={args.learner}")
     cfg = _load(args, extra)
+    check_memory(cfg)  # before --force replaces anything
     out = args.out or Path("runs") / f"{cfg.preset}-seed{cfg.train.seed}"
     if out.exists():
         if not args.force:

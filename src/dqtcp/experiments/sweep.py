@@ -39,6 +39,7 @@ from dqtcp import config as config_mod
 from dqtcp import settings
 from dqtcp.config import RunConfig, toml_value
 from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.learn.memory import check_memory
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.runs import atomic_write
 from dqtcp.settings import tomllib
@@ -130,6 +131,7 @@ def load(path: Path, out: Path | None = None) -> Sweep:
             overrides = [f"{k}={toml_value(v)}" for k, v in {**fixed, **setting}.items()] + [f"train.seed={seed}"]
             try:
                 cfg = config_mod.load(base, preset=preset, overrides=overrides)
+                check_memory(cfg)
             except ConfigError as exc:
                 raise ConfigError(exc.key, f"{exc.problem} (trial {name})") from None
             trials.append(Trial(name=name, setting=setting, seed=seed, config=cfg))

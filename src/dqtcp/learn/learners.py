@@ -38,6 +38,7 @@ from dqtcp.learn.dqn import (
     sync_targets,
     td_loss,
 )
+from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.networks import TargetFeatures, network_for
 from dqtcp.learn.replay import Batch, ReplayBuffer
 from dqtcp.learn.symmetry import Symmetries
@@ -122,7 +123,7 @@ class IndependentLearner:
     """One DQN per UAV, each with its own learning parameters, replay and reward."""
 
     def __init__(self, config: RunConfig, seed: int) -> None:
-        sc, tc = config.scenario, config.train
+        sc = config.scenario
         self.config = config
         self.agents = [
             DQNAgent(
@@ -135,7 +136,7 @@ class IndependentLearner:
             )
             for i in range(sc.n_uavs)
         ]
-        self.buffers = [ReplayBuffer(tc.buffer_size, tc.num_envs, obs_shape(sc)) for _ in self.agents]
+        self.buffers = [ReplayBuffer(*spec) for spec in replay_layout(config)]
         self.symmetries = [_symmetries(config.agent_for(i), sc) for i in range(sc.n_uavs)]
 
     def act(
@@ -189,7 +190,7 @@ class SharedLearner:
     """One DQN for every UAV; each UAV's one-hot index is part of its input."""
 
     def __init__(self, config: RunConfig, seed: int) -> None:
-        sc, tc = config.scenario, config.train
+        sc = config.scenario
         self.config = config
         self.n = sc.n_uavs
         self.agent = DQNAgent(
@@ -200,7 +201,8 @@ class SharedLearner:
             reward_scale=_reward_scale(config),
             targets=_targets(config.agent, sc),
         )
-        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs * self.n, index_shape(obs_shape(sc), self.n))
+        (spec,) = replay_layout(config)
+        self.buffer = ReplayBuffer(*spec)
         self.symmetries = _symmetries(config.agent, sc)
 
     def act(
@@ -272,7 +274,7 @@ class VDNLearner:
     """
 
     def __init__(self, config: RunConfig, seed: int) -> None:
-        sc, tc, ac = config.scenario, config.train, config.agent
+        sc, ac = config.scenario, config.agent
         self.config = config
         self.n = sc.n_uavs
         self.scale = _reward_scale(config)
@@ -287,7 +289,8 @@ class VDNLearner:
         self.nets = list(zip(self.online, self.target))
         self.params = [p for net in self.online for p in net.parameters()]
         self._adam = LazyAdam(self.params, ac.lr)
-        self.buffer = ReplayBuffer(tc.buffer_size, tc.num_envs, (self.n, *obs_shape(sc)), action_shape=(self.n,))
+        (spec,) = replay_layout(config)
+        self.buffer = ReplayBuffer(*spec)
         self.symmetries = _symmetries(ac, sc)
         self.updates = 0
 

@@ -15,6 +15,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from dqtcp.learn.memory import rows_for
+
 
 @dataclasses.dataclass(frozen=True)
 class Batch:
@@ -46,7 +48,7 @@ class ReplayBuffer:
         self, capacity: int, width: int, obs_shape: int | tuple[int, ...], action_shape: tuple[int, ...] = ()
     ) -> None:
         obs_shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
-        self.rows = max(2, -(-capacity // width))
+        self.rows = rows_for(capacity, width)
         self.width = width
         self.obs = np.zeros((self.rows, width, *obs_shape), dtype=np.float32)
         self.next_obs = np.zeros((self.rows, width, *obs_shape), dtype=np.float32)

@@ -26,6 +26,7 @@ from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingIn
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy
 from dqtcp.learn.learners import Learner, make_learner
+from dqtcp.learn.memory import check_memory
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
@@ -223,6 +224,7 @@ class Trainer:
         self.seed = seeds(tc.seed)
         self.act_rng = np.random.default_rng(self.seed["act"])
         self.replay_rng = np.random.default_rng(self.seed["replay"])
+        check_memory(config)
         self.world = engine.World(sc, batch=tc.num_envs, seed=self.seed["world"])
         self.learner = new_learner(config)
         self.teacher = PlacementPolicy(sc, sc.objective) if tc.teacher == "placement" else None

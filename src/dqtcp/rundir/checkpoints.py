@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +73,7 @@ def save(
 def load(path: Path) -> dict[str, Any]:
     """A checkpoint's contents, read as data only, or one CheckpointError saying what is wrong."""
     path = Path(path)
+    _check_archive(path)
     try:
         with warnings.catch_warnings():  # torch's long warning on a refused pickle; our one line says it
             warnings.simplefilter("ignore")
@@ -94,6 +96,29 @@ def load(path: Path) -> dict[str, Any]:
         if not isinstance(payload.get(key), kind):
             raise CheckpointError(f"checkpoint {str(path)!r} has no valid {key!r} entry")
     return payload
+
+
+def _check_archive(path: Path) -> None:
+    """Refuse, before torch reads a byte of it, a file that is not torch's zip archive or whose entries
+    are compressed: torch.save stores them as they are, so what a checkpoint unpacks to is never more
+    than its size on disk, and a small compressed file cannot grow into gigabytes while it loads."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            packed = [i.filename for i in archive.infolist() if i.compress_type != zipfile.ZIP_STORED]
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise CheckpointError(f"checkpoint {str(path)!r} is a folder, not a file") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): "
+            "it is truncated, corrupt or not a dqtcp checkpoint"
+        ) from None
+    if packed:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} holds compressed entries ({packed[0]}); torch.save never writes "
+            "those, so it is not a dqtcp checkpoint"
+        )
 
 
 def finite(state: Any) -> bool:

@@ -1,0 +1,84 @@
+"""What a run needs of the machine's memory, known before anything is allocated.
+
+NumPy maps a large zeroed array lazily, so a replay buffer too large for the machine is created
+without complaint and fails hours later, when it fills. The estimate here is checked first.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from dqtcp.config import RunConfig
+from dqtcp.errors import ConfigError
+from dqtcp.judge.policies import index_shape
+from dqtcp.world.observation import obs_shape
+
+
+def rows_for(capacity: int, width: int) -> int:
+    """Rows of ``width`` transitions a replay of ``capacity`` transitions keeps (at least two)."""
+    return max(2, -(-capacity // width))
+
+
+def replay_bytes(capacity: int, width: int, obs: tuple[int, ...], action: tuple[int, ...] = ()) -> int:
+    """Bytes of a full replay buffer: two float32 observations, an int64 action, a float32 reward and
+    three flags per transition."""
+    per_transition = 2 * 4 * int(np.prod(obs)) + 8 * int(np.prod(action)) + 4 + 3
+    return rows_for(capacity, width) * width * per_transition
+
+
+ReplaySpec = tuple[int, int, tuple[int, ...], tuple[int, ...]]
+"""A replay buffer's (capacity, width, observation shape, action shape)."""
+
+
+def replay_layout(config: RunConfig) -> list[ReplaySpec]:
+    """The replay buffers ``train.learner`` keeps: one per UAV (independent), one of UAV-steps with
+    the UAV's index (shared), or one of team steps (VDN)."""
+    sc, tc = config.scenario, config.train
+    shape = obs_shape(sc)
+    if tc.learner == "shared":
+        return [(tc.buffer_size, tc.num_envs * sc.n_uavs, index_shape(shape, sc.n_uavs), ())]
+    if tc.learner == "vdn":
+        return [(tc.buffer_size, tc.num_envs, (sc.n_uavs, *shape), (sc.n_uavs,))]
+    return [(tc.buffer_size, tc.num_envs, shape, ())] * sc.n_uavs
+
+
+def memory_needed(config: RunConfig) -> int:
+    """Bytes a training run holds at its largest: the full replay, and a few copies of one batch
+    step's observations (the engine's, the next step's and the learner's inputs)."""
+    replay = sum(replay_bytes(*spec) for spec in replay_layout(config))
+    sc = config.scenario
+    per_step = config.train.num_envs * sc.n_uavs * int(np.prod(obs_shape(sc))) * 4
+    return replay + 4 * per_step
+
+
+def check_memory(config: RunConfig, available: int | None = None) -> None:
+    """A ConfigError, before anything is allocated or written, when the run would need more memory
+    than the machine has (the replay's arrays are mapped lazily, so it would fail only when full)."""
+    have = machine_memory() if available is None else available
+    need = memory_needed(config)
+    if have > 0 and need > 0.8 * have:
+        gib = 2.0**30
+        raise ConfigError(
+            "train.buffer_size",
+            f"the run needs about {need / gib:.1f} GiB of memory (replay and observations); this machine has "
+            f"{have / gib:.1f} GiB: lower train.buffer_size or train.num_envs",
+        )
+
+
+def machine_memory() -> int:
+    """Bytes of memory this process may use: the physical memory, or a smaller cgroup limit (0 where unknown)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 0
+    for limit in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(limit).read_text(encoding="ascii").strip()
+        except OSError:
+            continue
+        if text.isdigit() and 0 < int(text) < (total or int(text) + 1):
+            total = int(text)
+    return int(total)
