@@ -173,3 +173,16 @@ def test_force_replaces_a_run_that_later_commands_wrote_into(run_dir, capsys):
     assert main(["render", str(run_dir)]) == 0
     assert {"heldout.png", "heldout.csv", "episode.gif"} <= {p.name for p in run_dir.iterdir()}
     assert main([*TRAIN, "--out", str(run_dir), "--force"]) == 0
+
+
+def test_readers_of_a_live_run_take_its_whole_rows_only(run_dir, tmp_path, capsys):
+    """A live run appends to metrics.csv as it trains: plot then reads the rows written so far and
+    ignores a row the writer is half-way through."""
+    from dqtcp.rundir.runs import read_csv
+
+    metrics = run_dir / "metrics.csv"
+    rows = len(read_csv(metrics)["episode"])
+    whole = metrics.read_text()
+    metrics.write_text(whole + whole.splitlines()[-1][: len(whole.splitlines()[-1]) // 2])
+    assert len(read_csv(metrics)["episode"]) == rows
+    assert main(["plot", str(run_dir), "--out", str(tmp_path / "plots")]) == 0

@@ -1,7 +1,10 @@
 """Sweeps: checked before they start, the same on both backends, resumable, and reported."""
 
+import contextlib
 import dataclasses
 import json
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -116,6 +119,54 @@ def test_a_killed_driver_is_rerun_to_completion_without_redoing_finished_trials(
     assert {o.trial for o in outcomes if o.status == "skipped"} == set(done)
     assert all(o.status in ("done", "skipped") for o in outcomes)
     assert {n: (out / "trials" / n / "checkpoint.pt").stat().st_mtime_ns for n in done} == done
+    assert metrics(out) == metrics(local)
+
+
+def _workers(pid: int) -> list[int]:
+    """The pool's worker processes of a driver (Linux /proc), not its resource tracker."""
+    children = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        children += [int(c) for c in (task / "children").read_text().split()]
+    out = []
+    for child in children:
+        with contextlib.suppress(OSError):
+            line = Path(f"/proc/{child}/cmdline").read_bytes()
+            if b"spawn_main" in line and b"resource_tracker" not in line:
+                out.append(child)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds the workers through /proc")
+def test_a_killed_worker_costs_no_trial_and_nothing_finished_runs_twice(local_sweep, tmp_path):
+    path, local = local_sweep
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "dqtcp.cli", "sweep", str(path), "--workers", "2", "--out", str(out)]
+    driver = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline, victim = time.monotonic() + 120, None
+    while time.monotonic() < deadline and driver.poll() is None and victim is None:
+        started = list((out / "trials").glob("*/metrics.csv")) if (out / "trials").is_dir() else []
+        workers = _workers(driver.pid)
+        if started and workers:
+            victim = workers[0]
+            os.kill(victim, signal.SIGKILL)
+        time.sleep(0.02)
+    text, _ = driver.communicate(timeout=300)
+    assert victim is not None, "the sweep ended before a worker could be killed"
+    assert driver.returncode == 0, text
+    assert "4 trained, 0 already finished, 0 failed" in text, text
+    assert all(sweep.status(p) == "done" for p in (out / "trials").glob("*"))
+    assert metrics(out) == metrics(local)
+
+
+def test_two_drivers_on_one_sweep_folder_train_each_trial_once(local_sweep, tmp_path):
+    path, local = local_sweep
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "dqtcp.cli", "sweep", str(path), "--workers", "1", "--out", str(out)]
+    drivers = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    texts = [d.communicate(timeout=300)[0] for d in drivers]
+    assert [d.returncode for d in drivers] == [0, 0], texts
+    trained = [int(re.search(r"(\d+) trained, (\d+) already finished, 0 failed", t).group(1)) for t in texts]
+    assert sum(trained) == 4, texts
     assert metrics(out) == metrics(local)
 
 

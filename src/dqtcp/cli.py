@@ -492,11 +492,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep_report.table(plan.folder), end="")
     counts = {s: sum(o.status == s for o in outcomes) for s in ("done", "skipped", "failed")}
     print(f"{counts['done']} trained, {counts['skipped']} already finished, {counts['failed']} failed")
+    kept = False  # a failure with an error file waits for --retry; a dead worker's trial resumes on a rerun
     for o in outcomes:
         if o.status == "failed":
-            print(f"  failed: {o.trial}: {o.error} (see {plan.folder / 'trials' / o.trial / sweep.ERROR_FILE})")
+            error_file = plan.folder / "trials" / o.trial / sweep.ERROR_FILE
+            kept |= error_file.is_file()
+            where = f"see {error_file}" if error_file.is_file() else "a plain rerun resumes it"
+            print(f"  failed: {o.trial}: {o.error} ({where})")
     if counts["failed"]:
-        print("run again with --retry to retry the failed trials")
+        print("run again with --retry to retry the failed trials" if kept else "run again to resume them")
         return 1
     return 0
 

@@ -262,22 +262,49 @@ def run(
 Job = tuple[str, str, str]
 
 
+WORKER_DEATHS = 2
+"""How many broken pools a trial may be caught in before it is reported failed: one death may be a
+kill aimed elsewhere, a second in the same trial is likely its own (out of memory)."""
+
+
 def _run_local(jobs: Sequence[Job], workers: int, address: str | None) -> Iterator[tuple[str, dict[str, Any]]]:
+    """Run the jobs in a pool of processes. A worker that dies breaks the whole pool, and every trial
+    then running is caught in it; those trials go on in a new pool from their last checkpoints (resume
+    is exact), and only a trial caught WORKER_DEATHS times is reported failed, with what is true of it."""
     if address is not None:
         raise DqtcpError("--address joins a Ray cluster; use it with --backend ray")
-    if not jobs:
-        return
     import multiprocessing as mp
+    from concurrent.futures.process import BrokenProcessPool
 
-    with ProcessPoolExecutor(
-        min(workers, len(jobs)), mp_context=mp.get_context("spawn"), initializer=_worker_init
-    ) as pool:
-        futures: dict[Future[dict[str, Any]], str] = {pool.submit(run_trial, f, t): n for f, t, n in jobs}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                yield futures[future], _result(future.result)
+    queue, deaths = list(jobs), dict.fromkeys((name for *_, name in jobs), 0)
+    while queue:
+        broken: list[Job] = []
+        with ProcessPoolExecutor(
+            min(workers, len(queue)), mp_context=mp.get_context("spawn"), initializer=_worker_init
+        ) as pool:
+            futures: dict[Future[dict[str, Any]], Job] = {pool.submit(run_trial, job[0], job[1]): job for job in queue}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    job = futures[future]
+                    try:
+                        yield job[2], future.result()
+                    except BrokenProcessPool:
+                        broken.append(job)
+                    except Exception as exc:
+                        yield job[2], _died(f"{type(exc).__name__}: {exc}")
+        queue = []
+        for job in broken:
+            deaths[job[2]] += 1
+            if deaths[job[2]] >= WORKER_DEATHS:
+                yield job[2], _died(f"its worker process died {deaths[job[2]]} times (killed, or out of memory)")
+            else:
+                queue.append(job)
+
+
+def _died(why: str) -> dict[str, Any]:
+    return {"status": "failed", "seconds": 0.0, "error": f"{why}; its folder keeps the last checkpoint"}
 
 
 def _result(get: Callable[[], dict[str, Any]]) -> dict[str, Any]:
@@ -285,7 +312,7 @@ def _result(get: Callable[[], dict[str, Any]]) -> dict[str, Any]:
     try:
         return get()
     except Exception as exc:
-        return {"status": "failed", "seconds": 0.0, "error": f"the worker died: {type(exc).__name__}: {exc}"}
+        return _died(f"its worker died ({type(exc).__name__}: {exc})")
 
 
 def _worker_init() -> None:

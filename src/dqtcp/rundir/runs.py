@@ -19,6 +19,7 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -295,9 +296,12 @@ def require_run(folder: Path) -> Path:
 
 
 def read_csv(path: Path) -> dict[str, list[float]]:
-    """A metrics CSV as columns of floats (empty cells are NaN)."""
-    with Path(path).open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
+    """A metrics CSV as columns of floats (empty cells are NaN). Only whole rows are read: a live run
+    appends as it trains, and a reader must not take a half-written row for a number."""
+    text = Path(path).read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.DictReader(io.StringIO(text, newline="")))
     if not rows:
         return {}
     return {key: [float(r[key]) if r[key] != "" else math.nan for r in rows] for key in rows[0]}
