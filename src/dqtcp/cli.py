@@ -1,4 +1,4 @@
-"""The ``dqtcp`` command: train, evaluate, oracle and presets."""
+"""The ``dqtcp`` command: train, evaluate, oracle, presets and examples."""
 
 from __future__ import annotations
 
@@ -36,6 +36,7 @@ EXAMPLES = {
     "sweep": "examples:\n  dqtcp sweep examples/sweep-radius.toml --workers 2\n"
     "  dqtcp sweep examples/sweep-radius.toml --backend ray --address ray://head:10001",
     "sweep-report": "examples:\n  dqtcp sweep-report sweeps/sweep-radius",
+    "examples": "examples:\n  dqtcp examples\n  dqtcp examples random-kcov && dqtcp train --config random-kcov.toml",
     "oracle": "examples:\n  dqtcp oracle --preset paper-single --json\n  dqtcp oracle --preset paper-single --set radius=3",
 }
 
@@ -242,6 +243,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="folder for report.md, report.csv and sweep.png (default: the sweep's)")
 
     sub.add_parser("presets", help="list the built-in scenarios")
+    p = sub.add_parser(
+        "examples",
+        help="list the example configs shipped with dqtcp, or copy one to start from",
+        epilog=EXAMPLES["examples"],
+        formatter_class=fmt,
+    )
+    p.add_argument("name", nargs="?", help="an example to copy (its name, with or without .toml)")
+    p.add_argument("--out", type=Path, default=Path("."), help="folder to copy it into (default: here)")
     p = sub.add_parser(
         "config",
         help="print a commented TOML config to start a scenario of one's own",
@@ -529,6 +538,33 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_examples(args: argparse.Namespace) -> int:
+    from importlib import resources
+
+    folder = resources.files("dqtcp").joinpath("examples")
+    shipped = {p.name.removesuffix(".toml"): p for p in sorted(folder.iterdir(), key=str) if p.name.endswith(".toml")}
+    if args.name is None:
+        width = max(map(len, shipped))
+        for name, path in shipped.items():
+            first = next((line for line in path.read_text(encoding="utf-8").splitlines() if line.startswith("#")), "#")
+            print(f"{name:{width}s}  {first.lstrip('# ')}")
+        print("copy one with: dqtcp examples NAME [--out FOLDER]")
+        return 0
+    name = args.name.removesuffix(".toml")
+    if name not in shipped:
+        raise DqtcpError(f"no example named {args.name!r}; dqtcp examples lists {', '.join(shipped)}")
+    target = args.out / f"{name}.toml"
+    if not args.out.is_dir():
+        raise DqtcpError(f"--out {str(args.out)!r} is not a folder")
+    if target.exists():
+        raise DqtcpError(f"{str(target)!r} exists; remove it or choose another --out")
+    text = shipped[name].read_text(encoding="utf-8")
+    target.write_text(text, encoding="utf-8")
+    use = f"dqtcp sweep {target}" if "[grid]" in text else f"dqtcp train --config {target}"
+    print(f"{target}  (run it: {use})")
+    return 0
+
+
 def _runs_of(actions: list[str]) -> list[str]:
     out: list[str] = []
     for a in actions:
@@ -570,6 +606,7 @@ COMMANDS = {
     "sweep": cmd_sweep,
     "sweep-report": cmd_sweep_report,
     "presets": cmd_presets,
+    "examples": cmd_examples,
     "config": cmd_config,
 }
 
