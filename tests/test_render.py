@@ -117,6 +117,22 @@ def test_plots_for_one_and_several_runs(two_runs, tmp_path):
     assert main(["plot", *map(str, two_runs), "--out", str(out), "--format", "svg"]) == 0
     assert {p.name for p in out.iterdir()} == {"reward.svg", "kcoverage.svg", "heatmap.svg"}
     assert "95% interval" in (out / "reward.svg").read_text()
+    assert "greedy policy (mean over runs, evaluation)" in (out / "reward.svg").read_text()
+
+
+def test_a_team_plot_draws_the_placement_bound_and_render_writes_a_still(tmp_path, capsys):
+    run = tmp_path / "kcov"
+    assert main(["train", "--preset", "paper-kcov", "--episodes", "16", "--quiet", "--out", str(run)]) == 0
+    assert main(["plot", str(run), "--out", str(tmp_path / "plots"), "--format", "svg"]) == 0
+    assert "bound: the best placement every step (3000)" in (tmp_path / "plots" / "reward.svg").read_text()
+    still = tmp_path / "end.png"
+    assert main(["render", str(run), "--frame", "30", "--out", str(still)]) == 0
+    assert Image.open(still).size == (20 * PX, 20 * PX + HEADER_PX)
+    capsys.readouterr()
+    assert main(["render", str(run), "--frame", "31", "--out", str(still)]) == 2
+    assert "frames 0 to 30" in capsys.readouterr().err
+    assert main(["render", str(run), "--out", str(tmp_path / "x.png")]) == 2
+    assert "a still needs --frame N" in capsys.readouterr().err
 
 
 def test_tensorboard_event_files_hold_the_scalars(two_runs):

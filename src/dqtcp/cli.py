@@ -26,6 +26,7 @@ EXAMPLES = {
     "plot": "examples:\n  dqtcp plot runs/single\n  dqtcp plot runs/seed0 runs/seed1 runs/seed2 --out plots --format svg",
     "config": "examples:\n  dqtcp config paper-kcov > my.toml\n  dqtcp train --config my.toml",
     "render": "examples:\n  dqtcp render runs/single --out single.gif\n  dqtcp render runs/kcov --live\n"
+    "  dqtcp render runs/kcov --frame 30 --out kcov-end.png\n"
     "  dqtcp render --preset paper-kcov --policy placement --out placement.gif",
     "train": "examples:\n  dqtcp train --preset paper-single --seed 0 --out runs/single\n"
     "  dqtcp train --config my.toml --set radius=5 --set train.episodes=2000\n"
@@ -47,16 +48,16 @@ MAX_RENDERED = 100
 """Most episodes one GIF holds (each frame is a picture in memory)."""
 
 
-def _count(limit: int) -> Any:
-    """An argparse type: a whole number in [1, limit]."""
+def _count(limit: int, low: int = 1) -> Any:
+    """An argparse type: a whole number in [low, limit]."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text[:40]!r}") from None
-        if not 1 <= value <= limit:
-            raise argparse.ArgumentTypeError(f"must be in [1, {limit:,}], got {value}")
+        if not low <= value <= limit:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {limit:,}], got {value}")
         return value
 
     return parse
@@ -73,11 +74,11 @@ def _fps(text: str) -> float:
     return value
 
 
-def _gif(text: str) -> Path:
-    """An argparse type: a .gif file to write, in a folder that exists."""
+def _picture(text: str) -> Path:
+    """An argparse type: a .gif (an episode) or .png (a still) file to write, in a folder that exists."""
     path = Path(text)
-    if path.suffix.lower() != ".gif":
-        raise argparse.ArgumentTypeError(f"must name a .gif file, got {text[:200]!r}")
+    if path.suffix.lower() not in (".gif", ".png"):
+        raise argparse.ArgumentTypeError(f"must name a .gif file (or a .png with --frame), got {text[:200]!r}")
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{text[:200]!r} is a folder; name a .gif file in it")
     if not path.parent.is_dir():
@@ -206,7 +207,15 @@ def parser() -> argparse.ArgumentParser:
         "--layouts", choices=("fixed", "random"), default="fixed", help="the scenario's layout or fresh random ones"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of random layouts and the random policy")
-    p.add_argument("--out", type=_gif, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)")
+    p.add_argument(
+        "--out", type=_picture, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)"
+    )
+    p.add_argument(
+        "--frame",
+        type=_count(100_000, low=0),
+        metavar="N",
+        help="write only frame N (0: before the first step) as a PNG still, for a figure (default frame-N.png)",
+    )
     p.add_argument("--live", action="store_true", help="also show the episodes in a window")
     p.add_argument("--fps", type=_fps, default=6.0, help="frames per second (default 6, from 0.2 to 60)")
 
@@ -462,8 +471,20 @@ def cmd_render(args: argparse.Namespace) -> int:
     if not args.live:
         render.headless()
     world = engine.World(scenario, batch=1, seed=args.seed)
+    kind = ".gif" if args.frame is None else ".png"
+    default = "episode.gif" if args.frame is None else f"frame-{args.frame}.png"
+    out = args.out or ((args.run / default) if args.run is not None else Path(default))
+    if out.suffix.lower() != kind:
+        raise DqtcpError(
+            f"--out {str(out)!r} must name a {kind} file" + (" (a still needs --frame N)" if kind == ".gif" else "")
+        )
     frames = render.record(world, policy, args.episodes, live=args.live, fps=args.fps)
-    out = args.out or ((args.run / "episode.gif") if args.run is not None else Path("episode.gif"))
+    if args.frame is not None:
+        if args.frame >= len(frames):
+            raise DqtcpError(f"--frame {args.frame}: the episode(s) have frames 0 to {len(frames) - 1}")
+        render.write_png(frames[args.frame], out)
+        print(f"{policy_name} policy, frame {args.frame} of {len(frames)} -> {out}")
+        return 0
     render.write_gif(frames, out, fps=args.fps)
     print(f"{policy_name} policy, {args.episodes} episode(s), {len(frames)} frames -> {out}")
     return 0

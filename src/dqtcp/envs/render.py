@@ -258,3 +258,10 @@ def write_gif(frames: list[NDArray[np.uint8]], path: os.PathLike[str] | str, fps
 
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=True)
+
+
+def write_png(frame: NDArray[np.uint8], path: os.PathLike[str] | str) -> None:
+    """Write one frame as a PNG still (for a paper's figure of the grid)."""
+    from PIL import Image
+
+    Image.fromarray(frame).save(path)

@@ -13,9 +13,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from dqtcp.errors import RunError
 from dqtcp.rundir.runs import atomic_write
-from dqtcp.world.metrics import HEADLINE, mean_interval
+from dqtcp.world.metrics import BY_NAME, HEADLINE, mean_interval
 
 METRICS = HEADLINE
 
@@ -109,11 +111,17 @@ def _plot(grid: dict[str, list[Any]], rows: list[dict[str, Any]], metrics: list[
             xs = [str(r[x_key]) if x_key is not None else "all" for r in members]
             if x_key is not None and all(isinstance(r[x_key], int | float) for r in members):
                 xs = [r[x_key] for r in members]
-            err = [0.0 if math.isnan(r[f"{metric}_ci95"]) else r[f"{metric}_ci95"] for r in members]
-            ax.errorbar(xs, [r[metric] for r in members], yerr=err, marker="o", capsize=3, label=label or None)
+            err = np.array([0.0 if math.isnan(r[f"{metric}_ci95"]) else r[f"{metric}_ci95"] for r in members])
+            means = np.array([r[metric] for r in members])
+            low, high = means - err, means + err
+            lo, hi = BY_NAME[metric].bounds  # an interval of a share is drawn within [0, 1]
+            low, high = np.clip(low, lo, hi), np.clip(high, lo, hi)
+            yerr = np.vstack([means - low, high - means])
+            ax.errorbar(xs, means, yerr=yerr, marker="o", capsize=3, label=label or None)
         ax.set(xlabel=x_key or "", ylabel=metric.replace("_", " "), title=f"final {metric.replace('_', ' ')}")
-        if metric in ("optimality", "k_coverage_ratio", "k_coverage"):
-            ax.set_ylim(0, 1.05)
+        lo, hi = BY_NAME[metric].bounds
+        if math.isfinite(hi):
+            ax.set_ylim(lo if math.isfinite(lo) else 0.0, hi + 0.05)
         if others:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)

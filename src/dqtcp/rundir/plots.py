@@ -107,12 +107,15 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     if all(o is not None and math.isfinite(o) for o in optima):
         value = float(np.mean(optima))  # type: ignore[arg-type]
         line = (value, f"oracle optimum ({value:g})")
+    elif config.scenario.n_uavs > 1 and config.scenario.layout != "random":
+        value = oracle.best_placement(config.scenario).step_reward * config.scenario.max_steps
+        line = (value, f"bound: the best placement every step ({value:g})")
     k_maxima = [run_k_max(f) for f in folders]
     k_line = None
     if all(k is not None for k in k_maxima):
         value = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
         k_line = (value, f"oracle maximum ({value:.0f}%)")
-    evals = read_csv(folders[0] / "eval.csv") if not several and (folders[0] / "eval.csv").is_file() else {}
+    evals = _evaluations(folders)
     eval_x = np.asarray(evals.get("episode", []))
 
     def series(key: str, scale: float = 1.0) -> NDArray[np.float64]:
@@ -141,6 +144,7 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
             title=f"k-coverage achievement: {title}",
             colours=("#9b9", "#263"),
             ylim=(-2, 102),
+            clip=(0.0, 100.0),
             line=k_line,
             points=(eval_x, 100 * np.asarray(evals.get("k_coverage", []))),
         ),
@@ -149,6 +153,28 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     if heat is not None:
         written.append(heat)
     return written
+
+
+def _evaluations(folders: list[Path]) -> dict[str, NDArray[np.float64]]:
+    """The greedy evaluations of one run, or their mean over runs at the episodes every run evaluated
+    (a run's first evaluation at an episode: the row keep_best adds at the end repeats the last one)."""
+    tables: list[dict[str, NDArray[np.float64]]] = []
+    for folder in folders:
+        if not (folder / "eval.csv").is_file():
+            return {}
+        rows_read = read_csv(folder / "eval.csv")
+        if not rows_read:
+            return {}
+        _, first = np.unique(np.asarray(rows_read["episode"]), return_index=True)
+        tables.append({key: np.asarray(values)[np.sort(first)] for key, values in rows_read.items()})
+    if not tables:
+        return {}
+    shared = tables[0]["episode"]
+    for other in tables[1:]:
+        shared = np.intersect1d(shared, other["episode"])
+    keys = [k for k in tables[0] if all(k in t for t in tables)]
+    rows = [np.isin(t["episode"], shared) for t in tables]
+    return {k: np.mean([t[k][r] for t, r in zip(tables, rows)], axis=0) for k in keys}
 
 
 def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
@@ -169,8 +195,12 @@ def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
             targets[:, 0], targets[:, 1], marker="s", s=40, facecolor="none", edgecolor="#3c3", lw=1.5, label="targets"
         )
         ax.legend(loc="upper right", fontsize=8)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("x (cell)")
+    ax.set_ylabel("y (cell)")
     ax.set_title(f"Where the UAVs flew: {title}")
     fig.tight_layout()
     fig.savefig(path)
@@ -190,6 +220,7 @@ def _curve(
     colours: tuple[str, str],
     line: tuple[float, str] | None = None,
     ylim: tuple[float, float] | None = None,
+    clip: tuple[float, float] | None = None,
     points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Path:
     """One per-episode curve with its moving average (and a reference line), saved to ``path``."""
@@ -208,12 +239,14 @@ def _curve(
         smooth = np.array([moving_average(v, window) for v in values])
         mean = smooth.mean(0)
         half = stats.t.ppf(0.975, len(values) - 1) * smooth.std(0, ddof=1) / np.sqrt(len(values))
-        ax.fill_between(
-            episode, mean - half, mean + half, color=colours[0], alpha=0.5, lw=0, label="95% interval over runs"
-        )
+        low, high = mean - half, mean + half
+        if clip is not None:  # the interval of a share stays within what a share can be
+            low, high = np.clip(low, *clip), np.clip(high, *clip)
+        ax.fill_between(episode, low, high, color=colours[0], alpha=0.5, lw=0, label="95% interval over runs")
         ax.plot(episode, mean, color=colours[1], lw=1.8, label=f"mean of moving averages ({window})")
     if points is not None and len(points[0]):
-        ax.plot(*points, "o", color="#e80", ms=3.5, label="greedy policy (evaluation)")
+        several = "mean over runs, " if len(values) > 1 else ""
+        ax.plot(*points, "o", color="#e80", ms=3.5, label=f"greedy policy ({several}evaluation)")
     if line is not None:
         ax.axhline(line[0], color="#c33", ls="--", lw=1.2, label=line[1])
     if ylim is not None:

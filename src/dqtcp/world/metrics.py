@@ -22,17 +22,31 @@ class Metric:
     """Needs an oracle, so only evaluation reports it (per layout: the optimum, the k-coverage maximum)."""
     headline: bool = False
     """Shown in the CLI's table, the sweep report and TensorBoard."""
+    bounds: tuple[float, float] = (-math.inf, math.inf)
+    """The values it can take: plots draw intervals of a mean within them."""
 
+
+SHARE = (0.0, 1.0)
 
 VOCABULARY = (
     Metric("return", "the team's summed reward over the episode", headline=True),
     Metric("optimum", "the oracle's optimal return for the layout (one UAV)", judged=True, headline=True),
-    Metric("optimality", "the return scored against the optimum, 1 = optimal (one UAV)", judged=True, headline=True),
-    Metric("k_coverage", "share of targets k-covered at the last step", headline=True),
-    Metric("k_coverage_max", "the oracle's largest share of targets n UAVs can k-cover at once", judged=True),
-    Metric("k_coverage_ratio", "k_coverage over k_coverage_max, per layout", judged=True, headline=True),
-    Metric("mean_k_coverage", "share of targets k-covered, averaged over the episode's steps", headline=True),
-    Metric("coverage_1", "share of targets covered by at least one UAV at the last step"),
+    Metric(
+        "optimality",
+        "the return scored against the optimum, 1 = optimal (one UAV)",
+        judged=True,
+        headline=True,
+        bounds=(-math.inf, 1.0),
+    ),
+    Metric("k_coverage", "share of targets k-covered at the last step", headline=True, bounds=SHARE),
+    Metric(
+        "k_coverage_max", "the oracle's largest share of targets n UAVs can k-cover at once", judged=True, bounds=SHARE
+    ),
+    Metric("k_coverage_ratio", "k_coverage over k_coverage_max, per layout", judged=True, headline=True, bounds=SHARE),
+    Metric(
+        "mean_k_coverage", "share of targets k-covered, averaged over the episode's steps", headline=True, bounds=SHARE
+    ),
+    Metric("coverage_1", "share of targets covered by at least one UAV at the last step", bounds=SHARE),
     Metric("blocked_moves", "moves refused because a cell was held, off the grid or no-fly"),
     Metric("steps", "the episode's length"),
     Metric("energy", "energy the team spent"),
