@@ -1,0 +1,153 @@
+"""BenchMARL's MAPPO, IQL and QMIX on random-layout paper-kcov, judged like dqtcp's own learners.
+
+Each algorithm trains with BenchMARL's default settings (its YAML configs, MLP models, one torch
+thread) on the scenario of ``examples/random-kcov-teacher.toml`` (random layouts, team credit, the
+k-coverage objective) for the same wall-clock budget as ``benchmarks.random_kcov``, two at a time on
+this 2-core machine. Its greedy policy then plays one episode on each of the same 1000 held-out
+layouts (seed 2026), scored against each layout's oracle. Needs the ``benchmarl`` extra in an
+environment of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md``.
+
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 3 x 25 min, two at a time
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --minutes 1 --layouts 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+from benchmarl.experiment import Callback
+
+from benchmarks.common import RESULTS, Stopwatch, run_jobs
+from dqtcp.world.metrics import mean_interval
+
+ALGORITHMS = ("mappo", "iql", "qmix")
+
+
+class OutOfTime(Exception):
+    """Raised by the budget callback between two collected batches."""
+
+
+class Budget(Callback):  # type: ignore[misc]
+    """Stops a BenchMARL experiment at a wall-clock deadline (BenchMARL budgets only frames)."""
+
+    def __init__(self, deadline: float) -> None:
+        super().__init__()
+        self.deadline = deadline
+
+    def on_batch_collected(self, batch: Any) -> None:
+        if time.perf_counter() > self.deadline:
+            raise OutOfTime
+
+
+def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    from benchmarl.algorithms import IqlConfig, MappoConfig, QmixConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
+    from dqtcp.judge.heldout import heldout_layouts, run, scores
+
+    algorithm, minutes, layouts, seed = job
+    task = DqtcpTask.of("paper-kcov", layout="random", credit="team", objective="k_coverage")
+    clock = Stopwatch()
+
+    config = ExperimentConfig.get_from_yaml()
+    config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
+    config.checkpoint_at_end, config.save_folder = False, os.environ.get("TMPDIR", "/tmp")
+    config.max_n_frames = 10**9
+    algorithms = {"mappo": MappoConfig, "iql": IqlConfig, "qmix": QmixConfig}
+    experiment = Experiment(
+        task=task,
+        algorithm_config=algorithms[algorithm].get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=seed,
+        config=config,
+        callbacks=[Budget(time.perf_counter() + 60 * minutes)],
+    )
+    with contextlib.suppress(OutOfTime):
+        experiment.run()
+    trained = {"wall": clock.wall, "cpu": clock.cpu, "frames": int(experiment.total_frames)}
+    sc = task.scenario
+    episodes = run(sc, BenchmarlPolicy(experiment), heldout_layouts(sc, layouts, 2026))
+    _, ratio = scores(episodes)
+    return {
+        "algorithm": algorithm,
+        "seed": seed,
+        **trained,
+        "episodes": trained["frames"] // sc.max_steps,
+        "ratio": float(ratio.mean()),
+        "full": float((ratio >= 0.99).mean()),
+        "return": float(episodes.metrics["return"].mean()),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
+    p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
+    p.add_argument("--seeds", nargs="+", type=int, default=[0])
+    p.add_argument("--layouts", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args()
+    jobs = [(a, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
+    rows = run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
+    lines = [
+        "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for algorithm in args.algorithms:
+        mine = [r for r in rows if r["algorithm"] == algorithm]
+        cells = []
+        for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
+            mean, half = mean_interval([r[key] for r in mine])
+            cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+        episodes = int(np.mean([r["episodes"] for r in mine]))
+        wall, cpu = np.mean([r["wall"] for r in mine]) / 60, np.mean([r["cpu"] for r in mine]) / 60
+        lines.append(
+            f"| BenchMARL {algorithm.upper()} (defaults) | {len(mine)} | {' | '.join(cells)} | {episodes:,} | {wall:.1f} ({cpu:.1f}) |"
+        )
+    saved = RESULTS / "random_kcov.json"
+    if saved.is_file():  # dqtcp's own rows and the baselines, from the same layouts (benchmarks.random_kcov)
+        data = json.loads(saved.read_text())
+        for config in ("random-kcov", "random-kcov-teacher"):
+            runs = [r for r in data["runs"] if r["config"] == config]
+            for which in ("kept", "last"):
+                cells = []
+                for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
+                    mean, half = mean_interval([r[which][key] for r in runs])
+                    cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+                episodes = int(np.mean([r["episodes"] for r in runs]))
+                wall, cpu = np.mean([r["minutes"] for r in runs]), np.mean([r["cpu_minutes"] for r in runs])
+                lines.append(
+                    f"| dqtcp {config}, {which} weights | {len(runs)} | {' | '.join(cells)} | {episodes:,} | {wall:.1f} ({cpu:.1f}) |"
+                )
+        for base in data["baselines"]:
+            lines.append(
+                f"| {base['policy']} | - | {base['ratio']:.3f} | {base['full']:.3f} | {base['return']:.0f} | - | - |"
+            )
+    load = os.getloadavg()[0]
+    text = (
+        "# BenchMARL on random-layout paper-kcov\n\n"
+        f"BenchMARL's default MAPPO, IQL and QMIX (MLP models), {args.minutes:g} minutes of wall-clock each, "
+        f"{args.workers} at a time on this 2-core machine (load average {load:.1f} at the end), then one greedy "
+        f"episode on each of {args.layouts} held-out layouts (seed 2026), scored against each layout's oracle: "
+        "the layouts and the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows trained for 25 "
+        "minutes on the same scenario. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` "
+        "environment).\n\n" + "\n".join(lines) + "\n\n## Per run\n\n```json\n" + json.dumps(rows, indent=1) + "\n```\n"
+    )
+    (RESULTS / "benchmarl_kcov.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
