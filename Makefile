@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_STAMP := $(VENV)/.installed-run
 
-.PHONY: install demo test test-fast fuzz soak bench clean
+.PHONY: install demo test test-fast benchmarl test-benchmarl fuzz soak bench clean
 
 # The demo needs only the package (a few hundred MB with the CPU torch); the tests need the dev stack too.
 $(RUN_STAMP): pyproject.toml
@@ -47,5 +47,18 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'
 	$(BIN)/python -m benchmarks
 
+# BenchMARL pins torchrl 0.11, the torchrl extra 0.15: the BenchMARL task gets a venv of its own.
+BENCHMARL_VENV := .venv-benchmarl
+$(BENCHMARL_VENV)/.installed: pyproject.toml
+	test -x $(BENCHMARL_VENV)/bin/python || $(PYTHON) -m venv $(BENCHMARL_VENV)
+	$(BENCHMARL_VENV)/bin/python -m pip install -q torch==2.13.0
+	$(BENCHMARL_VENV)/bin/python -m pip install -q -e '.[benchmarl]' pytest hypothesis torch==2.13.0
+	touch $@
+
+benchmarl: $(BENCHMARL_VENV)/.installed
+
+test-benchmarl: $(BENCHMARL_VENV)/.installed
+	MPLBACKEND=Agg $(BENCHMARL_VENV)/bin/pytest -q -p no:cacheprovider tests/test_benchmarl.py
+
 clean:
-	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(BENCHMARL_VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,49 @@
+"""The BenchMARL task: a BenchMARL algorithm trains on a dqtcp scenario and is judged by dqtcp.
+
+BenchMARL pins an older TorchRL than the ``torchrl`` extra, so these run in their own venv
+(``make test-benchmarl``, which CI runs too); in the dev venv they are skipped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("benchmarl")
+
+
+def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_layouts(tmp_path):
+    import torch
+    from benchmarl.algorithms import IqlConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
+    from dqtcp.judge.heldout import heldout_layouts, run
+    from dqtcp.world.observation import obs_size
+
+    torch.set_num_threads(1)
+    task = DqtcpTask.of("paper-kcov", layout="random")
+    env = task.get_env_fun(1, False, 0, "cpu")()
+    assert task.group_map(env) == {"uav": [f"uav_{i}" for i in range(4)]}
+    assert task.observation_spec(env)["uav", "observation"].shape == (4, obs_size(task.scenario))
+    config = ExperimentConfig.get_from_yaml()
+    config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
+    config.save_folder, config.checkpoint_at_end = str(tmp_path), False
+    config.max_n_frames = 1200
+    config.off_policy_collected_frames_per_batch, config.off_policy_n_envs_per_worker = 1200, 4
+    config.off_policy_n_optimizer_steps, config.off_policy_memory_size = 10, 5000
+    experiment = Experiment(
+        task=task,
+        algorithm_config=IqlConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=config,
+    )
+    experiment.run()
+    assert experiment.total_frames == 1200
+    episodes = run(task.scenario, BenchmarlPolicy(experiment), heldout_layouts(task.scenario, 20, 2026))
+    ratio = episodes.k_coverage_ratio
+    assert ratio is not None and ratio.shape == (20,) and np.all((ratio >= 0) & (ratio <= 1))
+    assert np.all(episodes.metrics["steps"] == task.scenario.max_steps)
