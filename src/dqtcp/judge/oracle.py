@@ -39,30 +39,49 @@ class SinglePlan:
         }
 
 
+def reachable_cells(scenario: Scenario) -> NDArray[np.int64]:
+    """Grid ids (x + W y), ascending, of the cells within max_steps moves of the UAV's start: all that a
+    plan can visit. On a grid larger than an episode's reach this is what keeps the program small
+    (61 x 61 cells at most for 30 steps, on any grid), and on a smaller one it is every cell."""
+    w, h, reach = scenario.width, scenario.height, scenario.max_steps
+    sx, sy = scenario.start_cells[0]
+    xs = np.arange(max(0, sx - reach), min(w, sx + reach + 1))
+    ys = np.arange(max(0, sy - reach), min(h, sy + reach + 1))
+    gx, gy = np.meshgrid(xs, ys)
+    near = np.abs(gx - sx) + np.abs(gy - sy) <= reach
+    return np.sort((gx + w * gy)[near])
+
+
 def _transitions(
     scenario: Scenario, targets: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-    """For layouts (L, m, 2): next cell id (C, A), reward (L, C, A) and full-coverage flag (L, C, A)."""
-    w, h = scenario.width, scenario.height
-    cells = np.arange(w * h)
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+    """For layouts (L, m, 2), over the reachable cells (C, their grid ids): the ids, the next cell's
+    index (C, A), reward (L, C, A) and full-coverage flag (L, C, A). A move from a cell at the edge of
+    the reach leads out of it only at a time no plan is there; it is kept in place."""
+    w = scenario.width
+    cells = reachable_cells(scenario)
     pos = np.stack([cells % w, cells // w], axis=-1)  # (C, 2)
     pos = np.repeat(pos, engine.N_ACTIONS, axis=0)[:, None, :]  # (C*A, 1, 2)
-    actions = np.tile(np.arange(engine.N_ACTIONS), w * h)[:, None]  # (C*A, 1)
+    actions = np.tile(np.arange(engine.N_ACTIONS), len(cells))[:, None]  # (C*A, 1)
+    w, h = scenario.width, scenario.height
     new_pos, _ = engine.move(pos, actions, w, h, scenario.no_fly_mask)
     sensing = engine.sensing_mask(actions, scenario)
     on_charger = engine.charger_mask(scenario)[new_pos[..., 0], new_pos[..., 1]]
     energy_cost = scenario.energy_cost * engine.action_energy(actions, on_charger, scenario)[:, 0]
     r2 = engine.radius_sq_cells(scenario.radius)
     layouts = targets.shape[0]
-    reward = np.empty((layouts, w * h * engine.N_ACTIONS))
-    full = np.empty((layouts, w * h * engine.N_ACTIONS), dtype=bool)
+    reward = np.empty((layouts, len(pos)))
+    full = np.empty((layouts, len(pos)), dtype=bool)
     for i in range(layouts):
         degree = engine.coverage(new_pos, sensing, targets[i][None], r2).sum(1)
         reward[i] = engine.target_rewards(degree, scenario).sum(-1) - energy_cost
         full[i] = (degree >= scenario.k).all(-1)
-    nxt = (new_pos[:, 0, 0] + w * new_pos[:, 0, 1]).reshape(w * h, engine.N_ACTIONS)
-    shape = (layouts, w * h, engine.N_ACTIONS)
-    return nxt, reward.reshape(shape), full.reshape(shape)
+    dest = (new_pos[:, 0, 0] + w * new_pos[:, 0, 1]).reshape(len(cells), engine.N_ACTIONS)
+    nxt = np.minimum(np.searchsorted(cells, dest), len(cells) - 1)
+    beyond = cells[nxt] != dest
+    nxt[beyond] = np.broadcast_to(np.arange(len(cells))[:, None], nxt.shape)[beyond]
+    shape = (layouts, len(cells), engine.N_ACTIONS)
+    return cells, nxt, reward.reshape(shape), full.reshape(shape)
 
 
 def _layouts(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray[np.int64]:
@@ -83,12 +102,16 @@ def optimal_returns(scenario: Scenario, targets: NDArray[np.integer] | None = No
     not track the charge, so its value is an upper bound: a battery only takes plans away, and a lost
     UAV only costs."""
     layouts = _layouts(scenario, targets)
-    nxt, reward, full = _transitions(scenario, layouts)
+    cells, nxt, reward, full = _transitions(scenario, layouts)
     value = np.zeros(reward.shape[:2])
     for _ in range(scenario.max_steps):
         value = (reward + np.where(full & scenario.terminate_on_full_coverage, 0.0, value[:, nxt])).max(-1)
-    start = scenario.start_cells[0]
-    return value[:, start[0] + scenario.width * start[1]]
+    return value[:, _start(scenario, cells)]
+
+
+def _start(scenario: Scenario, cells: NDArray[np.int64]) -> int:
+    x, y = scenario.start_cells[0]
+    return int(np.searchsorted(cells, x + scenario.width * y))
 
 
 def optimal_return(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> float:
@@ -101,14 +124,14 @@ def solve_single(scenario: Scenario, targets: NDArray[np.integer] | None = None)
     layouts = _layouts(scenario, targets)
     if layouts.shape[0] != 1:
         raise ValueError("solve_single takes one layout")
-    nxt, reward, full = _transitions(scenario, layouts)
+    ids, nxt, reward, full = _transitions(scenario, layouts)
     reward, full = reward[0], full[0] & scenario.terminate_on_full_coverage
     steps = scenario.max_steps
     values = np.zeros((steps + 1, reward.shape[0]))
     for t in range(steps - 1, -1, -1):
         values[t] = (reward + np.where(full, 0.0, values[t + 1][nxt])).max(-1)
     w = scenario.width
-    cell = scenario.start_cells[0][0] + w * scenario.start_cells[0][1]
+    start = cell = _start(scenario, ids)
     actions: list[int] = []
     cells: list[Cell] = []
     for t in range(steps):
@@ -117,12 +140,10 @@ def solve_single(scenario: Scenario, targets: NDArray[np.integer] | None = None)
         actions.append(a)
         ended = bool(full[cell, a])
         cell = int(nxt[cell, a])
-        cells.append((cell % w, cell // w))
+        cells.append((int(ids[cell]) % w, int(ids[cell]) // w))
         if ended:
             break
-    return SinglePlan(
-        float(values[0][scenario.start_cells[0][0] + w * scenario.start_cells[0][1]]), tuple(actions), tuple(cells)
-    )
+    return SinglePlan(float(values[0][start]), tuple(actions), tuple(cells))
 
 
 @dataclasses.dataclass(frozen=True)
