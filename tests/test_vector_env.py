@@ -3,6 +3,8 @@ episodes as Gymnasium's own SyncVectorEnv of single envs."""
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -81,3 +83,71 @@ def test_bad_actions_and_settings_get_clear_errors():
         TargetCoverageVectorEnv(num_envs=2, scenario="paper-kcov")
     with pytest.raises(DqtcpError, match="num_envs"):
         TargetCoverageVectorEnv(num_envs=0)
+
+
+@pytest.mark.slow
+def test_a_cleanrl_style_dqn_loop_learns_paper_single_on_make_vec():
+    """A user's own DQN, written as CleanRL writes one (a Q-network, a target network, a replay of
+    (obs, action, reward, next_obs, done)), over gymnasium.make_vec with SAME_STEP autoreset: the next
+    observation of an ended episode is info["final_obs"], the episode's return info["final_info"]."""
+    import torch
+    from torch import nn
+
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    envs = gym.make_vec(ENV, num_envs=16, vectorization_mode="vector_entry_point")
+    size = envs.single_observation_space.shape[0]
+    q = nn.Sequential(nn.Linear(size, 128), nn.ReLU(), nn.Linear(128, 128), nn.ReLU(), nn.Linear(128, 6))
+    target = copy.deepcopy(q)
+    optimizer = torch.optim.Adam(q.parameters(), lr=1e-3)
+    rng = np.random.default_rng(0)
+    capacity, filled, cursor = 50_000, 0, 0
+    store = {
+        "obs": np.zeros((capacity, size), np.float32),
+        "next": np.zeros((capacity, size), np.float32),
+        "action": np.zeros(capacity, np.int64),
+        "reward": np.zeros(capacity, np.float32),
+        "done": np.zeros(capacity, np.float32),
+    }
+    obs, _ = envs.reset(seed=0)
+    returns: list[float] = []
+    for step in range(2400):  # 1280 episodes of 30 steps, 16 at a time
+        epsilon = max(0.05, 1.0 - step / 1200)
+        with torch.no_grad():
+            greedy = q(torch.as_tensor(obs)).argmax(-1).numpy()
+        actions = np.where(rng.random(16) < epsilon, rng.integers(0, 6, 16), greedy)
+        next_obs, reward, terminated, truncated, info = envs.step(actions)
+        done = terminated | truncated
+        real_next = next_obs.copy()
+        if done.any():
+            real_next[info["_final_obs"]] = info["final_obs"][info["_final_obs"]]
+            returns += info["final_info"]["metrics"]["return"][info["_final_info"]].tolist()
+        rows = (cursor + np.arange(16)) % capacity
+        store["obs"][rows], store["next"][rows], store["action"][rows] = obs, real_next, actions
+        store["reward"][rows], store["done"][rows] = reward / 100.0, terminated  # time left is observed
+        cursor, filled = (cursor + 16) % capacity, min(capacity, filled + 16)
+        obs = next_obs
+        if filled >= 1000:
+            pick = rng.integers(0, filled, 128)
+            o, n = torch.as_tensor(store["obs"][pick]), torch.as_tensor(store["next"][pick])
+            with torch.no_grad():
+                goal = (
+                    torch.as_tensor(store["reward"][pick])
+                    + (1 - torch.as_tensor(store["done"][pick])) * target(n).max(-1).values
+                )
+            chosen = q(o).gather(1, torch.as_tensor(store["action"][pick])[:, None]).squeeze(1)
+            loss = nn.functional.smooth_l1_loss(chosen, goal)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            with torch.no_grad():
+                for p_t, p in zip(target.parameters(), q.parameters()):
+                    p_t.lerp_(p, 0.01)
+    envs.close()
+    from dqtcp.judge.oracle import optimal_return
+    from dqtcp.world.scenario import preset
+
+    sc = preset("paper-single")
+    score = (np.mean(returns[-160:]) - sc.no_coverage_return) / (optimal_return(sc) - sc.no_coverage_return)
+    assert len(returns) == 2400 * 16 // 30
+    assert score > 0.8, score
