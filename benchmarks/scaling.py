@@ -34,7 +34,7 @@ def step_cost(seconds: float, with_obs: bool, **scenario: object) -> float:
     world = World(sc, batch=BATCH, seed=0)
     rng = np.random.default_rng(0)
     steps, clock = 0, Stopwatch()
-    while clock.wall < seconds:
+    while steps == 0 or clock.wall < seconds:  # at least one step, however busy the machine
         res = world.step(rng.integers(0, 6, size=(BATCH, sc.n_uavs)))
         if with_obs:
             observe(world)
