@@ -253,11 +253,11 @@ def _placement(
     bound: float | None = None,
 ) -> Placement:
     degree = covers[chosen].sum(0) if chosen else np.zeros(covers.shape[1], dtype=np.int64)
-    taken = set(chosen)
-    idle = [c for c in range(len(cells)) if c not in taken and not covers[c].any()]
-    filler = (idle + [c for c in range(len(cells)) if c not in taken and c not in idle])[
-        : scenario.n_uavs - len(chosen)
-    ]
+    free = np.ones(len(cells), dtype=bool)
+    free[chosen] = False
+    idle = np.flatnonzero(free & ~covers.any(1))  # cells that cover nothing first, then any other free one
+    busy = np.flatnonzero(free & covers.any(1))
+    filler = np.concatenate([idle, busy])[: scenario.n_uavs - len(chosen)].tolist()
     all_cells = tuple((int(cells[c][0]), int(cells[c][1])) for c in [*chosen, *filler])
     reward = float(engine.target_rewards(degree, scenario).sum())
     return Placement(all_cells, reward, tuple(int(d) for d in degree), int((degree >= scenario.k).sum()), bound)
