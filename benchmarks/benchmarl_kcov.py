@@ -27,6 +27,8 @@ from benchmarks.common import RESULTS, Stopwatch, run_jobs
 from dqtcp.world.metrics import mean_interval
 
 ALGORITHMS = ("mappo", "iql", "qmix")
+SAVED = RESULTS / "benchmarl_kcov.jsonl"
+"""Every finished run, one JSON line each; the table takes the latest per algorithm and seed."""
 
 
 class OutOfTime(Exception):
@@ -80,15 +82,19 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     sc = task.scenario
     episodes = run(sc, BenchmarlPolicy(experiment), heldout_layouts(sc, layouts, 2026))
     _, ratio = scores(episodes)
-    return {
+    row = {
         "algorithm": algorithm,
         "seed": seed,
         **trained,
         "episodes": trained["frames"] // sc.max_steps,
+        "layouts": layouts,
         "ratio": float(ratio.mean()),
         "full": float((ratio >= 0.99).mean()),
         "return": float(episodes.metrics["return"].mean()),
     }
+    with SAVED.open("a", encoding="utf-8") as fh:  # kept at once: a later run adds to the table, not over it
+        fh.write(json.dumps(row) + "\n")
+    return row
 
 
 def main() -> None:
@@ -98,14 +104,19 @@ def main() -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
     p.add_argument("--layouts", type=int, default=1000)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--report", action="store_true", help="only rebuild the table from the saved runs")
     args = p.parse_args()
     jobs = [(a, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
-    rows = run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
+    if not args.report:
+        run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
+    latest = {(r["algorithm"], r["seed"]): r for r in map(json.loads, SAVED.read_text().splitlines())}
+    rows = sorted(latest.values(), key=lambda r: (ALGORITHMS.index(r["algorithm"]), r["seed"]))
+    algorithms = [a for a in ALGORITHMS if any(r["algorithm"] == a for r in rows)]
     lines = [
         "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
         "|---|---|---|---|---|---|---|",
     ]
-    for algorithm in args.algorithms:
+    for algorithm in algorithms:
         mine = [r for r in rows if r["algorithm"] == algorithm]
         cells = []
         for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
@@ -136,14 +147,20 @@ def main() -> None:
                 f"| {base['policy']} | - | {base['ratio']:.3f} | {base['full']:.3f} | {base['return']:.0f} | - | - |"
             )
     load = os.getloadavg()[0]
+    layouts = sorted({r.get("layouts", args.layouts) for r in rows})
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
-        f"BenchMARL's default MAPPO, IQL and QMIX (MLP models), {args.minutes:g} minutes of wall-clock each, "
-        f"{args.workers} at a time on this 2-core machine (load average {load:.1f} at the end), then one greedy "
-        f"episode on each of {args.layouts} held-out layouts (seed 2026), scored against each layout's oracle: "
-        "the layouts and the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows trained for 25 "
-        "minutes on the same scenario. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` "
-        "environment).\n\n" + "\n".join(lines) + "\n\n## Per run\n\n```json\n" + json.dumps(rows, indent=1) + "\n```\n"
+        "BenchMARL's default MAPPO, IQL and QMIX (its YAML settings, MLP models, one torch thread), each for "
+        "a wall-clock budget (its minutes, and CPU minutes, are in the table) two at a time on this 2-core "
+        f"machine (load average {load:.1f} when the table was written), then one greedy episode on each of "
+        f"{', '.join(map(str, layouts))} held-out layouts (seed 2026), scored against each layout's oracle: the "
+        "layouts and the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows and baselines are "
+        "copied below. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; "
+        "`--report` rebuilds the table from `benchmarl_kcov.jsonl`).\n\n"
+        + "\n".join(lines)
+        + "\n\n## Per run\n\n```json\n"
+        + json.dumps(rows, indent=1)
+        + "\n```\n"
     )
     (RESULTS / "benchmarl_kcov.md").write_text(text)
     print(text)
