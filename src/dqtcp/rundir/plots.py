@@ -156,8 +156,12 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
 
 
 def _evaluations(folders: list[Path]) -> dict[str, NDArray[np.float64]]:
-    """The greedy evaluations of one run, or their mean over runs at the episodes every run evaluated
-    (a run's first evaluation at an episode: the row keep_best adds at the end repeats the last one)."""
+    """The greedy evaluations of one run (all its rows), or their mean over runs at the episodes every
+    run evaluated (a run's first evaluation at an episode: the row keep_best adds at the end repeats
+    the last one's episode with the kept weights, which differ from run to run)."""
+    if len(folders) == 1:
+        one = folders[0] / "eval.csv"
+        return {k: np.asarray(v) for k, v in read_csv(one).items()} if one.is_file() else {}
     tables: list[dict[str, NDArray[np.float64]]] = []
     for folder in folders:
         if not (folder / "eval.csv").is_file():
