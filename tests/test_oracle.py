@@ -59,14 +59,13 @@ def test_oracle_matches_brute_force_on_tiny_grids(seed, sensing):
     assert oracle.optimal_return(sc, targets) == brute_force(sc, targets)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(3))
 def test_on_a_grid_larger_than_an_episode_reaches_the_oracle_plans_over_the_reach_alone(seed):
-    """A 4096 x 4096 grid (16.7 million cells) and a 3-step episode: the program holds the 25 cells or
+    """A 1024 x 1024 grid (a million cells) and a 3-step episode: the program holds the 25 cells or
     fewer the UAV can reach, from a corner, an edge or inside, and still equals brute force."""
-    base = [(0, 0), (4095, 17), (2000, 3000)][seed]
-    sc = Scenario(width=4096, height=4096, n_targets=3, radius=2.0, max_steps=3, layout="random", base=base)
-    targets = np.clip(np.array(base) + np.array([(1, 2), (-3, 1), (2, -2)]), 0, 4095)
+    base = [(0, 0), (1023, 17), (500, 700)][seed]
+    sc = Scenario(width=1024, height=1024, n_targets=3, radius=2.0, max_steps=3, layout="random", base=base)
+    targets = np.clip(np.array(base) + np.array([(1, 2), (-3, 1), (2, -2)]), 0, 1023)
     assert len(oracle.reachable_cells(sc)) <= 2 * 3 * 4 + 1
     plan = oracle.solve_single(sc, targets)
     assert plan.value == oracle.optimal_return(sc, targets) == brute_force(sc, targets)
