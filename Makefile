@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_STAMP := $(VENV)/.installed-run
 
-.PHONY: install demo test test-fast benchmarl test-benchmarl fuzz soak bench clean
+.PHONY: install demo test test-slow benchmarl test-benchmarl fuzz soak bench clean
 
 # The demo needs only the package (a few hundred MB with the CPU torch); the tests need the dev stack too.
 $(RUN_STAMP): pyproject.toml
@@ -27,14 +27,16 @@ demo: $(RUN_STAMP)
 	$(BIN)/dqtcp evaluate runs/demo
 	@echo "Fig. 5-style plot: runs/demo/reward.png"
 
+# The README's test command: lint, types and every test but the slow ones (a few minutes on 2 cores).
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks scripts
 	$(BIN)/ruff format --check src tests benchmarks scripts
 	$(BIN)/mypy
-	MPLBACKEND=Agg $(BIN)/pytest -q
-
-test-fast: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/pytest -q -m "not slow"
+
+# The slow checks (learning to a bar, SIGKILLed runs and sweeps, the wheel, settings at their limits); CI runs them.
+test-slow: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/pytest -q -m slow
 
 # The fuzz tests with 20,000 examples each instead of the test command's 500 (a few minutes).
 fuzz: $(STAMP)
