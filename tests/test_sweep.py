@@ -136,6 +136,7 @@ def _workers(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds the workers through /proc")
 def test_a_killed_worker_costs_no_trial_and_nothing_finished_runs_twice(local_sweep, tmp_path):
     path, local = local_sweep
@@ -158,6 +159,7 @@ def test_a_killed_worker_costs_no_trial_and_nothing_finished_runs_twice(local_sw
     assert metrics(out) == metrics(local)
 
 
+@pytest.mark.slow
 def test_two_drivers_on_one_sweep_folder_train_each_trial_once(local_sweep, tmp_path):
     path, local = local_sweep
     out = tmp_path / "out"
