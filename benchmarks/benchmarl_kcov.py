@@ -150,7 +150,7 @@ def main() -> None:
     layouts = sorted({r.get("layouts", args.layouts) for r in rows})
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
-        "BenchMARL's default MAPPO, IQL and QMIX (its YAML settings, MLP models, one torch thread), each for "
+        f"BenchMARL's default {', '.join(a.upper() for a in algorithms)} (its YAML settings, MLP models, one torch thread), each for "
         "a wall-clock budget (its minutes, and CPU minutes, are in the table) two at a time on this 2-core "
         f"machine (load average {load:.1f} when the table was written), then one greedy episode on each of "
         f"{', '.join(map(str, layouts))} held-out layouts (seed 2026), scored against each layout's oracle: the "
