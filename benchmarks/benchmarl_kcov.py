@@ -97,6 +97,15 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     return row
 
 
+def _scores(rows: list[dict[str, Any]]) -> list[str]:
+    """The table's k-coverage ratio, full share and return cells: mean ± 95% interval over the rows."""
+    cells = []
+    for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
+        mean, half = mean_interval([r[key] for r in rows])
+        cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+    return cells
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
@@ -118,10 +127,7 @@ def main() -> None:
     ]
     for algorithm in algorithms:
         mine = [r for r in rows if r["algorithm"] == algorithm]
-        cells = []
-        for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
-            mean, half = mean_interval([r[key] for r in mine])
-            cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+        cells = _scores(mine)
         episodes = int(np.mean([r["episodes"] for r in mine]))
         wall, cpu = np.mean([r["wall"] for r in mine]) / 60, np.mean([r["cpu"] for r in mine]) / 60
         lines.append(
@@ -133,10 +139,7 @@ def main() -> None:
         for config in ("random-kcov", "random-kcov-teacher"):
             runs = [r for r in data["runs"] if r["config"] == config]
             for which in ("kept", "last"):
-                cells = []
-                for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
-                    mean, half = mean_interval([r[which][key] for r in runs])
-                    cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+                cells = _scores([r[which] for r in runs])
                 episodes = int(np.mean([r["episodes"] for r in runs]))
                 wall, cpu = np.mean([r["minutes"] for r in runs]), np.mean([r["cpu_minutes"] for r in runs])
                 lines.append(

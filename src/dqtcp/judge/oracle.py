@@ -58,12 +58,11 @@ def _transitions(
     """For layouts (L, m, 2), over the reachable cells (C, their grid ids): the ids, the next cell's
     index (C, A), reward (L, C, A) and full-coverage flag (L, C, A). A move from a cell at the edge of
     the reach leads out of it only at a time no plan is there; it is kept in place."""
-    w = scenario.width
+    w, h = scenario.width, scenario.height
     cells = reachable_cells(scenario)
     pos = np.stack([cells % w, cells // w], axis=-1)  # (C, 2)
     pos = np.repeat(pos, engine.N_ACTIONS, axis=0)[:, None, :]  # (C*A, 1, 2)
     actions = np.tile(np.arange(engine.N_ACTIONS), len(cells))[:, None]  # (C*A, 1)
-    w, h = scenario.width, scenario.height
     new_pos, _ = engine.move(pos, actions, w, h, scenario.no_fly_mask)
     sensing = engine.sensing_mask(actions, scenario)
     on_charger = engine.charger_mask(scenario)[new_pos[..., 0], new_pos[..., 1]]
@@ -200,7 +199,7 @@ def cover_matrix(scenario: Scenario, targets: NDArray[np.int64]) -> tuple[NDArra
     return cells, covers[:, 0, :]
 
 
-def _monotone(scenario: Scenario) -> bool:
+def rewards_grow_with_coverage(scenario: Scenario) -> bool:
     """Whether more coverage never earns less (the paper's rewards): then a UAV may always move to a
     cell that covers more, which is what lets the programs below drop cells and constraints."""
     return scenario.penalty_uncovered <= scenario.reward_partial <= scenario.reward_k
@@ -306,7 +305,7 @@ def best_placement(
     layout = _placement_layout(scenario, targets)
     cells, covers = cover_matrix(scenario, layout)
     n, k, m = scenario.n_uavs, scenario.k, len(layout)
-    reduced = useful_only and _monotone(scenario)
+    reduced = useful_only and rewards_grow_with_coverage(scenario)
     cand = useful_cells(covers, n) if reduced else np.flatnonzero(covers.any(1))
     nc = len(cand)
     # Variables: x (a UAV on each candidate cell), z_j = [degree_j >= 1], y_j = [degree_j >= k].

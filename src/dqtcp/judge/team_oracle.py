@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
-from dqtcp.judge.oracle import best_placement, cover_matrix
+from dqtcp.judge.oracle import best_placement, cover_matrix, rewards_grow_with_coverage
 from dqtcp.world import engine
 from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Scenario
@@ -86,7 +86,7 @@ def _pinned(scenario: Scenario, layout: NDArray[np.int64]) -> Scenario:
 def _check(scenario: Scenario) -> None:
     if scenario.battery > 0 or scenario.energy_cost != 0:
         raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
-    if not scenario.penalty_uncovered <= scenario.reward_partial <= scenario.reward_k:
+    if not rewards_grow_with_coverage(scenario):
         raise ConfigError(
             "reward_partial",
             "the team episode oracle needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
