@@ -10,6 +10,8 @@ from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
 from dqtcp.learn.learners import make_learner
 from dqtcp.learn.train import train
+from dqtcp.world import engine
+from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario, preset
 
 # One target two cells above the base: one UAV reaches it in one move, the other needs three (around
@@ -252,6 +254,72 @@ def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_he
     episodes = heldout.run(sc, PlacementPolicy(sc, "k_coverage"), heldout.heldout_layouts(sc, 200, 7))
     ratio = episodes.k_coverage_ratio
     assert ratio is not None and (ratio >= 1).mean() >= 0.98 and ratio.mean() >= 0.99
+
+
+class _WanderFirst:
+    """Random moves for the first ``steps`` steps, then ``policy``: states a teacher's own episodes never reach."""
+
+    def __init__(self, policy, steps: int) -> None:
+        self.policy, self.steps, self.t, self.rng = policy, steps, 0, np.random.default_rng(0)
+
+    def act(self, obs):
+        self.t += 1
+        if self.t <= self.steps:
+            return self.rng.integers(0, 4, size=obs.shape[:2])
+        return self.policy.act(obs)
+
+
+def test_the_rematching_teacher_labels_states_its_own_episodes_never_reach():
+    from dqtcp.judge import heldout
+
+    sc = preset("paper-kcov").replace(layout="random")
+    layouts = heldout.heldout_layouts(sc, 100, 7)
+    teacher = PlacementPolicy(sc, "k_coverage", rematch=True)
+    fresh = heldout.run(sc, teacher, layouts).k_coverage_ratio
+    assert fresh is not None and fresh.mean() >= 0.99  # as good as matching from the start cells
+    # After 8 random steps the UAVs are scattered; matched afresh from there, the teacher still gets
+    # the k-coverage maximum on nearly every layout in the 22 steps left.
+    late = heldout.run(sc, _WanderFirst(teacher, 8), layouts).k_coverage_ratio
+    assert late is not None and late.mean() >= 0.95
+    # The action depends on the observation alone: a teacher with a history answers as a fresh one.
+    world = engine.World(sc, batch=16, seed=3)
+    for _ in range(5):
+        world.step(np.random.default_rng(2).integers(0, 4, size=(16, sc.n_uavs)))
+    obs = observe(world)
+    assert (teacher.act(obs) == PlacementPolicy(sc, "k_coverage", rematch=True).act(obs)).all()
+
+
+def test_teacher_advice_labels_every_step_the_learner_drives():
+    from dqtcp.learn.replay import NO_ADVICE
+    from dqtcp.learn.train import Trainer
+
+    cfg = config.build(
+        preset="paper-kcov",
+        overrides=[
+            "layout=random",
+            "train.episodes=8",
+            "train.num_envs=4",
+            "train.teacher_share=0",
+            "train.teacher_advice=true",
+            "train.learning_starts=100000",
+        ],
+    )
+    trainer = Trainer(cfg, None)
+    trainer.run(progress=False)
+    (buffer,) = trainer.learner.replays()
+    n, rows = cfg.scenario.n_uavs, buffer.filled
+    advice = buffer.advice[:rows].reshape(rows, -1, n)
+    assert (advice != NO_ADVICE).all()
+    obs = buffer.obs[:rows].reshape(rows, -1, n, buffer.obs.shape[-1])[..., :-n]  # without the UAV index
+    teacher = PlacementPolicy(cfg.scenario, cfg.scenario.objective, rematch=True)
+    for row in range(0, rows, 7):
+        assert (teacher.act(obs[row]) == advice[row]).all()
+    assert (buffer.actions[:rows] != buffer.advice[:rows]).any()  # the learner drove, exploring
+
+
+def test_teacher_advice_needs_a_teacher():
+    with pytest.raises(ConfigError, match=r"train\.teacher_advice.*train\.teacher"):
+        config.build(preset="paper-kcov", overrides=["train.teacher=none", "train.teacher_advice=true"])
 
 
 @pytest.mark.slow

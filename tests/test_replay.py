@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
+import torch
 
 from dqtcp.errors import ConfigError
-from dqtcp.learn.replay import ReplayBuffer
+from dqtcp.learn.replay import NO_ADVICE, ReplayBuffer
 
 
 def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
@@ -59,20 +60,27 @@ def test_ring_overwrites_the_oldest_rows():
     assert set(sample_all(buf, n=1, gamma=0.9)) == {3, 4, 5, 6}
 
 
-def test_teacher_rows_are_flagged_in_samples_and_old_checkpoints_load_without_them():
+def test_advice_comes_with_its_samples_and_checkpoints_from_before_advice_load():
     buf = ReplayBuffer(capacity=8, width=2, obs_shape=1)
     for t in range(4):
         obs = np.array([[t], [10 + t]], np.float32)
-        buf.add(
-            obs, np.zeros(2, np.int64), np.zeros(2), obs, np.zeros(2, bool), np.zeros(2, bool), np.array([False, True])
-        )
+        actions = np.array([1, 2], np.int64)
+        buf.add(obs, actions, np.zeros(2), obs, np.zeros(2, bool), np.zeros(2, bool), np.array([NO_ADVICE, 3 + t % 2]))
     batch = buf.sample(64, np.random.default_rng(0), 1, 0.9)
-    assert batch.expert is not None
-    assert batch.expert.tolist() == (batch.obs[:, 0] >= 10).tolist()  # the second column was the teacher's
+    assert batch.advice is not None
+    teacher = batch.obs[:, 0] >= 10  # the second column was the teacher's
+    assert (batch.advice[~teacher] == NO_ADVICE).all()
+    assert batch.advice[teacher].tolist() == [3 + int(v) % 2 for v in batch.obs[teacher, 0] - 10]
     state = buf.state_dict()
-    del state["fields"]["expert"]
+    fields = state["fields"]
+    fields["expert"] = fields.pop("advice") != NO_ADVICE  # how a checkpoint of the last version holds it
     buf.load_state_dict(state)
-    assert buf.sample(8, np.random.default_rng(0), 1, 0.9).expert is None
+    batch = buf.sample(64, np.random.default_rng(0), 1, 0.9)
+    assert batch.advice is not None
+    assert batch.advice.tolist() == torch.where(batch.obs[:, 0] >= 10, batch.actions, NO_ADVICE).tolist()
+    del fields["expert"]
+    buf.load_state_dict(state)
+    assert buf.sample(8, np.random.default_rng(0), 1, 0.9).advice is None
 
 
 def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
@@ -80,17 +88,15 @@ def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
 
     from dqtcp import config
     from dqtcp.learn.dqn import demonstration_loss
-    from dqtcp.learn.replay import Batch
 
     agent = config.build(overrides=["agent.demo_margin=0.5", "agent.demo_weight=2"]).agent
     q = torch.tensor([[1.0, 3.0, 0.0], [1.0, 0.0, 0.2], [5.0, 0.0, 0.0]])
-    actions = torch.tensor([0, 0, 1])
-    expert = torch.tensor([True, True, False])
-    batch = Batch(q, actions, torch.zeros(3), q, torch.ones(3), expert=expert)
+    advice = torch.tensor([0, 0, NO_ADVICE])
     # Row 0: another action is worth 3 + 0.5 against the teacher's 1 -> 2.5. Row 1: the teacher's leads by
-    # more than the margin -> 0. Row 2 is the learner's own -> not counted. Mean over the batch, times 2.
-    assert demonstration_loss(q, batch, agent).item() == pytest.approx(2 * 2.5 / 3)
-    assert demonstration_loss(q, Batch(q, actions, torch.zeros(3), q, torch.ones(3)), agent).item() == 0
+    # more than the margin -> 0. Row 2 has no advice -> not counted. Mean over the batch, times 2.
+    assert demonstration_loss(q, advice, agent).item() == pytest.approx(2 * 2.5 / 3)
+    assert demonstration_loss(q, None, agent).item() == 0
+    assert demonstration_loss(q, torch.full((3,), NO_ADVICE), agent).item() == 0
 
 
 @pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
@@ -103,7 +109,7 @@ def test_the_memory_estimate_is_what_the_learner_allocates(learner):
         preset="paper-kcov", overrides=[f"train.learner={learner}", "train.buffer_size=999", "train.num_envs=3"]
     )
     buffers = make_learner(cfg, 0).replays()
-    arrays = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "expert")
+    arrays = ReplayBuffer.FIELDS
     held = sum(getattr(b, name).nbytes for b in buffers for name in arrays)
     assert held == sum(replay_bytes(*spec) for spec in replay_layout(cfg))
     assert memory_needed(cfg) > held

@@ -170,7 +170,15 @@ TEACHER = ("train.teacher=placement", "train.teacher_share=0.5", "train.teacher_
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("learner", "extra"), [("independent", ()), ("shared", ()), ("vdn", ()), ("shared", TEACHER), ("vdn", TEACHER)]
+    ("learner", "extra"),
+    [
+        ("independent", ()),
+        ("shared", ()),
+        ("vdn", ()),
+        ("shared", TEACHER),
+        ("vdn", TEACHER),
+        ("vdn", (*TEACHER, "train.teacher_advice=true")),
+    ],
 )
 def test_multi_uav_learners_resume_exactly(learner, extra, tmp_path):
     cfg = write_config(tmp_path / "run.toml", TWO, f"train.learner={learner}", "train.episodes=120", *extra)

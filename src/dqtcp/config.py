@@ -174,6 +174,12 @@ class TrainConfig:
     teacher_episodes: int = setting(
         10_000, "episodes over which that share falls linearly to zero (the demonstrations stay in replay)"
     )
+    teacher_advice: bool = setting(
+        False,
+        "with a teacher: it also names its action in every state the learner reaches, and the learner keeps "
+        "those as demonstrations too (DAgger), so it learns how to recover from its own mistakes; the teacher "
+        "matches UAVs to its placement from where they are at every step",
+    )
     threads: int = setting(1, "torch threads (one is fastest for small networks)")
     tensorboard: bool = setting(False, "also log scalars (charts/, losses/, eval/) to TensorBoard under the run's tb/")
     keep_best: bool = setting(
@@ -213,6 +219,11 @@ class TrainConfig:
         require(self.seed >= 0, "train.seed", f"must be >= 0, got {self.seed}")
         require(0.0 <= self.teacher_share <= 1.0, "train.teacher_share", f"must be in [0, 1], got {self.teacher_share}")
         require(self.teacher_episodes >= 1, "train.teacher_episodes", f"must be >= 1, got {self.teacher_episodes}")
+        require(
+            not self.teacher_advice or self.teacher != "none",
+            "train.teacher_advice",
+            "needs a teacher to give the advice: set train.teacher = 'placement'",
+        )
         require(self.checkpoint_every >= 0, "train.checkpoint_every", f"must be >= 0, got {self.checkpoint_every}")
         require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
 

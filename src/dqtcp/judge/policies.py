@@ -78,6 +78,10 @@ class ScanInPlacePolicy:
         return np.full(obs.shape[:2], engine.SCAN, dtype=np.int64)
 
 
+CACHED_LAYOUTS = 4096
+"""Layouts whose placements a PlacementPolicy keeps; past that it starts afresh (memory stays bounded)."""
+
+
 class PlacementPolicy:
     """The greedy heuristic: fly each UAV to a cell of the oracle's best static placement, then scan.
 
@@ -89,53 +93,88 @@ class PlacementPolicy:
     that shorten its path. With batteries it flies back to the nearest charging cell when what is left
     would barely bring it home, and stays landed there until full. The placement is solved once per
     layout and kept.
+
+    With ``rematch`` the matching and the pull are redone at every step from where the UAVs are, so
+    the action is a function of the observation alone, whatever the UAVs did before: a teacher that
+    can label any state a learner reaches (DAgger), not only the states of its own episodes.
     """
 
-    def __init__(self, scenario: Scenario, objective: str = "reward") -> None:
+    def __init__(self, scenario: Scenario, objective: str = "reward", rematch: bool = False) -> None:
         self.scenario = scenario
         self.objective = objective
+        self.rematch = rematch
         self._goals: dict[bytes, NDArray[np.int64]] = {}
+        self._cells: dict[bytes, NDArray[np.int64]] = {}
+        self._options: dict[tuple[bytes, int], NDArray[np.int64]] = {}
         self._fields: dict[tuple[int, int], NDArray[np.int64]] = {}
 
-    def goals(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Each UAV's goal cell (n, 2) for one layout."""
+    def goals(self, targets: NDArray[np.int64], uavs: NDArray[np.int64] | None = None) -> NDArray[np.int64]:
+        """Each UAV's goal cell (n, 2) for one layout: matched from the start cells (kept per layout),
+        or from the cells ``uavs`` (n, 2) where the UAVs are now."""
         key = targets.tobytes()
-        if key not in self._goals:
-            from scipy.optimize import linear_sum_assignment
+        if uavs is None and key in self._goals:
+            return self._goals[key]
+        from scipy.optimize import linear_sum_assignment
 
+        cells = self._placement(targets)
+        starts = np.array(self.scenario.start_cells, dtype=np.int64) if uavs is None else uavs
+        cost = np.abs(starts[:, None, :] - cells[None, :, :]).sum(-1)
+        rows, cols = linear_sum_assignment(cost)
+        goals = self._pulled(cells[cols[np.argsort(rows)]], starts, targets)
+        if uavs is None:
+            self._goals[key] = goals
+        return goals
+
+    def _placement(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The oracle's placement cells (n, 2) for one layout, solved once and kept."""
+        key = targets.tobytes()
+        if key not in self._cells:
+            if len(self._cells) >= CACHED_LAYOUTS:
+                self._cells.clear()
+                self._goals.clear()
             from dqtcp.judge.oracle import best_placement
 
-            cells = np.array(best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64)
-            starts = np.array(self.scenario.start_cells, dtype=np.int64)
-            cost = np.abs(starts[:, None, :] - cells[None, :, :]).sum(-1)
-            rows, cols = linear_sum_assignment(cost)
-            self._goals[key] = self._pulled(cells[cols[np.argsort(rows)]], starts, targets)
-        return self._goals[key]
+            self._cells[key] = np.array(best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64)
+        return self._cells[key]
+
+    def _covering(self, targets: NDArray[np.int64], goal: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The cells (c, 2) that cover every target ``goal`` covers, in the cover matrix's order."""
+        sc = self.scenario
+        key = (targets.tobytes(), int(goal[1]) * sc.width + int(goal[0]))
+        if key not in self._options:
+            from dqtcp.judge.oracle import cover_matrix
+
+            if len(self._options) >= CACHED_LAYOUTS * sc.n_uavs:  # training meets a new layout every episode
+                self._options.clear()
+            cells, covers = cover_matrix(sc, targets)
+            need = covers[np.flatnonzero((cells == goal).all(1))[0]]
+            self._options[key] = cells[(covers | ~need).all(1)]
+        return self._options[key]
 
     def _pulled(
         self, goals: NDArray[np.int64], starts: NDArray[np.int64], targets: NDArray[np.int64]
     ) -> NDArray[np.int64]:
-        """Each goal moved to the free cell nearest its UAV's start that covers all the goal covers."""
-        from dqtcp.judge.oracle import cover_matrix
-
-        cells, covers = cover_matrix(self.scenario, targets)
-        index = {(int(x), int(y)): c for c, (x, y) in enumerate(cells)}
+        """Each goal moved to the free cell nearest its UAV's start that covers all the goal covers
+        (the first such cell in the cover matrix's order on ties; the goal itself where none is nearer)."""
         out = goals.copy()
         for i, goal in enumerate(goals):
-            need = covers[index[(int(goal[0]), int(goal[1]))]]
-            taken = {(int(x), int(y)) for j, (x, y) in enumerate(out) if j != i}
-            field = self._distance(starts[i])
-            best = (field[goal[0], goal[1]], 0)
-            for c in np.flatnonzero((covers | ~need).all(1)):
-                x, y = (int(v) for v in cells[c])
-                if (x, y) not in taken and (field[x, y], 1) < best:
-                    best, out[i] = (field[x, y], 1), cells[c]
+            options = self._covering(targets, goal)
+            free = ~(options[:, None, :] == np.delete(out, i, axis=0)[None]).all(-1).any(-1)
+            options = options[free]
+            if self.scenario.no_fly_mask is None:  # the way around nothing is the Manhattan distance
+                distance = np.abs(options - starts[i]).sum(-1)
+                here = int(np.abs(goal - starts[i]).sum())
+            else:
+                field = self._distance(starts[i])
+                distance, here = field[options[:, 0], options[:, 1]], int(field[goal[0], goal[1]])
+            if len(options) and distance.min() < here:
+                out[i] = options[int(np.argmin(distance))]
         return out
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
         sc = self.scenario
         own, targets, _ = decode(obs, sc)
-        goals = np.stack([self.goals(t) for t in targets])
+        goals = np.stack([self.goals(t, own[b] if self.rematch else None) for b, t in enumerate(targets)])
         placed = goals
         if sc.energy:
             goals = self._recharge(goals, own, decode_battery(obs, sc) * sc.battery)

@@ -19,7 +19,7 @@ from torch import nn
 
 from dqtcp.config import AgentConfig
 from dqtcp.learn.networks import TargetFeatures, network_for
-from dqtcp.learn.replay import Batch
+from dqtcp.learn.replay import NO_ADVICE, Batch
 
 
 def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
@@ -152,14 +152,17 @@ def gradient_step(
     return float(loss.item())
 
 
-def demonstration_loss(q_all: torch.Tensor, batch: Batch, config: AgentConfig) -> torch.Tensor:
-    """DQfD's large-margin loss (Hester et al. 2018) on the transitions a teacher chose: the teacher's
-    action must be worth ``demo_margin`` more than any other, or pay the shortfall. It pulls the greedy
-    policy to the teacher's where TD learning has not yet learned better, and vanishes where it has."""
-    if batch.expert is None or config.demo_weight == 0 or not bool(batch.expert.any()):
+def demonstration_loss(q_all: torch.Tensor, advice: torch.Tensor | None, config: AgentConfig) -> torch.Tensor:
+    """DQfD's large-margin loss (Hester et al. 2018) on the transitions a teacher labelled (``advice``,
+    (B,), NO_ADVICE elsewhere): the teacher's action must be worth ``demo_margin`` more than any other,
+    or pay the shortfall. It pulls the greedy policy to the teacher's where TD learning has not yet
+    learned better, and vanishes where it has."""
+    if advice is None or config.demo_weight == 0:
         return q_all.new_zeros(())
-    rows = batch.expert
-    q, actions = q_all[rows], batch.actions[rows]
+    rows = advice != NO_ADVICE
+    if not bool(rows.any()):
+        return q_all.new_zeros(())
+    q, actions = q_all[rows], advice[rows]
     margins = torch.full_like(q, config.demo_margin).scatter(1, actions[:, None], 0.0)
     chosen = q.gather(1, actions[:, None]).squeeze(1)
     shortfall = (q + margins).max(-1).values - chosen
@@ -218,7 +221,7 @@ class DQNAgent:
         bootstrap = next_values(self.online, self.target, batch.next_obs, cfg.double)
         target = batch.returns * self.reward_scale + batch.discount * bootstrap
         q_all = self.online(batch.obs)
-        loss = td_loss(chosen(q_all, batch.actions), target, cfg.loss) + demonstration_loss(q_all, batch, cfg)
+        loss = td_loss(chosen(q_all, batch.actions), target, cfg.loss) + demonstration_loss(q_all, batch.advice, cfg)
         value = gradient_step(self.optimizer, loss, self.online.parameters(), cfg.grad_clip)
         self.updates += 1
         sync_targets([self.online], [self.target], cfg, self.updates)

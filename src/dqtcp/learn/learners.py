@@ -12,7 +12,6 @@ Each answers the same small protocol, so the training loop never asks which one 
 from __future__ import annotations
 
 import copy
-import dataclasses
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -62,9 +61,10 @@ class Learner(Protocol):
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
-        expert: NDArray[np.bool_] | None = None,
+        advice: NDArray[np.int64] | None = None,
     ) -> None:
-        """Keep one step of the batch; ``expert`` (B,) marks the environments a teacher drove."""
+        """Keep one step of the batch; ``advice`` (B, n) holds a teacher's actions (NO_ADVICE where it
+        gave none)."""
         ...
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
@@ -155,11 +155,19 @@ class IndependentLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
-        expert: NDArray[np.bool_] | None = None,
+        advice: NDArray[np.int64] | None = None,
     ) -> None:
         # Time left is in the observation, so the time limit is part of the MDP: no bootstrap past it.
         for i, buffer in enumerate(self.buffers):
-            buffer.add(obs[:, i], actions[:, i], step.agent_rewards[:, i], next_obs[:, i], step.done, step.done, expert)
+            buffer.add(
+                obs[:, i],
+                actions[:, i],
+                step.agent_rewards[:, i],
+                next_obs[:, i],
+                step.done,
+                step.done,
+                None if advice is None else advice[:, i],
+            )
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         if not _ready(self.buffers[0], self.config, self.agents[0].config):
@@ -220,7 +228,7 @@ class SharedLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
-        expert: NDArray[np.bool_] | None = None,
+        advice: NDArray[np.int64] | None = None,
     ) -> None:
         ends = np.repeat(step.done, self.n)
         self.buffer.add(
@@ -230,7 +238,7 @@ class SharedLearner:
             _per_uav(next_obs),
             ends,
             ends,
-            None if expert is None else np.repeat(expert, self.n),
+            None if advice is None else advice.ravel(),
         )
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
@@ -317,9 +325,9 @@ class VDNLearner:
         actions: NDArray[np.int64],
         step: engine.StepResult,
         next_obs: NDArray[np.float32],
-        expert: NDArray[np.bool_] | None = None,
+        advice: NDArray[np.int64] | None = None,
     ) -> None:
-        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done, expert)
+        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done, advice)
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         ac = self.config.agent
@@ -336,7 +344,7 @@ class VDNLearner:
             q_total = sum(chosen(q, batch.actions[:, i]) for i, q in enumerate(q_all))
             loss = td_loss(q_total, target, ac.loss)  # type: ignore[arg-type]
             for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
-                loss = loss + demonstration_loss(q, dataclasses.replace(batch, actions=batch.actions[:, i]), ac)
+                loss = loss + demonstration_loss(q, None if batch.advice is None else batch.advice[:, i], ac)
             total += gradient_step(self._adam.optimizer, loss, self.params, ac.grad_clip)
             self.updates += 1
             sync_targets(self.online, self.target, ac, self.updates)

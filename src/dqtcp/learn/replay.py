@@ -30,8 +30,13 @@ class Batch:
     """The observation L steps later, to bootstrap from."""
     discount: torch.Tensor
     """gamma ** L, or 0 where the episode ended with nothing to bootstrap."""
-    expert: torch.Tensor | None = None
-    """Which transitions a teacher chose (their actions are demonstrations), where any are stored."""
+    advice: torch.Tensor | None = None
+    """A teacher's action in each transition's state (shaped like ``actions``; NO_ADVICE where it gave
+    none), the demonstrations; None where no stored transition has any."""
+
+
+NO_ADVICE = -1
+"""The advice of a transition no teacher labelled."""
 
 
 class ReplayBuffer:
@@ -56,9 +61,10 @@ class ReplayBuffer:
         self.rewards = np.zeros((self.rows, width), dtype=np.float32)
         self.ends = np.zeros((self.rows, width), dtype=bool)
         self.no_bootstrap = np.zeros((self.rows, width), dtype=bool)
-        self.expert = np.zeros((self.rows, width), dtype=bool)
+        self.advice = np.full((self.rows, width, *action_shape), NO_ADVICE, dtype=np.int64)
         self.cursor = 0
         self.filled = 0
+        self._advised = False
 
     def __len__(self) -> int:
         return self.filled * self.width
@@ -71,12 +77,13 @@ class ReplayBuffer:
         next_obs: NDArray[np.float32],
         ends: NDArray[np.bool_],
         no_bootstrap: NDArray[np.bool_],
-        expert: NDArray[np.bool_] | None = None,
+        advice: NDArray[np.int64] | None = None,
     ) -> None:
         """Store one row: a step of every environment; ``ends`` marks episodes that ended on it and
-        ``expert`` the environments a teacher drove."""
+        ``advice`` holds a teacher's actions (NO_ADVICE where it gave none)."""
         i = self.cursor
-        self.expert[i] = False if expert is None else expert
+        self.advice[i] = NO_ADVICE if advice is None else advice
+        self._advised = self._advised or advice is not None
         self.obs[i] = obs
         self.actions[i] = actions
         self.rewards[i] = rewards
@@ -86,7 +93,7 @@ class ReplayBuffer:
         self.cursor = (i + 1) % self.rows
         self.filled = min(self.filled + 1, self.rows)
 
-    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "expert")
+    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "advice")
 
     def state_dict(self) -> dict[str, Any]:
         """The stored rows (only the filled ones), cursor and count, for an exact resume."""
@@ -101,19 +108,22 @@ class ReplayBuffer:
         filled, cursor = int(state["filled"]), int(state["cursor"])
         if not (0 <= filled <= self.rows and 0 <= cursor < self.rows):
             raise ValueError(f"replay state holds {filled} rows at cursor {cursor}; this buffer has {self.rows} rows")
+        fields = dict(state["fields"])
+        if "advice" not in fields:  # saved before advice: a flag for the transitions a teacher drove, or none
+            expert = np.asarray(fields.get("expert", np.zeros(np.shape(fields["rewards"]), dtype=bool)))
+            actions = np.asarray(fields["actions"])
+            fields["advice"] = np.where(expert.reshape(expert.shape + (1,) * (actions.ndim - 2)), actions, NO_ADVICE)
         for name in self.FIELDS:
-            if name == "expert" and name not in state["fields"]:  # saved before teachers existed
-                self.expert[:] = False
-                continue
-            value = np.asarray(state["fields"][name])
+            value = np.asarray(fields[name])
             target = getattr(self, name)
             if value.shape != (filled, *target.shape[1:]):
                 raise ValueError(
                     f"replay state {name!r} has shape {value.shape}, expected {(filled, *target.shape[1:])}"
                 )
             target[:filled] = value
-            target[filled:] = 0
+            target[filled:] = NO_ADVICE if name == "advice" else 0
         self.filled, self.cursor = filled, cursor
+        self._advised = bool((self.advice[:filled] != NO_ADVICE).any())
 
     def sample(self, size: int, rng: np.random.Generator, n_step: int, gamma: float) -> Batch:
         """``size`` transitions drawn uniformly, each with its n-step return."""
@@ -141,5 +151,5 @@ class ReplayBuffer:
             returns=torch.from_numpy(returns.astype(np.float32)),
             next_obs=torch.from_numpy(self.next_obs[last, col]),
             discount=torch.from_numpy(discount.astype(np.float32)),
-            expert=torch.from_numpy(self.expert[rows[:, 0], col]) if self.expert.any() else None,
+            advice=torch.from_numpy(self.advice[rows[:, 0], col]) if self._advised else None,
         )

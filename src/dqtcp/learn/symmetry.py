@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from dqtcp.learn.replay import Batch
+from dqtcp.learn.replay import NO_ADVICE, Batch
 from dqtcp.world import engine
 from dqtcp.world.observation import VectorLayout
 from dqtcp.world.scenario import Scenario
@@ -106,10 +106,19 @@ class Symmetries:
         of a joint transition)."""
         transforms = self.draw(batch.obs.shape[0], rng)
         maps = ACTION_MAPS[transforms]
-        actions = maps.gather(-1, batch.actions.view(batch.actions.shape[0], -1)).view_as(batch.actions)
+        actions = _mapped(maps, batch.actions)
+        advice = None
+        if batch.advice is not None:
+            advice = torch.where(batch.advice == NO_ADVICE, NO_ADVICE, _mapped(maps, batch.advice.clamp(min=0)))
         return dataclasses.replace(
             batch,
             obs=self.observations(batch.obs, transforms),
             actions=actions,
+            advice=advice,
             next_obs=self.observations(batch.next_obs, transforms),
         )
+
+
+def _mapped(maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """The images of ``actions`` (S,) or (S, n) under each row's action map (S, 6)."""
+    return maps.gather(-1, actions.view(actions.shape[0], -1)).view_as(actions)

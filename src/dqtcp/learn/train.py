@@ -27,6 +27,7 @@ from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy
 from dqtcp.learn.learners import Learner, make_learner
 from dqtcp.learn.memory import check_memory
+from dqtcp.learn.replay import NO_ADVICE
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
@@ -227,7 +228,9 @@ class Trainer:
         check_memory(config)
         self.world = engine.World(sc, batch=tc.num_envs, seed=self.seed["world"])
         self.learner = new_learner(config)
-        self.teacher = PlacementPolicy(sc, sc.objective) if tc.teacher == "placement" else None
+        self.teacher = (
+            PlacementPolicy(sc, sc.objective, rematch=tc.teacher_advice) if tc.teacher == "placement" else None
+        )
         self.teacher_rng = np.random.default_rng(self.seed["teacher"])
         self.result = TrainResult(learner=self.learner, episodes=0, wall_time=0.0, evaluations=[])
         self.loop = LoopState(
@@ -270,12 +273,11 @@ class Trainer:
             while result.episodes < tc.episodes:
                 episode = result.episodes
                 actions, epsilons = learner.act(obs, episode, self.act_rng)
-                if self.teacher is not None and self.loop.teaching.any():
-                    actions[self.loop.teaching] = self.teacher.act(obs[self.loop.teaching])
+                advice = self._advice(obs, actions)
                 step = world.step(actions)
                 np.add.at(self.loop.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
                 next_obs = observe(world)
-                learner.store(obs, actions, step, next_obs, self.loop.teaching if self.teacher is not None else None)
+                learner.store(obs, actions, step, next_obs, advice)
 
                 if step.done.any():
                     self._log_episodes(step.done, epsilons)
@@ -323,6 +325,19 @@ class Trainer:
                 self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )
         return result
+
+    def _advice(self, obs: NDArray[np.float32], actions: NDArray[np.int64]) -> NDArray[np.int64] | None:
+        """The teacher's actions (NO_ADVICE where it gives none), put in ``actions`` where it drives."""
+        if self.teacher is None:
+            return None
+        teaching = self.loop.teaching
+        advice = np.full_like(actions, NO_ADVICE)
+        if self.config.train.teacher_advice:
+            advice[:] = self.teacher.act(obs)
+        elif teaching.any():
+            advice[teaching] = self.teacher.act(obs[teaching])
+        actions[teaching] = advice[teaching]
+        return advice
 
     def _draw_teaching(self, starting: NDArray[np.bool_]) -> None:
         """Which of the episodes starting now the teacher drives: a share falling linearly to zero."""
