@@ -135,3 +135,27 @@ def test_oracle_plans_a_teams_whole_episode(capsys):
     assert main(["oracle", *small, "--episode"]) == 0
     text = capsys.readouterr().out
     assert "best episode return, travel included" in text and "uav_3:" in text
+
+
+def test_evaluate_scores_a_team_against_its_episode_optimum(tmp_path, capsys):
+    team = ["--preset", "paper-kcov", "--set", "width=7", "--set", "height=7", "--set", "base=[3, 3]"]
+    team += ["--set", "n_uavs=3", "--set", "targets=[[0, 0], [6, 6], [0, 6]]", "--set", "n_targets=3"]
+    team += ["--set", "radius=2.0", "--set", "max_steps=8", "--set", "train.learning_starts=50"]
+    out = tmp_path / "team"
+    assert main(["train", *team, "--episodes", "16", "--quiet", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--episode-optimum", "--episodes", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["episode_proven"] == 1.0 and report["return"] <= report["episode_optimum"]
+    assert 0.0 <= report["episode_optimality"] <= 1.0 and 0.0 <= report["k_coverage_over_reachable"] <= 1.0
+    assert main(["evaluate", str(out), "--episode-optimum", "--layouts", "heldout", "--episodes", "3"]) == 0
+    assert "episode_optimality" in capsys.readouterr().out
+    assert (out / "heldout.csv").read_text().splitlines()[0].endswith("episode_optimum,k_coverage_reachable,targets")
+
+
+def test_evaluate_refuses_a_team_oracle_for_one_uav_and_a_bad_time_limit(run_dir, capsys):
+    assert main(["evaluate", str(run_dir), "--episode-optimum"]) == 2
+    assert "--episode-optimum" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", str(run_dir), "--episode-optimum", "--time-limit", "nan"])
+    assert "--time-limit" in capsys.readouterr().err

@@ -82,3 +82,18 @@ def test_a_time_limit_reports_the_bound_and_the_gap():
 def test_batteries_are_refused_by_name():
     with pytest.raises(ConfigError, match="battery"):
         episode_optimum(TINY.replace(battery=10.0, layout="fixed"))
+
+
+def test_evaluation_scores_a_team_against_its_episode_optimum():
+    sc = Scenario(width=7, height=7, n_uavs=3, k=2, n_targets=3, radius=2.0, max_steps=8, layout="random")
+    for policy in (PlacementPolicy(sc, "k_coverage"), RandomPolicy(0)):
+        episodes = run_episodes(sc, policy, 4, seed=3, team_oracle=30.0)
+        assert episodes.team is not None and episodes.team.proven.all()
+        for e, layout in enumerate(episodes.layouts):
+            assert episodes.team.optimum[e] == episode_optimum(sc, layout).value
+            assert episodes.team.k_max[e] * sc.n_targets == episode_optimum(sc, layout, "k_coverage").value
+        summary, spread = episodes.summary(), episodes.spread()
+        assert 0.0 <= summary["episode_optimality"] <= 1.0 and 0.0 <= summary["k_coverage_over_reachable"] <= 1.0
+        assert summary["k_coverage_reachable"] <= summary["k_coverage_max"] + 1e-9  # travel only takes away
+        assert summary["episode_proven"] == 1.0 and "episode_optimality" in spread["ci95"]
+    assert "episode_optimum" not in run_episodes(sc, RandomPolicy(0), 2).summary()  # only when asked

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from dqtcp import config as config_mod
 from dqtcp import settings
-from dqtcp.errors import DqtcpError, RunError, TrainingInterrupted
+from dqtcp.errors import ConfigError, DqtcpError, RunError, TrainingInterrupted
 from dqtcp.version import __version__
 from dqtcp.world import metrics
 from dqtcp.world.scenario import PRESET_NOTES, PRESETS
@@ -71,6 +71,17 @@ def _fps(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
     if not 0.2 <= value <= 60:  # also refuses NaN
         raise argparse.ArgumentTypeError(f"must be in [0.2, 60], got {text[:40]}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    """An argparse type: a solver's time limit, a finite number of seconds in [0.1, 86400]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text[:40]!r}") from None
+    if not 0.1 <= value <= 86400:  # also refuses NaN
+        raise argparse.ArgumentTypeError(f"must be in [0.1, 86400] seconds, got {text[:40]}")
     return value
 
 
@@ -161,6 +172,18 @@ def parser() -> argparse.ArgumentParser:
         help="seed of the random or held-out layouts (default 12345)",
     )
     p.add_argument("--out", type=Path, help="folder for heldout.png and heldout.csv (default: the run folder)")
+    p.add_argument(
+        "--episode-optimum",
+        action="store_true",
+        help="with several UAVs, also score each episode against the team's episode optimum (travel and "
+        "blocking included) and the end k-coverage reachable in it: two integer programs per layout",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=_seconds,
+        default=60.0,
+        help="seconds per integer program with --episode-optimum (default 60); past it, the best plan found",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     p = sub.add_parser(
@@ -179,7 +202,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--time-limit",
-        type=float,
+        type=_seconds,
         default=120.0,
         help="seconds per integer program, placement or episode (default 120); past it, the best found and its gap",
     )
@@ -330,10 +353,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.learn.train import load_learner
 
     cfg, learner = load_learner(args.run)
+    if args.episode_optimum and cfg.scenario.n_uavs == 1:
+        raise ConfigError("--episode-optimum", "is for teams; one UAV is always scored against its exact optimum")
     if args.layouts == "heldout" or args.layouts_file is not None:
         return _evaluate_layouts(args, cfg.scenario, learner.policy())
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
-    episodes = run_episodes(scenario, learner.policy(), args.episodes, seed=args.seed)
+    episodes = run_episodes(
+        scenario, learner.policy(), args.episodes, seed=args.seed, team_oracle=_team_limit(args), progress=True
+    )
     summary, spread = episodes.summary(), episodes.spread()
     if args.json:
         report = {"run": str(args.run), "layouts": args.layouts, "seed": args.seed, **summary, **spread}
@@ -347,6 +374,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+TEAM_COLUMNS = ("episode_optimum", "k_coverage_reachable")
+
+
+def _team_limit(args: argparse.Namespace) -> float | None:
+    """Seconds per team episode program when --episode-optimum asks for them."""
+    return args.time_limit if args.episode_optimum else None
+
+
 def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> int:
     from dqtcp.judge import heldout
 
@@ -354,18 +389,21 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
         layouts, source = heldout.read_layouts(args.layouts_file, scenario), str(args.layouts_file)
     else:
         layouts, source = heldout.heldout_layouts(scenario, args.episodes, args.seed), f"held-out seed {args.seed}"
-    episodes = heldout.run(scenario, policy, layouts, seed=args.seed)
+    episodes = heldout.run(scenario, policy, layouts, seed=args.seed, team_oracle=_team_limit(args), progress=True)
     name, values = heldout.scores(episodes)
-    summary = {"score": name, **heldout.summarize(values)}
+    summary: dict[str, Any] = {"score": name, **heldout.summarize(values)}
+    summary.update({k: v for k, v in episodes.summary().items() if k in metrics.TEAM})
     out = args.out or args.run
     title = f"{args.run.name}: {len(values)} layouts ({source})"
     plot = heldout.histogram(values, name, Path(out) / "heldout.png", title)
+    team = episodes.team
+    extra = [] if team is None else [team.optimum, team.k_max]
     rows = [
-        ",".join(["layout", name, "return", "k_coverage", "targets"]),
+        ",".join(["layout", name, "return", "k_coverage", *TEAM_COLUMNS[: len(extra)], "targets"]),
         *(
-            f"{i},{v:.6g},{r:.6g},{k:.6g},{' '.join(f'{x}:{y}' for x, y in layout)}"
-            for i, (v, r, k, layout) in enumerate(
-                zip(values, episodes.metrics["return"], episodes.metrics["k_coverage"], layouts)
+            ",".join([str(i), *(f"{float(v):.6g}" for v in row[:-1]), " ".join(f"{x}:{y}" for x, y in row[-1])])
+            for i, row in enumerate(
+                zip(values, episodes.metrics["return"], episodes.metrics["k_coverage"], *extra, layouts)
             )
         ),
     ]

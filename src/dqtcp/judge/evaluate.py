@@ -12,11 +12,45 @@ from numpy.typing import NDArray
 from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
 from dqtcp.judge.policies import Policy
+from dqtcp.judge.team_oracle import TeamPlan, episode_optimum
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
-from dqtcp.world.metrics import mean_interval
+from dqtcp.world.metrics import TEAM, mean_interval
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
+
+
+@dataclasses.dataclass(frozen=True)
+class TeamOptima:
+    """The team's episode optima of a batch of layouts, travel and blocking included (the integer
+    program of :mod:`dqtcp.judge.team_oracle`): what any team could have earned in those episodes."""
+
+    optimum: NDArray[np.float64]
+    """(E,) the best episode return found for each layout."""
+    bound: NDArray[np.float64]
+    """(E,) the solver's bound on it (equal where proven)."""
+    k_max: NDArray[np.float64]
+    """(E,) the largest fraction of targets any team can k-cover at the last step (proven where
+    ``k_proven``)."""
+    proven: NDArray[np.bool_]
+    """(E,) both programs solved to optimality within the time limit."""
+
+    @classmethod
+    def of(
+        cls, scenario: Scenario, layouts: NDArray[np.int64], time_limit: float, progress: bool = False
+    ) -> TeamOptima:
+        """Solve both programs for each layout (at most ``time_limit`` seconds each)."""
+        from tqdm import tqdm
+
+        rows = []
+        for layout in tqdm(layouts, desc="episode optima", unit="layout", disable=not progress, leave=False):
+            best = _team_plan(scenario, layout.tobytes(), "reward", time_limit)
+            most = _team_plan(scenario, layout.tobytes(), "k_coverage", time_limit)
+            rows.append(
+                (best.value, best.bound, most.k_covered_end / max(1, scenario.n_targets), best.optimal and most.optimal)
+            )
+        optimum, bound, k_max, proven = (np.array(col) for col in zip(*rows))
+        return cls(optimum.astype(np.float64), bound.astype(np.float64), k_max.astype(np.float64), proven.astype(bool))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +66,8 @@ class Episodes:
     """(E,) the oracle's optimal return of each layout, where an oracle applies (one UAV)."""
     k_max: NDArray[np.float64] | None = None
     """(E,) the largest fraction of targets the n UAVs can k-cover at once on each layout."""
+    team: TeamOptima | None = None
+    """Each layout's team episode optimum (several UAVs), where it was asked for."""
 
     @property
     def optimality(self) -> NDArray[np.float64] | None:
@@ -49,6 +85,25 @@ class Episodes:
         reachable = self.k_max > 0
         return np.where(reachable, self.metrics["k_coverage"] / np.where(reachable, self.k_max, 1.0), 1.0)
 
+    def _team_scores(self) -> dict[str, NDArray[np.float64]]:
+        """Against the team's episode optima: the optimum, the return's optimality score over it, the
+        reachable end k-coverage and the achievement over it, and the share of layouts proven."""
+        team = self.team
+        if team is None:
+            return {}
+        reachable = team.k_max > 0
+        end = self.metrics["k_coverage"] / np.where(reachable, team.k_max, 1.0)
+        scores = {
+            "episode_optimum": team.optimum,
+            "episode_bound": team.bound,
+            "episode_optimality": engine.optimality_score(self.metrics["return"], team.optimum, self.scenario),
+            "k_coverage_reachable": team.k_max,
+            "k_coverage_over_reachable": np.where(reachable, end, 1.0),
+            "episode_proven": team.proven.astype(np.float64),
+        }
+        assert tuple(scores) == TEAM
+        return scores
+
     def spread(self) -> dict[str, dict[str, float]]:
         """Each per-episode metric's (and score's) standard deviation and the half-width of the 95%
         interval of its mean, over the episodes: what the mean of :meth:`summary` is worth."""
@@ -57,6 +112,7 @@ class Episodes:
             values["optimality"] = self.optimality
         if self.k_coverage_ratio is not None:
             values["k_coverage_ratio"] = self.k_coverage_ratio
+        values.update(self._team_scores())
         return {
             "std": {k: float(np.std(v, ddof=1)) if len(v) > 1 else math.nan for k, v in values.items()},
             "ci95": {k: mean_interval(v)[1] for k, v in values.items()},
@@ -75,6 +131,8 @@ class Episodes:
         if self.k_max is not None and ratio is not None:
             out["k_coverage_max"] = float(self.k_max.mean())
             out["k_coverage_ratio"] = float(ratio.mean())
+        for name, values in self._team_scores().items():
+            out[name] = float(values.mean())
         out["episodes"] = float(len(self.layouts))
         return out
 
@@ -87,11 +145,15 @@ def run_episodes(
     with_oracle: bool = True,
     pool: Pool = "train",
     layouts: NDArray[np.int64] | None = None,
+    team_oracle: float | None = None,
+    progress: bool = False,
 ) -> Episodes:
     """Run ``episodes`` episodes of ``policy`` side by side.
 
     With a random layout, each episode's targets come from ``seed`` and ``pool`` ('heldout': only
     layouts training never meets); ``layouts`` (E, m, 2) gives each episode's targets instead.
+    ``team_oracle`` (several UAVs): also solve each layout's team episode optima, at most that many
+    seconds per program (minutes per layout at the paper's size; kept per layout).
     """
     world = engine.World(scenario, batch=episodes, seed=seed, pool=pool)
     if layouts is not None:
@@ -116,7 +178,10 @@ def run_episodes(
         if scenario.n_uavs == 1:
             optimum = np.array([_optimal_return(scenario, layout.tobytes()) for layout in layouts])
         k_max = np.array([_k_max(scenario, layout.tobytes()) for layout in layouts])
-    return Episodes(scenario=scenario, metrics=metrics, layouts=layouts, optimum=optimum, k_max=k_max)
+    team = None
+    if team_oracle is not None and scenario.n_uavs > 1:
+        team = TeamOptima.of(scenario, layouts, team_oracle, progress)
+    return Episodes(scenario=scenario, metrics=metrics, layouts=layouts, optimum=optimum, k_max=k_max, team=team)
 
 
 def _layout(scenario: Scenario, key: bytes) -> NDArray[np.int64]:
@@ -133,3 +198,9 @@ def _optimal_return(scenario: Scenario, layout: bytes) -> float:
 def _k_max(scenario: Scenario, layout: bytes) -> float:
     """The largest k-coverable fraction of a layout, kept like the optimum."""
     return oracle.max_k_covered(scenario, _layout(scenario, layout)) / max(1, scenario.n_targets)
+
+
+@functools.lru_cache(maxsize=1024)
+def _team_plan(scenario: Scenario, layout: bytes, objective: str, time_limit: float) -> TeamPlan:
+    """A layout's team episode plan, kept: a policy and its baselines are judged on the same layouts."""
+    return episode_optimum(scenario, _layout(scenario, layout), objective=objective, time_limit=time_limit)

@@ -63,9 +63,25 @@ def read_layouts(path: Path, scenario: Scenario) -> NDArray[np.int64]:
     return np.array(data, dtype=np.int64)
 
 
-def run(scenario: Scenario, policy: Policy, layouts: NDArray[np.int64], seed: int = 0) -> Episodes:
-    """One episode of ``policy`` on each layout, with each layout's oracle."""
-    return run_episodes(scenario.replace(layout="random"), policy, len(layouts), seed=seed, layouts=layouts)
+def run(
+    scenario: Scenario,
+    policy: Policy,
+    layouts: NDArray[np.int64],
+    seed: int = 0,
+    team_oracle: float | None = None,
+    progress: bool = False,
+) -> Episodes:
+    """One episode of ``policy`` on each layout, with each layout's oracle (and, given ``team_oracle``
+    seconds per program, the team's episode optima)."""
+    return run_episodes(
+        scenario.replace(layout="random"),
+        policy,
+        len(layouts),
+        seed=seed,
+        layouts=layouts,
+        team_oracle=team_oracle,
+        progress=progress,
+    )
 
 
 def scores(episodes: Episodes) -> tuple[str, NDArray[np.float64]]:

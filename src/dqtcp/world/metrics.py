@@ -24,6 +24,8 @@ class Metric:
     """Shown in the CLI's table, the sweep report and TensorBoard."""
     bounds: tuple[float, float] = (-math.inf, math.inf)
     """The values it can take: plots draw intervals of a mean within them."""
+    on_request: bool = False
+    """Costs minutes per layout, so only ``dqtcp evaluate --episode-optimum`` reports it (not eval.csv)."""
 
 
 SHARE = (0.0, 1.0)
@@ -52,12 +54,43 @@ VOCABULARY = (
     Metric("energy", "energy the team spent"),
     Metric("uavs_lost", "UAVs whose battery ran out off a charging cell"),
     Metric("coverage_per_energy", "mean k-coverage x steps / energy"),
+    Metric(
+        "episode_optimum",
+        "the team's best episode return for the layout, travel and blocking included (several UAVs)",
+        judged=True,
+        on_request=True,
+    ),
+    Metric("episode_bound", "the solver's bound on that optimum (equal where proven)", judged=True, on_request=True),
+    Metric(
+        "episode_optimality",
+        "the return scored against the episode optimum, 1 = optimal (several UAVs)",
+        judged=True,
+        bounds=(-math.inf, 1.0),
+        on_request=True,
+    ),
+    Metric(
+        "k_coverage_reachable",
+        "the largest share of targets any team can k-cover at the last step, travel included",
+        judged=True,
+        bounds=SHARE,
+        on_request=True,
+    ),
+    Metric(
+        "k_coverage_over_reachable",
+        "k_coverage over k_coverage_reachable, per layout",
+        judged=True,
+        bounds=SHARE,
+        on_request=True,
+    ),
+    Metric("episode_proven", "share of layouts whose episode optima were proven in time", judged=True, on_request=True),
 )
 BY_NAME = {m.name: m for m in VOCABULARY}
 EPISODE = tuple(m.name for m in VOCABULARY if not m.judged)
 """What the engine measures for every finished episode, in the order of the logs' columns."""
-EVALUATION = tuple(m.name for m in VOCABULARY)
+EVALUATION = tuple(m.name for m in VOCABULARY if not m.on_request)
 """What a greedy evaluation reports (its means over episodes): the episode metrics and the judged ones."""
+TEAM = tuple(m.name for m in VOCABULARY if m.on_request)
+"""The scores against the team's episode optima, which evaluation reports only when asked."""
 HEADLINE = tuple(m.name for m in VOCABULARY if m.headline)
 """The few a reader looks at first."""
 
