@@ -154,3 +154,13 @@ def test_config_command_prints_a_config_that_loads_back(tmp_path, capsys):
 
     assert config.load(path) == config.build(preset="paper-kcov")
     assert "# sensing radius R in cells" in path.read_text()
+
+
+def test_render_plays_the_teams_optimal_plan(tmp_path, capsys):
+    from dqtcp.cli import main
+
+    small = ["--preset", "paper-kcov", "--set", "width=6", "--set", "height=6", "--set", "layout=fixed"]
+    small += ["--set", "n_targets=2", "--set", "max_steps=5", "--set", "radius=1.5", "--set", "base=[0, 0]"]
+    out = tmp_path / "oracle.gif"
+    assert main(["render", *small, "--policy", "oracle", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0 and "oracle policy" in capsys.readouterr().out

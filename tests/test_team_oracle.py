@@ -8,7 +8,7 @@ import pytest
 
 from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
@@ -97,3 +97,11 @@ def test_evaluation_scores_a_team_against_its_episode_optimum():
         assert summary["k_coverage_reachable"] <= summary["k_coverage_max"] + 1e-9  # travel only takes away
         assert summary["episode_proven"] == 1.0 and "episode_optimality" in spread["ci95"]
     assert "episode_optimum" not in run_episodes(sc, RandomPolicy(0), 2).summary()  # only when asked
+
+
+def test_the_oracle_policy_plays_the_teams_optimal_plan():
+    sc = Scenario(width=7, height=7, n_uavs=3, k=2, n_targets=3, radius=2.0, max_steps=8, layout="random")
+    episodes = run_episodes(sc, OraclePolicy(sc), 3, seed=11, team_oracle=30.0)
+    assert episodes.team is not None and episodes.team.proven.all()
+    assert (episodes.metrics["return"] == episodes.team.optimum).all()
+    assert episodes.summary()["episode_optimality"] == 1.0

@@ -218,7 +218,10 @@ def parser() -> argparse.ArgumentParser:
     )
     _scenario_args(p)
     p.add_argument(
-        "--policy", choices=POLICIES, help="greedy (a run's, the default with a run), random, placement or oracle"
+        "--policy",
+        choices=POLICIES,
+        help="greedy (a run's, the default with a run), random, placement or oracle (the optimal plan; for a "
+        "team, the best whole-episode plan found in 60 s)",
     )
     p.add_argument(
         "--episodes",

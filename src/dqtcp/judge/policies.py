@@ -328,27 +328,36 @@ def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.f
 
 
 class OraclePolicy:
-    """One UAV following the dynamic-programming oracle's optimal plan of its layout, step by step."""
+    """The oracle's optimal plan of each layout, step by step: the dynamic program's with one UAV, the
+    team episode program's with several (the best plan found within ``time_limit`` seconds)."""
 
-    def __init__(self, scenario: Scenario) -> None:
-        from dqtcp.errors import ConfigError
-
-        if scenario.n_uavs != 1:
-            raise ConfigError("n_uavs", "the oracle's plan is for one UAV; use the placement policy for several")
+    def __init__(self, scenario: Scenario, time_limit: float = 60.0) -> None:
         self.scenario = scenario
-        self._plans: dict[bytes, tuple[int, ...]] = {}
+        self.time_limit = time_limit
+        self._plans: dict[bytes, NDArray[np.int64]] = {}
+
+    def plan(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The joint plan (T, n) for one layout, solved once and kept."""
+        key = targets.tobytes()
+        if key not in self._plans:
+            if self.scenario.n_uavs == 1:
+                from dqtcp.judge.oracle import solve_single
+
+                actions = np.array(solve_single(self.scenario, targets).actions, dtype=np.int64)[:, None]
+            else:
+                from dqtcp.judge.team_oracle import episode_optimum
+
+                actions = episode_optimum(self.scenario, targets, time_limit=self.time_limit).actions
+            self._plans[key] = actions.reshape(-1, self.scenario.n_uavs)
+        return self._plans[key]
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        from dqtcp.judge.oracle import solve_single
-
         _, targets, left = decode(obs, self.scenario)
         steps = self.scenario.max_steps
-        out = np.empty((len(obs), 1), dtype=np.int64)
+        out = np.full((len(obs), self.scenario.n_uavs), engine.SCAN, dtype=np.int64)
         for b, layout in enumerate(targets):
-            key = layout.tobytes()
-            if key not in self._plans:
-                self._plans[key] = solve_single(self.scenario, layout).actions
             t = round((1.0 - left[b]) * steps)
-            plan = self._plans[key]
-            out[b, 0] = plan[t] if t < len(plan) else engine.SCAN
+            plan = self.plan(layout)
+            if t < len(plan):
+                out[b] = plan[t]
         return out
