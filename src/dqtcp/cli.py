@@ -370,10 +370,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(_json(report))
     else:
         print(f"greedy policy of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval")
+        width = max([18, *map(len, summary)])
         for key, value in summary.items():
             half = spread["ci95"].get(key, math.nan)
             half = 0.0 if abs(half) <= 1e-9 * max(1.0, abs(value)) else half  # rounding noise of equal values
-            print(f"  {key:18s} {value:10.4g}" + (f" ± {half:.3g}" if math.isfinite(half) else ""))
+            print(f"  {key:{width}s} {value:10.4g}" + (f" ± {half:.3g}" if math.isfinite(half) else ""))
     return 0
 
 
@@ -655,8 +656,9 @@ def _json(value: Any) -> str:
 
 def _print_table(values: dict[str, Any], title: str) -> None:
     print(title)
+    width = max([18, *map(len, values)])
     for key, value in values.items():
-        print(f"  {key:18s} {value:10.4g}" if isinstance(value, float) else f"  {key:18s} {value}")
+        print(f"  {key:{width}s} {value:10.4g}" if isinstance(value, float) else f"  {key:{width}s} {value}")
 
 
 COMMANDS = {
