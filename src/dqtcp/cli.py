@@ -437,7 +437,7 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         "k_coverage_max": most.k_fraction,
         "k_coverage_placement": most.to_dict(),
         "return_bound": (placement.step_reward if placement.bound is None else placement.bound) * sc.max_steps,
-        "bounds_only": sc.energy,
+        "bounds_only": sc.energy and not (sc.n_uavs == 1 and oracle.tracks_battery(sc)),
     }
     if sc.n_uavs == 1:
         report["single"] = oracle.solve_single(sc).to_dict()
@@ -477,10 +477,14 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         print(f"most targets {sc.k}-covered at the last step: {most_end['value']:g} of {sc.n_targets} ({proven})")
         for u in range(sc.n_uavs):
             print(f"  uav_{u}: " + " ".join(_runs_of([engine.ACTIONS[int(a[u])] for a in best["actions"]])))
-    if sc.energy:
+    if sc.energy and report["bounds_only"]:
         print(
-            "batteries are not modelled by the oracles: the optimal return and the placement above are "
-            "upper bounds here (a battery only takes plans away); no-fly zones and the energy cost are exact"
+            "batteries are not modelled by these programs: the returns and the placement above are upper "
+            "bounds here (a battery only takes plans away); no-fly zones and the energy cost are exact"
+        )
+    elif sc.energy:
+        print(
+            "the optimal return follows the battery exactly (charge, recharging, a lost UAV); the placement is a bound"
         )
     return 0
 

@@ -370,7 +370,8 @@ RECIPE_NOTES: dict[str, str] = {
     "paper-single": "the optimum (660) on 10 of 10 seeds, in about 300 episodes (7 s of one core)",
     "paper-kcov": "every target 2-covered at the end with the last weights on 10 of 10 seeds (return 2270, "
     "the greedy teacher's), 300 episodes in about 15 s",
-    "energy-single": "0.40 k-coverage at the end (the battery-free learner: 0.60), no UAV lost; 3000 episodes",
+    "energy-single": "0.40 k-coverage at the end, return 422-482, 0.94-0.95 of the exact optimum (813), no UAV lost; "
+    "3000 episodes",
     "energy-kcov": "no UAV lost and every target 2-covered at the end (both seeds), 12,000 episodes in 15-18 min",
 }
 

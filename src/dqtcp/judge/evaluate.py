@@ -125,8 +125,8 @@ class Episodes:
         if self.optimum is not None and score is not None:
             out["optimum"] = float(self.optimum.mean())
             out["optimality"] = float(score.mean())
-            if self.scenario.energy:
-                out["optimum_is_bound"] = 1.0  # the oracle ignores batteries: an upper bound
+            if self.scenario.energy and not oracle.tracks_battery(self.scenario):
+                out["optimum_is_bound"] = 1.0  # the battery is not tracked: an upper bound
         ratio = self.k_coverage_ratio
         if self.k_max is not None and ratio is not None:
             out["k_coverage_max"] = float(self.k_max.mean())

@@ -52,35 +52,66 @@ def reachable_cells(scenario: Scenario) -> NDArray[np.int64]:
     return np.sort((gx + w * gy)[near])
 
 
-def _transitions(
-    scenario: Scenario, targets: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-    """For layouts (L, m, 2), over the reachable cells (C, their grid ids): the ids, the next cell's
-    index (C, A), reward (L, C, A) and full-coverage flag (L, C, A). A move from a cell at the edge of
-    the reach leads out of it only at a time no plan is there; it is kept in place."""
+@dataclasses.dataclass(frozen=True)
+class _Moves:
+    """What each (reachable cell, action) pair does, from one engine step over all of them."""
+
+    cells: NDArray[np.int64]
+    """(C,) the reachable cells' grid ids, ascending."""
+    nxt: NDArray[np.int64]
+    """(C, A) index of the cell the action leads to."""
+    sensing: NDArray[np.bool_]
+    """(C * A, 1) whether the action senses."""
+    new_pos: NDArray[np.int64]
+    """(C * A, 1, 2) the cell after the action."""
+    on_charger: NDArray[np.bool_]
+    """(C, A) whether that cell is a charging cell."""
+    energy: NDArray[np.float64]
+    """(C, A) the energy the action costs there (before a battery caps it)."""
+
+
+def _moves(scenario: Scenario) -> _Moves:
     w, h = scenario.width, scenario.height
     cells = reachable_cells(scenario)
     pos = np.stack([cells % w, cells // w], axis=-1)  # (C, 2)
     pos = np.repeat(pos, engine.N_ACTIONS, axis=0)[:, None, :]  # (C*A, 1, 2)
     actions = np.tile(np.arange(engine.N_ACTIONS), len(cells))[:, None]  # (C*A, 1)
     new_pos, _ = engine.move(pos, actions, w, h, scenario.no_fly_mask)
-    sensing = engine.sensing_mask(actions, scenario)
     on_charger = engine.charger_mask(scenario)[new_pos[..., 0], new_pos[..., 1]]
-    energy_cost = scenario.energy_cost * engine.action_energy(actions, on_charger, scenario)[:, 0]
-    r2 = engine.radius_sq_cells(scenario.radius)
-    layouts = targets.shape[0]
-    reward = np.empty((layouts, len(pos)))
-    full = np.empty((layouts, len(pos)), dtype=bool)
-    for i in range(layouts):
-        degree = engine.coverage(new_pos, sensing, targets[i][None], r2).sum(1)
-        reward[i] = engine.target_rewards(degree, scenario).sum(-1) - energy_cost
-        full[i] = (degree >= scenario.k).all(-1)
+    energy = engine.action_energy(actions, on_charger, scenario)[:, 0]
     dest = (new_pos[:, 0, 0] + w * new_pos[:, 0, 1]).reshape(len(cells), engine.N_ACTIONS)
     nxt = np.minimum(np.searchsorted(cells, dest), len(cells) - 1)
     beyond = cells[nxt] != dest
     nxt[beyond] = np.broadcast_to(np.arange(len(cells))[:, None], nxt.shape)[beyond]
-    shape = (layouts, len(cells), engine.N_ACTIONS)
-    return cells, nxt, reward.reshape(shape), full.reshape(shape)
+    shape = (len(cells), engine.N_ACTIONS)
+    return _Moves(
+        cells,
+        nxt,
+        engine.sensing_mask(actions, scenario),
+        new_pos,
+        on_charger[:, 0].reshape(shape),
+        energy.reshape(shape),
+    )
+
+
+def _transitions(
+    scenario: Scenario, targets: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+    """For layouts (L, m, 2), over the reachable cells (C, their grid ids): the ids, the next cell's
+    index (C, A), reward (L, C, A) and full-coverage flag (L, C, A). A move from a cell at the edge of
+    the reach leads out of it only at a time no plan is there; it is kept in place."""
+    moves = _moves(scenario)
+    energy_cost = scenario.energy_cost * moves.energy.ravel()
+    r2 = engine.radius_sq_cells(scenario.radius)
+    layouts, size = targets.shape[0], moves.new_pos.shape[0]
+    reward = np.empty((layouts, size))
+    full = np.empty((layouts, size), dtype=bool)
+    for i in range(layouts):
+        degree = engine.coverage(moves.new_pos, moves.sensing, targets[i][None], r2).sum(1)
+        reward[i] = engine.target_rewards(degree, scenario).sum(-1) - energy_cost
+        full[i] = (degree >= scenario.k).all(-1)
+    shape = (layouts, *moves.nxt.shape)
+    return moves.cells, moves.nxt, reward.reshape(shape), full.reshape(shape)
 
 
 def _layouts(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray[np.int64]:
@@ -97,10 +128,12 @@ def _layouts(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray
 def optimal_returns(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> NDArray[np.float64]:
     """The optimal episode return of one UAV for each layout; ``targets`` is (m, 2) or (L, m, 2).
 
-    Exact with no-fly zones and an energy cost. With a battery (``scenario.energy``) the program does
-    not track the charge, so its value is an upper bound: a battery only takes plans away, and a lost
-    UAV only costs."""
+    Exact with no-fly zones, an energy cost and a battery (:func:`solve_battery`). Only a battery with
+    ``terminate_on_full_coverage`` is not tracked: the value is then an upper bound, as a battery only
+    takes plans away and a lost UAV only costs."""
     layouts = _layouts(scenario, targets)
+    if tracks_battery(scenario):
+        return np.array([solve_battery(scenario, layout).value for layout in layouts])
     cells, nxt, reward, full = _transitions(scenario, layouts)
     value = np.zeros(reward.shape[:2])
     for _ in range(scenario.max_steps):
@@ -119,7 +152,10 @@ def optimal_return(scenario: Scenario, targets: NDArray[np.integer] | None = Non
 
 
 def solve_single(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> SinglePlan:
-    """An optimal plan of one UAV on one layout: its value, actions and cells."""
+    """An optimal plan of one UAV on one layout: its value, actions and cells (with a battery, the
+    program that tracks the charge, :func:`solve_battery`)."""
+    if tracks_battery(scenario):
+        return solve_battery(scenario, targets)
     layouts = _layouts(scenario, targets)
     if layouts.shape[0] != 1:
         raise ValueError("solve_single takes one layout")
@@ -143,6 +179,91 @@ def solve_single(scenario: Scenario, targets: NDArray[np.integer] | None = None)
         if ended:
             break
     return SinglePlan(float(values[0][start]), tuple(actions), tuple(cells))
+
+
+def tracks_battery(scenario: Scenario) -> bool:
+    """Whether one UAV's optimum follows its charge exactly (a battery, and episodes of fixed length)."""
+    return scenario.energy and not scenario.terminate_on_full_coverage
+
+
+ENERGY_UNITS = (1, 2, 4, 5, 10, 20, 25, 50, 100)
+"""Steps of charge the battery program tries: 1/q of a unit, the coarsest that holds every amount."""
+
+
+def _charge_unit(scenario: Scenario) -> int:
+    """The q for which the capacity, every cost and the recharge are whole multiples of 1 / q."""
+    amounts = (scenario.battery, scenario.cost_move, scenario.cost_stay, scenario.cost_scan, scenario.recharge)
+    for q in ENERGY_UNITS:
+        if all(abs(a * q - round(a * q)) <= 1e-9 * max(1.0, a * q) for a in amounts):
+            return q
+    raise ConfigError(
+        "battery",
+        "the battery program counts charge in steps of 1/100 at the finest; the capacity, costs and recharge "
+        f"({', '.join(f'{a:g}' for a in amounts)}) must be multiples of one such step",
+    )
+
+
+def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> SinglePlan:
+    """An optimal plan of one UAV with a battery: dynamic programming over (cell, charge, step).
+
+    The charge is counted exactly in steps of 1/q (the capacity, costs and recharge must be multiples
+    of one), and each step follows the engine: an empty UAV stays and senses nothing, a step never
+    takes more than is left, a charging cell gives ``recharge`` up to the capacity, and a UAV that runs
+    empty off a charging cell is lost, pays ``penalty_lost`` and watches nothing for the rest of the
+    episode. Moves come from one engine step over every (cell, action) pair."""
+    layouts = _layouts(scenario, targets)
+    if layouts.shape[0] != 1:
+        raise ValueError("solve_battery takes one layout")
+    if not scenario.energy:
+        raise ConfigError("battery", "the battery program needs a battery (battery > 0); use solve_single")
+    if scenario.terminate_on_full_coverage:
+        raise ConfigError("terminate_on_full_coverage", "the battery program plans episodes of max_steps steps")
+    q = _charge_unit(scenario)
+    moves = _moves(scenario)
+    n_cells, n_act = moves.nxt.shape
+    r2 = engine.radius_sq_cells(scenario.radius)
+    degree = engine.coverage(moves.new_pos, moves.sensing, layouts[0][None], r2).sum(1)
+    coverage_reward = engine.target_rewards(degree, scenario).sum(-1).reshape(n_cells, n_act)
+    idle = float(engine.target_rewards(np.zeros((1, scenario.n_targets), dtype=np.int64), scenario).sum())
+    capacity = round(scenario.battery * q)
+    charge = np.arange(capacity + 1)  # (L,) charge in steps of 1 / q
+    cost = np.rint(moves.energy * q).astype(np.int64)[:, :, None]  # (C, A, 1)
+    spent = np.minimum(cost, charge[None, None, :])  # (C, A, L)
+    gain = np.where(moves.on_charger, round(scenario.recharge * q), 0)[:, :, None]
+    after = np.minimum(charge[None, None, :] - spent + gain, capacity)
+    lost = (after <= 0) & ~moves.on_charger[:, :, None]
+    reward = coverage_reward[:, :, None] - scenario.energy_cost * spent / q + scenario.penalty_lost * lost
+    # An empty UAV (on a charging cell; off one it is lost) stays, senses nothing and recharges.
+    home = engine.charger_mask(scenario).ravel()[moves.cells]  # (C,)
+    empty_after = np.minimum(np.where(home, round(scenario.recharge * q), 0), capacity)
+    steps = scenario.max_steps
+    later = np.zeros((n_cells, capacity + 1))  # the value of each state at the next step
+    nxt = np.broadcast_to(moves.nxt[:, :, None], after.shape)
+    choice = np.zeros((steps, n_cells, capacity + 1), dtype=np.int8)
+    for t in range(steps - 1, -1, -1):
+        forever_lost = (steps - t - 1) * idle
+        q_values = reward + np.where(lost, forever_lost, later[nxt, after])  # (C, A, L)
+        choice[t] = q_values.argmax(1)
+        now = q_values.max(1)
+        now[:, 0] = np.where(home, idle + later[np.arange(n_cells), empty_after], (steps - t) * idle)
+        later = now
+    w = scenario.width
+    cell, level = _start(scenario, moves.cells), capacity
+    actions: list[int] = []
+    cells: list[Cell] = []
+    for t in range(steps):
+        if level == 0:  # empty on a charging cell: it can only wait
+            a, level = engine.STAY, int(empty_after[cell])
+        else:
+            a = int(choice[t, cell, level])
+            if lost[cell, a, level]:
+                actions.append(a)
+                cells.append((int(moves.cells[moves.nxt[cell, a]]) % w, int(moves.cells[moves.nxt[cell, a]]) // w))
+                break
+            cell, level = int(moves.nxt[cell, a]), int(after[cell, a, level])
+        actions.append(a)
+        cells.append((int(moves.cells[cell]) % w, int(moves.cells[cell]) // w))
+    return SinglePlan(float(later[_start(scenario, moves.cells), capacity]), tuple(actions), tuple(cells))
 
 
 @dataclasses.dataclass(frozen=True)
