@@ -63,26 +63,25 @@ def _count(limit: int, low: int = 1) -> Any:
     return parse
 
 
-def _fps(text: str) -> float:
-    """An argparse type: frames per second, a finite number in [0.2, 60]."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
-    if not 0.2 <= value <= 60:  # also refuses NaN
-        raise argparse.ArgumentTypeError(f"must be in [0.2, 60], got {text[:40]}")
-    return value
+def _number(low: float, high: float) -> Any:
+    """An argparse type: a finite number in [low, high] (so never NaN)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
+        if not low <= value <= high:  # also refuses NaN
+            raise argparse.ArgumentTypeError(f"must be in [{low:g}, {high:g}], got {text[:40]}")
+        return value
+
+    return parse
 
 
-def _seconds(text: str) -> float:
-    """An argparse type: a solver's time limit, a finite number of seconds in [0.1, 86400]."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text[:40]!r}") from None
-    if not 0.1 <= value <= 86400:  # also refuses NaN
-        raise argparse.ArgumentTypeError(f"must be in [0.1, 86400] seconds, got {text[:40]}")
-    return value
+_fps = _number(0.2, 60)
+"""Frames per second of a GIF."""
+_seconds = _number(0.1, 86400)
+"""A solver's time limit."""
 
 
 def _picture(text: str) -> Path:
