@@ -9,7 +9,9 @@ from dqtcp.errors import ConfigError
 from dqtcp.judge import oracle
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+from dqtcp.judge.team_oracle import exhaustive_optimum
 from dqtcp.world import engine
+from dqtcp.world.layouts import draw_targets
 from dqtcp.world.observation import obs_bounds, observe
 from dqtcp.world.scenario import Scenario, preset
 
@@ -187,16 +189,6 @@ def test_with_an_energy_cost_a_learned_policy_spends_less_energy_for_the_same_co
     assert priced["energy"] <= 0.8 * free["energy"], (priced["energy"], free["energy"])
 
 
-def _exhaustive_battery(sc: Scenario) -> float:
-    """The best return over every action sequence of one UAV, played in the engine (tiny cases)."""
-    steps = sc.max_steps
-    plans = np.array(np.unravel_index(np.arange(engine.N_ACTIONS**steps), (engine.N_ACTIONS,) * steps)).T
-    world = engine.World(sc, batch=len(plans))
-    for t in range(steps):
-        world.step(plans[:, t][:, None])
-    return float(world.ep_return.max())
-
-
 TINY_BATTERY = Scenario(
     width=4,
     height=3,
@@ -223,41 +215,28 @@ TINY_BATTERY = Scenario(
         {"chargers": ((3, 2),), "penalty_lost": -5.0},  # a charger far from the base, a cheap loss
         {"no_fly_rects": ((1, 1, 1, 2),), "battery": 4.5},
         {"sensing": "always", "cost_stay": 1.0},
+        {"recharge": 0.0, "battery": 1.0, "radius": 4.0},  # one scan from the base empties it there: landed, not lost
     ],
 )
 def test_the_battery_program_equals_exhaustive_search(change):
     sc = TINY_BATTERY.replace(**change)
-    for targets in draw_layouts(sc, 3):
+    for targets in draw_targets(sc, np.random.default_rng(7), 3):
+        plan = oracle.solve_battery(sc, targets)
+        assert plan.value == pytest.approx(exhaustive_optimum(sc, targets), abs=1e-9)
         fixed = sc.replace(layout="explicit", targets=[list(map(int, t)) for t in targets])
-        plan = oracle.solve_battery(fixed)
-        assert plan.value == pytest.approx(_exhaustive_battery(fixed), abs=1e-9)
-        assert replayed(fixed, plan.actions) == pytest.approx(plan.value, abs=1e-9)
-
-
-def draw_layouts(sc: Scenario, count: int) -> list[np.ndarray]:
-    from dqtcp.world.layouts import draw_targets
-
-    return list(draw_targets(sc, np.random.default_rng(7), count))
-
-
-def replayed(sc: Scenario, actions) -> float:
-    world = engine.World(sc, batch=1)
-    for a in actions:
-        world.step(np.array([[a]]))
-    while world.t[0] < sc.max_steps:  # a lost UAV's plan ends where it was lost
-        world.step(np.array([[engine.STAY]]))
-    return float(world.ep_return[0])
+        played = run_episodes(fixed, OraclePolicy(fixed), 1).metrics["return"][0]  # its plan, in the engine
+        assert played == pytest.approx(plan.value, abs=1e-9)
 
 
 def test_energy_single_has_an_exact_optimum_that_no_policy_beats():
     sc = preset("energy-single")
     plan = oracle.solve_single(sc)  # the battery program, as the scenario has a battery
-    assert replayed(sc, plan.actions) == pytest.approx(plan.value, abs=1e-9)
     assert plan.value < oracle.optimal_return(sc.replace(battery=0.0))  # the battery-blind bound
     for policy in (PlacementPolicy(sc), RandomPolicy(0)):
         summary = run_episodes(sc, policy, 8, seed=1).summary()
         assert summary["optimality"] <= 1.0 + 1e-9 and "optimum_is_bound" not in summary
-    assert run_episodes(sc, OraclePolicy(sc), 1).summary()["optimality"] == pytest.approx(1.0)
+    played = run_episodes(sc, OraclePolicy(sc), 1).summary()
+    assert played["return"] == pytest.approx(plan.value, abs=1e-9) and played["optimality"] == pytest.approx(1.0)
 
 
 def test_a_charge_off_the_programs_lattice_is_refused_by_name():

@@ -229,13 +229,14 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
     charge = np.arange(capacity + 1)  # (L,) charge in steps of 1 / q
     cost = np.rint(moves.energy * q).astype(np.int64)[:, :, None]  # (C, A, 1)
     spent = np.minimum(cost, charge[None, None, :])  # (C, A, L)
-    gain = np.where(moves.on_charger, round(scenario.recharge * q), 0)[:, :, None]
+    recharge = round(scenario.recharge * q)
+    gain = np.where(moves.on_charger, recharge, 0)[:, :, None]
     after = np.minimum(charge[None, None, :] - spent + gain, capacity)
     lost = (after <= 0) & ~moves.on_charger[:, :, None]
     reward = coverage_reward[:, :, None] - scenario.energy_cost * spent / q + scenario.penalty_lost * lost
     # An empty UAV (on a charging cell; off one it is lost) stays, senses nothing and recharges.
     home = engine.charger_mask(scenario).ravel()[moves.cells]  # (C,)
-    empty_after = np.minimum(np.where(home, round(scenario.recharge * q), 0), capacity)
+    empty_after = np.minimum(np.where(home, recharge, 0), capacity)
     steps = scenario.max_steps
     later = np.zeros((n_cells, capacity + 1))  # the value of each state at the next step
     nxt = np.broadcast_to(moves.nxt[:, :, None], after.shape)
@@ -248,7 +249,8 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
         now[:, 0] = np.where(home, idle + later[np.arange(n_cells), empty_after], (steps - t) * idle)
         later = now
     w = scenario.width
-    cell, level = _start(scenario, moves.cells), capacity
+    start = cell = _start(scenario, moves.cells)
+    level = capacity
     actions: list[int] = []
     cells: list[Cell] = []
     for t in range(steps):
@@ -256,14 +258,12 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
             a, level = engine.STAY, int(empty_after[cell])
         else:
             a = int(choice[t, cell, level])
-            if lost[cell, a, level]:
-                actions.append(a)
-                cells.append((int(moves.cells[moves.nxt[cell, a]]) % w, int(moves.cells[moves.nxt[cell, a]]) // w))
-                break
             cell, level = int(moves.nxt[cell, a]), int(after[cell, a, level])
         actions.append(a)
         cells.append((int(moves.cells[cell]) % w, int(moves.cells[cell]) // w))
-    return SinglePlan(float(later[_start(scenario, moves.cells), capacity]), tuple(actions), tuple(cells))
+        if level == 0 and not home[cell]:  # lost: nothing it does matters any more
+            break
+    return SinglePlan(float(later[start, capacity]), tuple(actions), tuple(cells))
 
 
 @dataclasses.dataclass(frozen=True)

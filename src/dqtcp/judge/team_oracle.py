@@ -289,8 +289,11 @@ def _replay(scenario: Scenario, layout: NDArray[np.int64], plan: NDArray[np.int6
 
 
 def exhaustive_optimum(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> float:
-    """The best episode return by playing every joint action sequence in the engine (tiny cases only)."""
-    _check(scenario)
+    """The best episode return by playing every joint action sequence in the engine (tiny cases only).
+    It is the engine itself, so it holds for every setting (batteries too): the specification both
+    programs are tested against."""
+    if scenario.terminate_on_full_coverage:
+        raise ConfigError("terminate_on_full_coverage", "exhaustive search plays episodes of max_steps steps")
     n, steps = scenario.n_uavs, scenario.max_steps
     joint = engine.N_ACTIONS**n
     if joint**steps > 3_000_000:
