@@ -33,7 +33,7 @@ from dqtcp.world.scenario import Scenario
 
 NetworkName = Literal["auto", "set", "relational", "team"]
 """Every Q-network (``agent.network``); :mod:`dqtcp.learn.networks` has one builder per name."""
-LearnerName = Literal["independent", "shared", "vdn"]
+LearnerName = Literal["independent", "shared", "vdn", "assign"]
 """Every multi-UAV learner (``train.learner``)."""
 SET_NETWORKS: tuple[NetworkName, ...] = ("set", "relational", "team")
 """The networks that read the vector observation's targets as a set (the grid has its CNN)."""
@@ -162,7 +162,10 @@ class TrainConfig:
     learner: LearnerName = setting(
         "independent",
         "'independent': one DQN per UAV (the paper's DQTCP); 'shared': one network for all UAVs with the "
-        "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values)",
+        "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values); "
+        "'assign': one network that decides, UAV after UAV at the start of an episode, which cover set (a largest set "
+        "of targets one cell watches) each UAV goes to watch, learned by TD from the episode's return, with the "
+        "placement baseline's pilot flying there",
     )
     teacher: Literal["none", "placement"] = setting(
         "none",
@@ -266,6 +269,13 @@ class RunConfig:
                 "the shared learner has one network and one set of parameters; per-UAV settings need learner "
                 "'independent' (or 'vdn' for exploration)",
             )
+        if learner == "assign":
+            require(
+                self.train.teacher == "none",
+                "train.teacher",
+                "the assign learner plans whole placements and has no use for a teacher's moves; set it to 'none'",
+            )
+            require(not self.agents, PER_AGENT, "the assign learner has one network for the team; per-UAV settings do not apply")
         if learner == "vdn":
             for i, own in enumerate(self.agents):
                 changed = [

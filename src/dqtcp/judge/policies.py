@@ -107,6 +107,7 @@ class PlacementPolicy:
         self._cells: dict[bytes, NDArray[np.int64]] = {}
         self._options: dict[tuple[bytes, int], NDArray[np.int64]] = {}
         self._fields: dict[tuple[int, int], NDArray[np.int64]] = {}
+        self._detours: dict[tuple[int, int, tuple[tuple[int, int], ...]], NDArray[np.int64]] = {}
 
     def goals(self, targets: NDArray[np.int64], uavs: NDArray[np.int64] | None = None) -> NDArray[np.int64]:
         """Each UAV's goal cell (n, 2) for one layout: matched from the start cells (kept per layout),
@@ -172,9 +173,15 @@ class PlacementPolicy:
         return out
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        sc = self.scenario
-        own, targets, _ = decode(obs, sc)
+        own, targets, _ = decode(obs, self.scenario)
         goals = np.stack([self.goals(t, own[b] if self.rematch else None) for b, t in enumerate(targets)])
+        return self.fly(obs, goals)
+
+    def fly(self, obs: NDArray[np.float32], goals: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Actions (B, n) that take each UAV to its goal cell (B, n, 2) and scan there: the flight of
+        this heuristic, for any choice of goals (a learned one too)."""
+        sc = self.scenario
+        own, _, _ = decode(obs, sc)
         placed = goals
         if sc.energy:
             goals = self._recharge(goals, own, decode_battery(obs, sc) * sc.battery)
@@ -264,8 +271,13 @@ class PlacementPolicy:
     ) -> list[int]:
         """The first step of a shortest way to ``goal`` around the UAVs parked on their own goals (the
         ones that will not move out of the way), if that step is free now."""
-        parked = [(int(x), int(y)) for (x, y), g in zip(own, goals) if x == g[0] and y == g[1]]
-        field = grid_distances(self.scenario, (int(goal[0]), int(goal[1])), parked)
+        parked = tuple((int(x), int(y)) for (x, y), g in zip(own, goals) if x == g[0] and y == g[1])
+        key = (int(goal[0]), int(goal[1]), parked)
+        if key not in self._detours:  # a UAV held up waits on the same detour for several steps
+            if len(self._detours) >= CACHED_LAYOUTS:
+                self._detours.clear()
+            self._detours[key] = grid_distances(self.scenario, key[:2], parked)
+        field = self._detours[key]
         free = [a for a in self._downhill(field, cell) if (b, *(cell + engine.MOVES[a]).tolist()) not in held]
         return free[:1]
 

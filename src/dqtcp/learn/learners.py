@@ -4,7 +4,8 @@
   reward (the paper's DQTCP);
 - ``shared``: one DQN for all UAVs, the UAV's index appended to its observation (parameter sharing);
 - ``vdn``: one Q-network per UAV, trained together so that the sum of the chosen actions' values fits
-  the team return (value decomposition, Sunehag et al. 2018).
+  the team return (value decomposition, Sunehag et al. 2018);
+- ``assign``: one network that plans who watches which targets (:mod:`dqtcp.learn.assignment`).
 
 Each answers the same small protocol, so the training loop never asks which one it runs.
 """
@@ -21,7 +22,8 @@ from numpy.typing import NDArray
 from torch import nn
 
 from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
-from dqtcp.judge.policies import GreedyPolicy, index_shape, with_index
+from dqtcp.judge.policies import GreedyPolicy, Policy, index_shape, with_index
+from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.dqn import (
     DQNAgent,
     LazyAdam,
@@ -44,6 +46,14 @@ from dqtcp.learn.symmetry import Symmetries
 from dqtcp.world import engine
 from dqtcp.world.observation import VectorLayout, obs_shape
 from dqtcp.world.scenario import Scenario
+
+
+class Saved(Protocol):
+    """A replay as checkpoints see it."""
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
 
 class Learner(Protocol):
@@ -72,11 +82,11 @@ class Learner(Protocol):
         learning starts."""
         ...
 
-    def policy(self) -> GreedyPolicy:
+    def policy(self) -> Policy:
         """The greedy policy of what has been learned."""
         ...
 
-    def replays(self) -> list[ReplayBuffer]:
+    def replays(self) -> Sequence[Saved]:
         """The replay buffers, in a fixed order (checkpoints save and restore them)."""
         ...
 
@@ -394,4 +404,6 @@ def make_learner(config: RunConfig, seed: int) -> Learner:
         return SharedLearner(config, seed)
     if config.train.learner == "vdn":
         return VDNLearner(config, seed)
+    if config.train.learner == "assign":
+        return AssignmentLearner(config, seed)
     return IndependentLearner(config, seed)

@@ -42,6 +42,10 @@ def replay_layout(config: RunConfig) -> list[ReplaySpec]:
         return [(tc.buffer_size, tc.num_envs * sc.n_uavs, index_shape(shape, sc.n_uavs), ())]
     if tc.learner == "vdn":
         return [(tc.buffer_size, tc.num_envs, (sc.n_uavs, *shape), (sc.n_uavs,))]
+    if tc.learner == "assign":  # decisions, each with its candidates' features (counted twice: an upper bound)
+        from dqtcp.learn.assignment import FEATURES, candidate_cap  # it builds on the replay, which needs this module
+
+        return [(tc.buffer_size, 1, (candidate_cap(sc), FEATURES), ())]
     return [(tc.buffer_size, tc.num_envs, shape, ())] * sc.n_uavs
 
 

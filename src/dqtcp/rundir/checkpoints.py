@@ -61,7 +61,7 @@ def save(
         "version": VERSION,
         "config": config_toml,
         "learner": learner,
-        "state": state,
+        "state": tensors(state),
         "complete": training is None,
         "training": tensors(training),
     }

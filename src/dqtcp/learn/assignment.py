@@ -1,0 +1,476 @@
+"""Who watches what: a DQN whose actions are the layout's cover sets (``train.learner = "assign"``).
+
+k-coverage is a question of which UAVs watch which targets. A *cover set* is a set of targets that
+one cell covers and no cell covers more of; a useful placement puts every UAV on a cell of one. At the
+start of an episode the team's plan is decoded one UAV after another: UAV i rates every cover set with
+the choices of UAVs 0..i-1 in view (how many UAVs each target already has), takes the best, and heads
+for the nearest free cell of it. The ratings are Q-values: the decisions of one episode are a short
+chain whose one reward, after the last UAV's choice, is the episode's learning return (the team reward
+summed over the episode, under the scenario's objective), so TD learning finds what each choice leads
+to, travel and blocking included. The flight is the placement baseline's (:meth:`PlacementPolicy.fly`).
+
+No weight depends on the grid, the number of UAVs or of targets: a candidate is described by shares,
+counts and times, and the candidates see each other through attention, so one network plays any team
+size zero-shot.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from dqtcp.config import RunConfig
+from dqtcp.judge.oracle import cover_matrix
+from dqtcp.judge.policies import CACHED_LAYOUTS, PlacementPolicy, grid_distances
+from dqtcp.learn.dqn import (
+    LazyAdam,
+    gradient_step,
+    learning_rate,
+    linear_epsilon,
+    set_learning_rate,
+    sync_targets,
+    td_loss,
+)
+from dqtcp.world import engine
+from dqtcp.world.observation import decode
+from dqtcp.world.scenario import Scenario
+
+FEATURES = 17
+"""Features of one candidate cover set, as UAV i sees it (column 0: 1 for a candidate, 0 for padding)."""
+
+
+def candidate_cap(scenario: Scenario) -> int:
+    """Candidates kept per decision in the replay (the largest first): about twice the targets, more
+    than random layouts of the presets ever offer at once."""
+    return 2 * scenario.n_targets + 4
+
+
+@dataclasses.dataclass(frozen=True)
+class CoverSets:
+    """What the cells of one layout can watch: every distinct set of targets some cell covers."""
+
+    cells: NDArray[np.int64]
+    """(c, 2) every cell that covers a target."""
+    set_of: NDArray[np.int64]
+    """(c,) the set each cell covers, an index into ``sets``."""
+    sets: NDArray[np.bool_]
+    """(S, m) the distinct sets, the largest first."""
+    inside: NDArray[np.bool_]
+    """(S, S) whether set a lies strictly inside set b."""
+
+
+def cover_sets(scenario: Scenario, targets: NDArray[np.int64]) -> CoverSets:
+    """The sets of targets the cells of one layout cover, and which cell covers which."""
+    cells, covers = cover_matrix(scenario, targets)
+    useful = covers.any(1)
+    cells, covers = cells[useful], covers[useful]
+    if len(cells) == 0:
+        m = covers.shape[1]
+        return CoverSets(
+            np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros((0, m), bool), np.zeros((0, 0), bool)
+        )
+    unique, inverse = np.unique(covers, axis=0, return_inverse=True)
+    order = np.argsort(-unique.sum(1), kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    sets = unique[order]
+    inside = (sets[:, None] <= sets[None]).all(-1) & (sets[:, None] != sets[None]).any(-1)
+    return CoverSets(cells, rank[inverse.ravel()], sets, inside)
+
+
+def candidates(sets: CoverSets, taken: NDArray[np.bool_], cap: int | None = None) -> NDArray[np.int64]:
+    """The cover sets a UAV may choose once the ``taken`` cells are gone: those some free cell covers
+    and no free cell covers more of (at most ``cap``, the largest first). When the one cell that
+    watches three targets is taken, the cells that watch two of them become the candidates, which is
+    how a second UAV joins the first on them."""
+    free = np.bincount(sets.set_of[~taken], minlength=len(sets.sets)) > 0
+    return np.flatnonzero(free & ~(sets.inside & free[None]).any(1))[:cap]
+
+
+class Planner:
+    """Decodes the team's plan for a batch of layouts, one UAV after another, from the start cells."""
+
+    def __init__(self, scenario: Scenario, cap: int | None = None) -> None:
+        self.scenario = scenario
+        self.cap = cap
+        self.starts = np.array(scenario.start_cells, dtype=np.int64)
+        self._fields = (
+            None
+            if scenario.no_fly_mask is None
+            else np.stack([grid_distances(scenario, (int(x), int(y))) for x, y in self.starts])
+        )
+        self._sets: dict[bytes, CoverSets] = {}
+
+    def sets(self, targets: NDArray[np.int64]) -> CoverSets:
+        key = targets.tobytes()
+        if key not in self._sets:
+            if len(self._sets) >= CACHED_LAYOUTS:
+                self._sets.clear()
+            self._sets[key] = cover_sets(self.scenario, targets)
+        return self._sets[key]
+
+    def _distances(self, cells: NDArray[np.int64]) -> NDArray[np.int64]:
+        """(n, c) steps from each UAV's start to each cell."""
+        if self._fields is None:
+            return np.abs(self.starts[:, None, :] - cells[None]).sum(-1)
+        return self._fields[:, cells[:, 0], cells[:, 1]]
+
+    def decode(
+        self, layouts: NDArray[np.int64], choose: Callable[[NDArray[np.float32]], NDArray[np.int64]]
+    ) -> tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.int64]]:
+        """Each UAV's goal (B, n, 2), the features of the candidates it chose from (B, n, C, FEATURES)
+        and the one it chose (B, n), -1 where it had none (it then scans where it starts). ``choose``
+        maps features (b, C, FEATURES) to one candidate per row; C is the cap, or else the most
+        candidates any decision of the batch had."""
+        sc = self.scenario
+        n, b = sc.n_uavs, len(layouts)
+        sets = [self.sets(t) for t in layouts]
+        goals = np.broadcast_to(self.starts, (b, n, 2)).copy()
+        choices = np.full((b, n), -1, dtype=np.int64)
+        distances = [self._distances(s.cells) for s in sets]
+        degree = np.zeros((b, sc.n_targets), dtype=np.int64)
+        taken = [np.zeros(len(s.cells), dtype=bool) for s in sets]
+        rows: list[list[NDArray[np.float32]]] = [[] for _ in range(n)]
+        for i in range(n):
+            options = [candidates(s, taken[e], self.cap) for e, s in enumerate(sets)]
+            rows[i] = [self._features(s, options[e], distances[e], taken[e], degree[e], i) for e, s in enumerate(sets)]
+            deciding = [e for e in range(b) if len(options[e])]
+            if not deciding:
+                continue
+            picks = choose(_padded([rows[i][e] for e in deciding], self.cap))
+            for e, pick in zip(deciding, picks.tolist()):
+                s, chosen = sets[e], options[e][pick]
+                free = np.flatnonzero((s.set_of == chosen) & ~taken[e])
+                cell = free[np.argmin(distances[e][i, free])]
+                taken[e][cell] = True
+                goals[e, i] = s.cells[cell]
+                degree[e] += s.sets[chosen]
+                choices[e, i] = pick
+        goals = self._matched(goals)
+        features = np.stack(
+            [_padded(rows[i], self.cap or max(1, max(len(r) for rs in rows for r in rs))) for i in range(n)], 1
+        )
+        return goals, features, choices
+
+    def _matched(self, goals: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The plan's cells (B, n, 2) given to the UAVs by the shortest total way there: UAVs that
+        chose in turn may otherwise cross, and two UAVs flying head-on into each other wait forever."""
+        from scipy.optimize import linear_sum_assignment
+
+        out = goals.copy()
+        for e, cells in enumerate(goals):
+            if self._fields is None:
+                cost = np.abs(self.starts[:, None, :] - cells[None]).sum(-1)
+            else:
+                cost = self._fields[:, cells[:, 0], cells[:, 1]]
+            rows, cols = linear_sum_assignment(cost)
+            out[e, rows] = cells[cols]
+        return out
+
+    def _features(
+        self,
+        s: CoverSets,
+        options: NDArray[np.int64],
+        distance: NDArray[np.int64],
+        taken: NDArray[np.bool_],
+        degree: NDArray[np.int64],
+        i: int,
+    ) -> NDArray[np.float32]:
+        """(len(options), FEATURES) what UAV i knows of each candidate, given the choices before it."""
+        sc = self.scenario
+        n, k, m, steps = sc.n_uavs, sc.k, sc.n_targets, float(sc.max_steps)
+        out = np.zeros((len(options), FEATURES), dtype=np.float32)
+        if len(options) == 0:
+            return out
+        realises = (s.set_of[:, None] == options[None]) & ~taken[:, None]  # (c, C) free cells of each
+        free = realises.sum(0)
+        far = np.iinfo(np.int64).max // 4
+        reach = np.where(realises[None], distance[:, :, None], far).min(1)  # (n, C) each UAV to each
+        mine, later = reach[i], reach[i + 1 :]
+        short, completes, done = degree < k, degree == k - 1, degree >= k
+        members = s.sets[options]
+        alternatives = members.sum(0)
+        deficit = np.maximum(0, k - degree).sum()
+        after = np.maximum(0, k - degree[None] - members).sum(1)
+        rarity = np.where(short, 1.0 / np.maximum(1, alternatives), 0.0)
+        remaining = n - 1 - i
+        out[:, 0] = 1.0
+        out[:, 1] = members.sum(1) / m
+        out[:, 2] = (members & completes).sum(1) / m
+        out[:, 3] = (members & short).sum(1) / m
+        out[:, 4] = (members & done).sum(1) / m
+        out[:, 5] = np.minimum(mine, 2 * steps) / steps
+        out[:, 6] = (later < mine).mean(0) if remaining else 0.0
+        out[:, 7] = np.minimum(later.min(0) if remaining else mine, 2 * steps) / steps
+        out[:, 8] = remaining / n
+        out[:, 9] = deficit / (k * m)
+        out[:, 10] = after / (k * m)
+        out[:, 11] = (members & short & (alternatives == 1)).sum(1) / m
+        out[:, 12] = (members * rarity).sum(1) / np.maximum(1, (members & short).sum(1))
+        out[:, 13] = np.minimum(free, n) / n
+        out[:, 14] = k / n
+        out[:, 15] = mine >= steps
+        out[:, 16] = done.sum() / m
+        return out
+
+
+def _padded(rows: list[NDArray[np.float32]], width: int | None) -> NDArray[np.float32]:
+    """Candidate features of several decisions (each (c, FEATURES)) in one array (b, width, FEATURES)."""
+    width = width or max(1, max(len(r) for r in rows))
+    out = np.zeros((len(rows), width, FEATURES), dtype=np.float32)
+    for e, r in enumerate(rows):
+        out[e, : len(r)] = r
+    return out
+
+
+class CandidateQNetwork(nn.Module):
+    """Q-values of a variable set of candidates (B, C, FEATURES) -> (B, C): each candidate embedded on
+    its own, then every candidate attending to the others (a transformer layer), so what one choice is
+    worth can depend on what else there is to choose. Rows that may not be chosen get -1e9."""
+
+    def __init__(self, hidden: int = 128, heads: int = 4) -> None:
+        super().__init__()
+        self.embed = nn.Sequential(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, hidden))
+        self.mix = nn.TransformerEncoderLayer(hidden, heads, 2 * hidden, dropout=0.0, batch_first=True)
+        self.head = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        valid = x[..., 0] > 0.5
+        h = self.mix(self.embed(x), src_key_padding_mask=~valid)
+        return self.head(h).squeeze(-1).masked_fill(~valid, -1e9)
+
+
+def _greedy(net: nn.Module) -> Callable[[NDArray[np.float32]], NDArray[np.int64]]:
+    @torch.no_grad()
+    def choose(features: NDArray[np.float32]) -> NDArray[np.int64]:
+        return net(torch.from_numpy(features)).argmax(-1).numpy()
+
+    return choose
+
+
+class AssignmentPolicy:
+    """The greedy plan of a cover-set network, flown by the placement baseline's pilot. The plan of a
+    layout is decoded the first time the layout is seen and kept; it plays any scenario, whatever its
+    team size or grid."""
+
+    def __init__(self, net: nn.Module, scenario: Scenario) -> None:
+        self.planner = Planner(scenario)
+        self.pilot = PlacementPolicy(scenario)
+        self.choose = _greedy(net)
+        self._goals: dict[bytes, NDArray[np.int64]] = {}
+
+    def goals(self, layouts: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Each UAV's goal cell (B, n, 2) for a batch of layouts."""
+        keys = [t.tobytes() for t in layouts]
+        new = [e for e, key in enumerate(keys) if key not in self._goals]
+        if new:
+            if len(self._goals) + len(new) > CACHED_LAYOUTS:
+                self._goals.clear()
+                new = list(range(len(keys)))
+            goals, _, _ = self.planner.decode(layouts[new], self.choose)
+            for e, g in zip(new, goals):
+                self._goals[keys[e]] = g
+        return np.stack([self._goals[key] for key in keys])
+
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+        _, layouts, _ = decode(obs, self.planner.scenario)
+        return self.pilot.fly(obs, self.goals(layouts))
+
+
+class DecisionReplay:
+    """A ring of decisions; the decisions of one episode lie in consecutive rows, the last of them
+    holding the episode's return, so a decision's successor is the next row."""
+
+    FIELDS = ("features", "actions", "rewards", "last", "chain")
+
+    def __init__(self, capacity: int, candidates: int) -> None:
+        self.capacity = capacity
+        self.features = np.zeros((capacity, candidates, FEATURES), dtype=np.float32)
+        self.actions = np.zeros(capacity, dtype=np.int64)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.last = np.zeros(capacity, dtype=bool)
+        self.chain = np.full(capacity, -1, dtype=np.int64)
+        self.cursor = 0
+        self.filled = 0
+        self.chains = 0
+
+    def __len__(self) -> int:
+        return self.filled
+
+    def add(self, features: NDArray[np.float32], actions: NDArray[np.int64], reward: float) -> None:
+        """One episode's decisions (L, C, FEATURES) and choices (L,), and its return."""
+        rows = (self.cursor + np.arange(len(actions))) % self.capacity
+        self.features[rows], self.actions[rows] = features, actions
+        self.rewards[rows], self.last[rows] = 0.0, False
+        self.rewards[rows[-1]], self.last[rows[-1]] = reward, True
+        self.chain[rows] = self.chains
+        self.chains += 1
+        self.cursor = int(rows[-1] + 1) % self.capacity
+        self.filled = min(self.capacity, self.filled + len(actions))
+
+    def sample(self, size: int, rng: np.random.Generator) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Rows and their successors; a row whose successor was overwritten is left out."""
+        rows = rng.integers(0, self.filled, size)
+        following = (rows + 1) % self.capacity
+        whole = self.last[rows] | (self.chain[following] == self.chain[rows])
+        return rows[whole], following[whole]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS},
+            "cursor": self.cursor,
+            "filled": self.filled,
+            "chains": self.chains,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        filled, cursor = int(state["filled"]), int(state["cursor"])
+        if not (0 <= filled <= self.capacity and 0 <= cursor < self.capacity):
+            raise ValueError(f"decision replay holds {filled} rows at cursor {cursor}; this one has {self.capacity}")
+        for name in self.FIELDS:
+            value, target = np.asarray(state["fields"][name]), getattr(self, name)
+            if value.shape != (filled, *target.shape[1:]):
+                raise ValueError(
+                    f"decision replay {name!r} has shape {value.shape}, expected {(filled, *target.shape[1:])}"
+                )
+            target[:filled] = value
+        self.cursor, self.filled, self.chains = cursor, filled, int(state["chains"])
+
+
+class AssignmentLearner:
+    """The team's cover-set DQN: plans at the start of every episode (epsilon-greedy over the cover
+    sets), the pilot flies, and each finished episode's decisions go to the replay with its return."""
+
+    def __init__(self, config: RunConfig, seed: int) -> None:
+        sc, ac, tc = config.scenario, config.agent, config.train
+        self.config = config
+        self.n = sc.n_uavs
+        self.scale = _return_scale(config)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.online = CandidateQNetwork(ac.hidden[0])
+        self.target = copy.deepcopy(self.online)
+        self.target.requires_grad_(False)
+        self._adam = LazyAdam(self.online.parameters(), ac.lr)
+        self.planner = Planner(sc, candidate_cap(sc))
+        self.pilot = PlacementPolicy(sc)
+        self.replay = DecisionReplay(tc.buffer_size, candidate_cap(sc))
+        b = tc.num_envs
+        self.planned = np.zeros(b, dtype=bool)
+        self.goals = np.zeros((b, self.n, 2), dtype=np.int64)
+        self.features = np.zeros((b, self.n, candidate_cap(sc), FEATURES), dtype=np.float32)
+        self.choices = np.full((b, self.n), -1, dtype=np.int64)
+        self.returns = np.zeros(b, dtype=np.float64)
+        self.updates = 0
+
+    def act(
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+    ) -> tuple[NDArray[np.int64], list[float]]:
+        epsilon = linear_epsilon(self.config.agent, episode)
+        starting = np.flatnonzero(~self.planned)
+        if len(starting):
+            _, layouts, _ = decode(obs[starting], self.config.scenario)
+            greedy = _greedy(self.online)
+
+            def explore(features: NDArray[np.float32]) -> NDArray[np.int64]:
+                picks = greedy(features)
+                valid = features[..., 0] > 0.5
+                random = np.array([rng.choice(np.flatnonzero(row)) for row in valid])
+                return np.where(rng.random(len(picks)) < epsilon, random, picks)
+
+            goals, features, choices = self.planner.decode(layouts, explore)
+            self.goals[starting], self.features[starting], self.choices[starting] = goals, features, choices
+            self.returns[starting] = 0.0
+            self.planned[starting] = True
+        return self.pilot.fly(obs, self.goals), [epsilon] * self.n
+
+    def store(
+        self,
+        obs: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        step: engine.StepResult,
+        next_obs: NDArray[np.float32],
+        advice: NDArray[np.int64] | None = None,
+    ) -> None:
+        self.returns += step.agent_rewards.mean(1)
+        for e in np.flatnonzero(step.done):
+            decided = self.choices[e] >= 0
+            if decided.any():
+                self.replay.add(self.features[e, decided], self.choices[e, decided], self.returns[e] * self.scale)
+            self.planned[e] = False
+
+    def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
+        ac, tc = self.config.agent, self.config.train
+        if len(self.replay) < max(tc.learning_starts, ac.batch_size):
+            return None
+        optimizer = self._adam.optimizer
+        set_learning_rate(optimizer, learning_rate(ac, episode))
+        total = 0.0
+        for _ in range(tc.updates_per_step):
+            rows, following = self.replay.sample(ac.batch_size, rng)
+            x, x_next = _trimmed(self.replay.features[rows]), _trimmed(self.replay.features[following])
+            last = torch.from_numpy(self.replay.last[rows])
+            target = torch.from_numpy(self.replay.rewards[rows])
+            with torch.no_grad():
+                best = self.online(x_next).argmax(-1, keepdim=True) if ac.double else None
+                q_next = self.target(x_next)
+                value = q_next.gather(1, best).squeeze(1) if best is not None else q_next.max(-1).values
+                target = target + torch.where(last, 0.0, value)
+            q = self.online(x).gather(1, torch.from_numpy(self.replay.actions[rows])[:, None]).squeeze(1)
+            total += gradient_step(optimizer, td_loss(q, target, ac.loss), self.online.parameters(), ac.grad_clip)
+            self.updates += 1
+            sync_targets([self.online], [self.target], ac, self.updates)
+        return [total / max(1, tc.updates_per_step)] * self.n
+
+    def policy(self) -> AssignmentPolicy:
+        return AssignmentPolicy(self.online, self.config.scenario)
+
+    def replays(self) -> list[DecisionReplay]:
+        return [self.replay]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self._adam.state_dict(),
+            "updates": self.updates,
+            "episodes": {
+                "planned": self.planned.copy(),
+                "goals": self.goals.copy(),
+                "features": self.features.copy(),
+                "choices": self.choices.copy(),
+                "returns": self.returns.copy(),
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self._adam.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])
+        for name, value in state["episodes"].items():
+            have = getattr(self, name)
+            value = np.asarray(value)
+            if value.shape != have.shape:
+                raise ValueError(f"checkpoint's {name!r} has shape {value.shape}, the learner {have.shape}")
+            have[...] = value
+
+
+def _trimmed(features: NDArray[np.float32]) -> torch.Tensor:
+    """Features without the columns no row of the batch uses (the cap is far above most layouts' count)."""
+    used = np.flatnonzero(features[..., 0].any(0))
+    return torch.from_numpy(features[:, : used[-1] + 1 if len(used) else 1])
+
+
+def _return_scale(config: RunConfig) -> float:
+    """Returns are learned in units of the largest a step can earn, times the steps: within [-1, 1]."""
+    sc = config.scenario
+    scale = config.agent.reward_scale or 1.0 / sc.max_abs_step_reward
+    return scale / sc.max_steps

@@ -1,0 +1,133 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from dqtcp import config
+from dqtcp.errors import ConfigError
+from dqtcp.judge import heldout
+from dqtcp.judge.oracle import cover_matrix
+from dqtcp.learn.assignment import (
+    FEATURES,
+    AssignmentPolicy,
+    CandidateQNetwork,
+    Planner,
+    candidates,
+    cover_sets,
+)
+from dqtcp.learn.train import train
+from dqtcp.world import engine
+from dqtcp.world.layouts import draw_targets
+from dqtcp.world.scenario import preset
+
+KCOV = preset("paper-kcov").replace(layout="random")
+
+
+def layouts(scenario, count, seed=0):
+    return draw_targets(scenario, np.random.default_rng(seed), count)
+
+
+def test_every_cell_that_covers_a_target_covers_exactly_its_set():
+    for t in layouts(KCOV, 20):
+        s = cover_sets(KCOV, t)
+        cells, covers = cover_matrix(KCOV, t)
+        useful = covers.any(1)
+        assert len(s.cells) == useful.sum()
+        assert (s.sets[s.set_of] == covers[useful]).all()
+        assert len(np.unique(s.sets, axis=0)) == len(s.sets)
+        assert (np.diff(s.sets.sum(1)) <= 0).all()  # the largest first
+
+
+def test_candidates_are_the_largest_sets_a_free_cell_still_covers():
+    for t in layouts(KCOV, 30, seed=1):
+        s = cover_sets(KCOV, t)
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            taken = rng.random(len(s.cells)) < 0.5
+            options = candidates(s, taken)
+            free = np.unique(s.set_of[~taken])
+            assert set(options) <= set(free)
+            for a in options:  # none inside another candidate
+                assert not any((s.sets[a] <= s.sets[b]).all() and a != b for b in options)
+            for f in free:  # every set a free cell covers lies inside a candidate
+                assert any((s.sets[f] <= s.sets[a]).all() for a in options)
+
+
+def test_a_set_whose_only_cell_is_taken_gives_way_to_its_largest_subsets():
+    for t in layouts(KCOV, 200, seed=2):
+        s = cover_sets(KCOV, t)
+        top = candidates(s, np.zeros(len(s.cells), bool))
+        lonely = [a for a in top if (s.set_of == a).sum() == 1 and s.sets[a].sum() >= 2]
+        if lonely:
+            break
+    else:
+        pytest.skip("no layout with a one-cell set of two targets")
+    a = lonely[0]
+    after = candidates(s, s.set_of == a)
+    assert a not in after
+    assert any((s.sets[b] <= s.sets[a]).all() and s.sets[b].sum() == s.sets[a].sum() - 1 for b in after)
+
+
+def test_a_plan_puts_the_uavs_on_distinct_cells_that_watch_what_they_chose():
+    planner = Planner(KCOV)
+    rng = np.random.default_rng(3)
+    batch = layouts(KCOV, 40, seed=3)
+
+    def choose(features):
+        valid = features[..., 0] > 0.5
+        return np.array([rng.choice(np.flatnonzero(row)) for row in valid])
+
+    goals, features, choices = planner.decode(batch, choose)
+    assert goals.shape == (40, KCOV.n_uavs, 2) and features.shape[-1] == FEATURES
+    radius_sq = engine.radius_sq_cells(KCOV.radius)
+    for e, t in enumerate(batch):
+        assert len({tuple(g) for g in goals[e]}) == KCOV.n_uavs
+        assert (choices[e] >= 0).all()
+        watched = engine.coverage(goals[e][None], np.ones((1, KCOV.n_uavs), bool), t[None], radius_sq)[0]
+        assert watched.any(1).all()  # every UAV watches at least one target
+
+
+def test_one_network_plays_any_team_size_and_grid():
+    net = CandidateQNetwork(32)
+    for sc in (KCOV, KCOV.replace(n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50)):
+        episodes = heldout.run(sc, AssignmentPolicy(net, sc), heldout.heldout_layouts(sc, 8, 0))
+        assert episodes.metrics["return"].shape == (8,)
+        assert (episodes.metrics["blocked_moves"] >= 0).all()
+
+
+def test_the_assign_learner_takes_no_teacher_and_no_per_uav_settings():
+    with pytest.raises(ConfigError, match="train.teacher"):
+        config.build(preset="paper-kcov", overrides=["train.learner=assign", "train.teacher=placement"])
+    with pytest.raises(ConfigError, match="agents"):
+        config.build(
+            preset="paper-kcov", overrides=["train.learner=assign", "train.teacher=none", "agents.uav_1.lr=0.01"]
+        )
+
+
+def test_learning_where_to_go_beats_the_untrained_plan_on_held_out_layouts():
+    sc = KCOV.replace(width=14, height=14, n_targets=4, n_uavs=3, max_steps=20, objective="k_coverage")
+    cfg = config.build(
+        preset="paper-kcov",
+        overrides=[
+            "train.learner=assign",
+            "train.teacher=none",
+            "train.episodes=1200",
+            "train.num_envs=32",
+            "train.updates_per_step=1",
+            "train.learning_starts=600",
+            "train.eval_every=0",
+            "agent.epsilon_decay_episodes=600",
+            "agent.epsilon_end=0.05",
+            "agent.lr=0.0005",
+            "agent.loss=huber",
+            "agent.hidden=[64]",
+        ],
+    )
+    cfg = dataclasses.replace(cfg, scenario=sc)
+    test = heldout.heldout_layouts(sc, 200, 2026)
+    torch.manual_seed(0)
+    before = heldout.run(sc, AssignmentPolicy(CandidateQNetwork(64), sc), test).k_coverage_ratio.mean()
+    result = train(cfg, progress=False)
+    after = heldout.run(sc, result.learner.policy(), test).k_coverage_ratio.mean()
+    assert after >= 0.9 and after >= before + 0.1, (before, after)
