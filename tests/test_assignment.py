@@ -33,7 +33,7 @@ def test_every_cell_that_covers_a_target_covers_exactly_its_set():
         s = cover_sets(KCOV, t)
         cells, covers = cover_matrix(KCOV, t)
         useful = covers.any(1)
-        assert len(s.cells) == useful.sum()
+        assert (s.cells == cells[useful]).all()
         assert (s.sets[s.set_of] == covers[useful]).all()
         assert len(np.unique(s.sets, axis=0)) == len(s.sets)
         assert (np.diff(s.sets.sum(1)) <= 0).all()  # the largest first
@@ -97,7 +97,7 @@ def test_one_network_plays_any_team_size_and_grid():
 
 
 def test_the_assign_learner_takes_no_teacher_and_no_per_uav_settings():
-    with pytest.raises(ConfigError, match="train.teacher"):
+    with pytest.raises(ConfigError, match=r"train\.teacher"):
         config.build(preset="paper-kcov", overrides=["train.learner=assign", "train.teacher=placement"])
     with pytest.raises(ConfigError, match="agents"):
         config.build(
@@ -131,3 +131,78 @@ def test_learning_where_to_go_beats_the_untrained_plan_on_held_out_layouts():
     result = train(cfg, progress=False)
     after = heldout.run(sc, result.learner.policy(), test).k_coverage_ratio.mean()
     assert after >= 0.9 and after >= before + 0.1, (before, after)
+
+
+TASKS = [
+    "train.learner=assign",
+    "train.teacher=none",
+    "scenario.layout=random",
+    "tasks.n_uavs=[2,8]",
+    "tasks.k=[1,3]",
+    "tasks.n_targets=[3,10]",
+    "tasks.size=[16,28]",
+]
+
+
+def test_tasks_are_drawn_from_their_ranges_with_k_never_above_n():
+    cfg = config.build(preset="paper-kcov", overrides=TASKS)
+    rng = np.random.default_rng(0)
+    drawn = [config.draw_task(cfg, rng)[1] for _ in range(300)]
+    assert all(2 <= s.n_uavs <= 8 and 1 <= s.k <= min(3, s.n_uavs) and 3 <= s.n_targets <= 10 for s in drawn)
+    assert all(16 <= s.width == s.height <= 28 and s.base_cell == (s.width // 2, s.width // 2) for s in drawn)
+    assert {s.n_uavs for s in drawn} == set(range(2, 9)) and {s.k for s in drawn} == {1, 2, 3}
+    assert all(s.max_steps == cfg.scenario.max_steps for s in drawn)  # not given: the scenario's
+    assert "[tasks]" in cfg.to_toml() and "[tasks]" not in config.build(preset="paper-kcov").to_toml()
+
+
+@pytest.mark.parametrize(
+    ("extra", "key", "words"),
+    [
+        (["tasks.n_uavs=[2,3]", "tasks.k=[4,5]"], "tasks.k", "more UAVs than the most tasks have"),
+        (["tasks.n_targets=[300,400]", "tasks.size=[10,12]"], "tasks.n_targets", "no task of the distribution"),
+        (["tasks.n_uavs=[50,60]", "tasks.size=[4,6]"], "tasks.n_uavs", "no task of the distribution"),
+        (["tasks.size=[9,3]"], "tasks.size", "low <= high"),
+        (["tasks.size=[3]"], "tasks.size", "low <= high"),
+        (["train.learner=shared"], "tasks", "only the assign learner"),
+        (["scenario.layout=fixed"], "tasks", "layout = 'random'"),
+        (["scenario.terminate_on_full_coverage=true"], "tasks", "ends together"),
+    ],
+)
+def test_a_task_distribution_that_cannot_be_met_is_refused_by_name(extra, key, words):
+    with pytest.raises(ConfigError, match=words) as caught:
+        config.build(preset="paper-kcov", overrides=[*TASKS, *extra])
+    assert caught.value.key == key
+
+
+def test_training_over_tasks_logs_each_episodes_task_and_plays_the_base_scenario(tmp_path):
+    overrides = [
+        *TASKS,
+        "tasks.size=[12,16]",
+        "tasks.max_steps=[10,14]",
+        "train.episodes=96",
+        "train.num_envs=8",
+        "train.learning_starts=40",
+        "train.eval_every=0",
+        "train.eval_episodes=4",
+        "train.updates_per_step=1",
+        "agent.hidden=[16]",
+        "agent.batch_size=16",
+    ]
+    cfg = config.build(preset="paper-kcov", overrides=overrides)
+    train(cfg, out=tmp_path / "run", progress=False)
+    rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert header[header.index("loss") + 1 : header.index("loss") + 6] == [
+        "task/n_uavs",
+        "task/k",
+        "task/n_targets",
+        "task/size",
+        "task/max_steps",
+    ]
+    assert sum(c.endswith("/blocked_moves") for c in header) == 8  # the largest team's columns
+    tasks = [dict(zip(header, r.split(","))) for r in rows[1:]]
+    for t in tasks:
+        n, steps = int(t["task/n_uavs"]), int(t["task/max_steps"])
+        assert int(t["steps"]) == steps and 10 <= steps <= 14
+        assert t[f"uav_{n - 1}/return"] != "" and (n == 8 or t[f"uav_{n}/return"] == "")
+    assert len({t["task/n_uavs"] for t in tasks}) > 1

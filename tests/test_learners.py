@@ -44,7 +44,7 @@ def quick(learner, *overrides):
     return dataclasses.replace(cfg, scenario=TWO)
 
 
-@pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
+@pytest.mark.parametrize("learner", ["independent", "shared", "vdn", "assign"])
 def test_each_learner_beats_random_play_at_k_coverage(learner):
     random = run_episodes(TWO, RandomPolicy(0), 300).summary()
     result = train(quick(learner), progress=False)
@@ -166,17 +166,21 @@ def test_acting_builds_no_optimiser_only_learning_does():
     from dqtcp.world.observation import observe
 
     base = ["train.num_envs=2", "train.learning_starts=2", "agent.batch_size=2", "agent.lr_end=0.0001"]
-    for learner in ("independent", "shared", "vdn"):
-        cfg = config.build(preset="paper-kcov", overrides=[*base, f"train.learner={learner}"])
+    for learner in ("independent", "shared", "vdn", "assign"):
+        overrides = [*base, f"train.learner={learner}", *(["train.teacher=none"] if learner == "assign" else [])]
+        cfg = config.build(preset="paper-kcov", overrides=overrides)
         trained = new_learner(cfg)
         owners = trained.agents if learner == "independent" else [trained.agent] if learner == "shared" else [trained]
         adams = [a._adam for a in owners]
         world = engine.World(cfg.scenario, batch=2, seed=0)
         rng = np.random.default_rng(0)
-        obs = observe(world)
-        actions, _ = trained.act(obs, 0, rng)
-        step = world.step(actions)
-        trained.store(obs, actions, step, observe(world))
+        done = False
+        while not done:  # the assign learner stores an episode's decisions when it ends
+            obs = observe(world)
+            actions, _ = trained.act(obs, 0, rng)
+            step = world.step(actions)
+            trained.store(obs, actions, step, observe(world))
+            done = bool(step.done.any())
         assert all(a._built is None for a in adams), learner
         assert trained.update(rng, episode=10**6) is not None
         assert all(g["lr"] == pytest.approx(1e-4) for a in adams for g in a.optimizer.param_groups), learner

@@ -99,19 +99,23 @@ def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
     assert demonstration_loss(q, torch.full((3,), NO_ADVICE), agent).item() == 0
 
 
-@pytest.mark.parametrize("learner", ["independent", "shared", "vdn"])
+@pytest.mark.parametrize("learner", ["independent", "shared", "vdn", "assign"])
 def test_the_memory_estimate_is_what_the_learner_allocates(learner):
     from dqtcp import config
     from dqtcp.learn.learners import make_learner
     from dqtcp.learn.memory import check_memory, memory_needed, replay_bytes, replay_layout
 
     cfg = config.build(
-        preset="paper-kcov", overrides=[f"train.learner={learner}", "train.buffer_size=999", "train.num_envs=3"]
+        preset="paper-kcov",
+        overrides=[f"train.learner={learner}", "train.buffer_size=999", "train.num_envs=3", "train.teacher=none"],
     )
     buffers = make_learner(cfg, 0).replays()
-    arrays = ReplayBuffer.FIELDS
-    held = sum(getattr(b, name).nbytes for b in buffers for name in arrays)
-    assert held == sum(replay_bytes(*spec) for spec in replay_layout(cfg))
+    held = sum(getattr(b, name).nbytes for b in buffers for name in type(b).FIELDS)
+    estimate = sum(replay_bytes(*spec) for spec in replay_layout(cfg))
+    if learner == "assign":  # decisions keep one copy of their candidates' features, the estimate two
+        assert held <= estimate <= 2 * held
+    else:
+        assert held == estimate
     assert memory_needed(cfg) > held
     check_memory(cfg, available=10 * memory_needed(cfg))
     with pytest.raises(ConfigError, match=r"train.buffer_size.*GiB of memory"):

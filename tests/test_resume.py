@@ -178,6 +178,7 @@ TEACHER = ("train.teacher=placement", "train.teacher_share=0.5", "train.teacher_
         ("shared", TEACHER),
         ("vdn", TEACHER),
         ("vdn", (*TEACHER, "train.teacher_advice=true")),
+        ("assign", ("train.learning_starts=40",)),
     ],
 )
 def test_multi_uav_learners_resume_exactly(learner, extra, tmp_path):
@@ -185,6 +186,34 @@ def test_multi_uav_learners_resume_exactly(learner, extra, tmp_path):
     assert dqtcp("none:0", "train", "--config", cfg, "--out", tmp_path / "whole") == 0
     run = tmp_path / "run"
     assert dqtcp("step:200", "train", "--config", cfg, "--out", run) == -signal.SIGKILL
+    assert dqtcp("write:1", "train", "--resume", run) == -signal.SIGKILL
+    assert dqtcp("none:0", "train", "--resume", run) == 0
+    assert_same_run(tmp_path / "whole", run)
+
+
+@pytest.mark.slow
+def test_training_over_a_distribution_of_tasks_resumes_exactly(tmp_path):
+    """Every round of episodes draws a new task (team size, targets, grid, length); a resumed run
+    draws the same ones and plays each on the same world."""
+    tasks = ("tasks.n_uavs=[2,3]", "tasks.n_targets=[1,3]", "tasks.size=[5,7]", "tasks.max_steps=[8,12]")
+    cfg = write_config(
+        tmp_path / "run.toml",
+        TWO.replace(layout="random"),
+        "train.learner=assign",
+        "train.episodes=120",
+        "train.learning_starts=40",
+        "scenario.layout=random",
+        *tasks,
+    )
+    assert dqtcp("none:0", "train", "--config", cfg, "--out", tmp_path / "whole") == 0
+    rows = (tmp_path / "whole" / "metrics.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    drawn = {
+        tuple(r.split(",")[header.index(f"task/{key}")] for key in ("n_uavs", "n_targets", "size")) for r in rows[1:]
+    }
+    assert len(drawn) > 3  # the tasks really change
+    run = tmp_path / "run"
+    assert dqtcp("step:150", "train", "--config", cfg, "--out", run) == -signal.SIGKILL
     assert dqtcp("write:1", "train", "--resume", run) == -signal.SIGKILL
     assert dqtcp("none:0", "train", "--resume", run) == 0
     assert_same_run(tmp_path / "whole", run)

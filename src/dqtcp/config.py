@@ -231,7 +231,45 @@ class TrainConfig:
         require(1 <= self.threads <= 256, "train.threads", f"must be in [1, 256], got {self.threads}")
 
 
-SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train": TrainConfig}
+TASK_KEYS = ("n_uavs", "k", "n_targets", "size", "max_steps")
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """A distribution of tasks to train one policy on: each setting given as [low, high] is drawn
+    uniformly (integers, both ends included) for every round of episodes; the others stay the
+    scenario's. ``size`` is the grid's width and height, with the base at its centre."""
+
+    n_uavs: tuple[int, ...] = setting((), "[low, high] UAVs per task (empty: the scenario's)")
+    k: tuple[int, ...] = setting((), "[low, high] coverage level per task, never above the task's n_uavs")
+    n_targets: tuple[int, ...] = setting((), "[low, high] targets per task")
+    size: tuple[int, ...] = setting((), "[low, high] grid width = height per task, the base at its centre")
+    max_steps: tuple[int, ...] = setting((), "[low, high] steps per episode per task")
+
+    def __post_init__(self) -> None:
+        for key in TASK_KEYS:
+            span = getattr(self, key)
+            require(
+                span == () or (len(span) == 2 and 1 <= span[0] <= span[1]),
+                f"tasks.{key}",
+                f"must be [low, high] with 1 <= low <= high, got {list(span)}",
+            )
+
+    @property
+    def active(self) -> bool:
+        """Whether training draws tasks at all."""
+        return any(getattr(self, key) for key in TASK_KEYS)
+
+    def span(self, key: str, scenario: Scenario) -> tuple[int, int]:
+        """The [low, high] of ``key``, the scenario's own value where none is given."""
+        given = getattr(self, key)
+        if given:
+            return int(given[0]), int(given[1])
+        value = scenario.width if key == "size" else int(getattr(scenario, key))
+        return value, value
+
+
+SECTIONS: dict[str, type] = {"scenario": Scenario, "agent": AgentConfig, "train": TrainConfig, "tasks": TaskConfig}
 PER_AGENT = "agents"
 
 
@@ -249,6 +287,8 @@ class RunConfig:
     preset: str = "paper-single"
     agents: tuple[AgentConfig, ...] = ()
     """Each UAV's own learning parameters (empty: every UAV uses ``agent``)."""
+    tasks: TaskConfig = TaskConfig()
+    """The distribution of tasks training draws from (inactive: the scenario alone)."""
 
     def __post_init__(self) -> None:
         """The rules that tie settings of different tables together, checked here so that a config (and
@@ -269,13 +309,19 @@ class RunConfig:
                 "the shared learner has one network and one set of parameters; per-UAV settings need learner "
                 "'independent' (or 'vdn' for exploration)",
             )
+        if self.tasks.active:
+            _check_tasks(self)
         if learner == "assign":
             require(
                 self.train.teacher == "none",
                 "train.teacher",
                 "the assign learner plans whole placements and has no use for a teacher's moves; set it to 'none'",
             )
-            require(not self.agents, PER_AGENT, "the assign learner has one network for the team; per-UAV settings do not apply")
+            require(
+                not self.agents,
+                PER_AGENT,
+                "the assign learner has one network for the team; per-UAV settings do not apply",
+            )
         if learner == "vdn":
             for i, own in enumerate(self.agents):
                 changed = [
@@ -289,6 +335,11 @@ class RunConfig:
                     f"the vdn learner has one joint update; per-UAV settings are limited to {', '.join(EXPLORATION_KEYS)}",
                 )
 
+    @property
+    def max_uavs(self) -> int:
+        """The most UAVs a world of this run holds: the scenario's, or the largest task's."""
+        return self.tasks.span("n_uavs", self.scenario)[1] if self.tasks.active else self.scenario.n_uavs
+
     def agent_for(self, index: int) -> AgentConfig:
         """The learning parameters of UAV ``index``."""
         return self.agents[index] if self.agents else self.agent
@@ -297,6 +348,8 @@ class RunConfig:
         """The resolved configuration as TOML, every value explicit."""
         lines = [f'preset = "{self.preset}"', ""]
         for name in SECTIONS:
+            if name == "tasks" and not self.tasks.active:
+                continue
             lines.append(f"[{name}]")
             table = settings.to_mapping(getattr(self, name))
             if name == "scenario":
@@ -313,6 +366,68 @@ class RunConfig:
                 lines.extend(f"{key} = {toml_value(value)}" for key, value in changed.items())
                 lines.append("")
         return "\n".join(lines)
+
+
+def _check_tasks(config: RunConfig) -> None:
+    """A task distribution must suit its learner and hold at least one valid task: the largest grid
+    with the fewest UAVs and targets and the lowest k is the easiest to satisfy, so it is built."""
+    sc = config.scenario
+    require(
+        config.train.learner == "assign",
+        "tasks",
+        f"only the assign learner has a network that fits every team size; train.learner is {config.train.learner!r}",
+    )
+    require(sc.layout == "random", "tasks", "tasks draw their layouts at random: set scenario.layout = 'random'")
+    require(
+        not sc.terminate_on_full_coverage,
+        "tasks",
+        "a round of episodes ends together, so tasks need scenario.terminate_on_full_coverage = false",
+    )
+    t = config.tasks
+    (n_low, n_high), (k_low, _), (m_low, _), (_, size) = (
+        t.span(key, sc) for key in ("n_uavs", "k", "n_targets", "size")
+    )
+    require(k_low <= n_high, "tasks.k", f"every k from {k_low} needs more UAVs than the most tasks have ({n_high})")
+    try:
+        task(config, {"n_uavs": n_low, "k": min(k_low, n_low), "n_targets": m_low, "size": size})
+    except ConfigError as exc:
+        key = {"width": "size", "height": "size", "base": "size", "targets": "n_targets"}.get(exc.key, exc.key)
+        where = f"tasks.{key}" if key in TASK_KEYS else f"tasks ({exc.key})"
+        raise ConfigError(where, f"no task of the distribution is valid: {exc.problem}") from None
+
+
+def draw_task(config: RunConfig, rng: Any) -> tuple[dict[str, int], Scenario]:
+    """One task of the distribution (its drawn values and its scenario), from a numpy Generator: each
+    given setting uniform in its [low, high], k at most the task's n_uavs; a draw that makes no valid
+    scenario is drawn again."""
+    t, sc = config.tasks, config.scenario
+    for _ in range(1000):
+        values = {
+            key: int(rng.integers(low, high + 1))
+            for key in TASK_KEYS
+            if key != "k" and getattr(t, key)
+            for low, high in [t.span(key, sc)]
+        }
+        n = values.get("n_uavs", sc.n_uavs)
+        if t.k:
+            low, high = t.span("k", sc)
+            if low > n:
+                continue
+            values["k"] = int(rng.integers(low, min(high, n) + 1))
+        try:
+            return values, task(config, values)
+        except ConfigError:
+            continue
+    raise ConfigError("tasks", "1000 draws in a row gave no valid task; narrow the ranges")
+
+
+def task(config: RunConfig, values: Mapping[str, int]) -> Scenario:
+    """The scenario of one task: the config's scenario with the drawn ``values`` put in."""
+    changes: dict[str, Any] = {key: int(v) for key, v in values.items() if key != "size"}
+    if "size" in values:
+        size = int(values["size"])
+        changes.update(width=size, height=size, base=(size // 2, size // 2))
+    return config.scenario.replace(**changes)
 
 
 def toml_value(value: Any) -> str:
@@ -433,6 +548,7 @@ def build(
     scenario = scenario_mod.from_mapping(tables["scenario"], base=scenario_mod.preset(name))
     agent = settings.from_mapping(AgentConfig, tables["agent"], section="agent")
     train = settings.from_mapping(TrainConfig, tables["train"], section="train")
+    tasks = settings.from_mapping(TaskConfig, tables["tasks"], section="tasks")
     agents: tuple[AgentConfig, ...] = ()
     if per_agent:
         uavs = [f"uav_{i}" for i in range(scenario.n_uavs)]
@@ -445,7 +561,7 @@ def build(
             settings.from_mapping(AgentConfig, per_agent.get(u, {}), section=f"{PER_AGENT}.{u}", base=agent)
             for u in uavs
         )
-    return RunConfig(scenario=scenario, agent=agent, train=train, preset=name, agents=agents)
+    return RunConfig(scenario=scenario, agent=agent, train=train, preset=name, agents=agents, tasks=tasks)
 
 
 def load(path: Path | None = None, preset: str | None = None, overrides: Iterable[str] = ()) -> RunConfig:

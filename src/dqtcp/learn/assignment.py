@@ -1,13 +1,15 @@
-"""Who watches what: a DQN whose actions are the layout's cover sets (``train.learner = "assign"``).
+"""Who watches what: a DQN whose actions are sets of targets to watch (``train.learner = "assign"``).
 
-k-coverage is a question of which UAVs watch which targets. A *cover set* is a set of targets that
-one cell covers and no cell covers more of; a useful placement puts every UAV on a cell of one. At the
-start of an episode the team's plan is decoded one UAV after another: UAV i rates every cover set with
-the choices of UAVs 0..i-1 in view (how many UAVs each target already has), takes the best, and heads
-for the nearest free cell of it. The ratings are Q-values: the decisions of one episode are a short
-chain whose one reward, after the last UAV's choice, is the episode's learning return (the team reward
+k-coverage is a question of which UAVs watch which targets, and a cell is worth only the set of
+targets it covers. At the start of an episode the team's plan is decoded one UAV after another: UAV i
+rates every candidate set (the largest sets a cell no earlier UAV took still covers) with the choices
+of UAVs 0..i-1 in view (how many UAVs each target already has), takes the best, and claims the free
+cell of it nearest its start. The ratings are Q-values: the decisions of one episode are a short chain
+whose one reward, after the last UAV's choice, is the episode's learning return (the team reward
 summed over the episode, under the scenario's objective), so TD learning finds what each choice leads
-to, travel and blocking included. The flight is the placement baseline's (:meth:`PlacementPolicy.fly`).
+to, travel and blocking included. The plan's cells then go to the UAVs by the shortest total way and
+the placement baseline's pilot flies them there (:meth:`PlacementPolicy.fly`): this learner chooses
+places, not moves.
 
 No weight depends on the grid, the number of UAVs or of targets: a candidate is described by shares,
 counts and times, and the candidates see each other through attention, so one network plays any team
@@ -26,7 +28,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from dqtcp.config import RunConfig
+from dqtcp.config import AgentConfig, RunConfig
 from dqtcp.judge.oracle import cover_matrix
 from dqtcp.judge.policies import CACHED_LAYOUTS, PlacementPolicy, grid_distances
 from dqtcp.learn.dqn import (
@@ -351,32 +353,45 @@ class AssignmentLearner:
     def __init__(self, config: RunConfig, seed: int) -> None:
         sc, ac, tc = config.scenario, config.agent, config.train
         self.config = config
-        self.n = sc.n_uavs
-        self.scale = _return_scale(config)
+        self.n = config.max_uavs
+        cap = candidate_cap(sc.replace(n_targets=config.tasks.span("n_targets", sc)[1]))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.online = CandidateQNetwork(ac.hidden[0])
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self._adam = LazyAdam(self.online.parameters(), ac.lr)
-        self.planner = Planner(sc, candidate_cap(sc))
-        self.pilot = PlacementPolicy(sc)
-        self.replay = DecisionReplay(tc.buffer_size, candidate_cap(sc))
+        self.cap = cap
+        self.replay = DecisionReplay(tc.buffer_size, cap)
         b = tc.num_envs
         self.planned = np.zeros(b, dtype=bool)
         self.goals = np.zeros((b, self.n, 2), dtype=np.int64)
-        self.features = np.zeros((b, self.n, candidate_cap(sc), FEATURES), dtype=np.float32)
+        self.features = np.zeros((b, self.n, cap, FEATURES), dtype=np.float32)
         self.choices = np.full((b, self.n), -1, dtype=np.int64)
         self.returns = np.zeros(b, dtype=np.float64)
         self.updates = 0
+        self._tasks: dict[Scenario, tuple[Planner, PlacementPolicy]] = {}
+        self.task(sc)
+
+    def task(self, scenario: Scenario) -> None:
+        """Plan and fly on ``scenario`` from now on (a task of the run's distribution); its returns are
+        learned in its own units, so tasks of every size weigh alike."""
+        if scenario not in self._tasks:
+            if len(self._tasks) >= 64:
+                self._tasks.clear()
+            self._tasks[scenario] = (Planner(scenario, self.cap), PlacementPolicy(scenario))
+        self.scenario = scenario
+        self.planner, self.pilot = self._tasks[scenario]
+        self.scale = _return_scale(self.config.agent, scenario)
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         epsilon = linear_epsilon(self.config.agent, episode)
         starting = np.flatnonzero(~self.planned)
+        n = self.scenario.n_uavs
         if len(starting):
-            _, layouts, _ = decode(obs[starting], self.config.scenario)
+            _, layouts, _ = decode(obs[starting], self.scenario)
             greedy = _greedy(self.online)
 
             def explore(features: NDArray[np.float32]) -> NDArray[np.int64]:
@@ -386,10 +401,12 @@ class AssignmentLearner:
                 return np.where(rng.random(len(picks)) < epsilon, random, picks)
 
             goals, features, choices = self.planner.decode(layouts, explore)
-            self.goals[starting], self.features[starting], self.choices[starting] = goals, features, choices
+            self.goals[starting, :n], self.features[starting, :n] = goals, features
+            self.choices[starting] = -1
+            self.choices[starting, :n] = choices
             self.returns[starting] = 0.0
             self.planned[starting] = True
-        return self.pilot.fly(obs, self.goals), [epsilon] * self.n
+        return self.pilot.fly(obs, self.goals[:, :n]), [epsilon] * self.n
 
     def store(
         self,
@@ -469,8 +486,6 @@ def _trimmed(features: NDArray[np.float32]) -> torch.Tensor:
     return torch.from_numpy(features[:, : used[-1] + 1 if len(used) else 1])
 
 
-def _return_scale(config: RunConfig) -> float:
+def _return_scale(agent: AgentConfig, scenario: Scenario) -> float:
     """Returns are learned in units of the largest a step can earn, times the steps: within [-1, 1]."""
-    sc = config.scenario
-    scale = config.agent.reward_scale or 1.0 / sc.max_abs_step_reward
-    return scale / sc.max_steps
+    return (agent.reward_scale or 1.0 / scenario.max_abs_step_reward) / scenario.max_steps

@@ -21,10 +21,11 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from dqtcp.config import RunConfig
+from dqtcp.config import RunConfig, draw_task, task
 from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingInterrupted
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.policies import PlacementPolicy
+from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.learners import Learner, make_learner
 from dqtcp.learn.memory import check_memory
 from dqtcp.learn.replay import NO_ADVICE
@@ -119,7 +120,7 @@ class LoopState:
 
 def seeds(seed: int) -> dict[str, int]:
     """Independent seeds for each random stream of a run, all derived from one."""
-    names = ("world", "act", "replay", "eval", "agents", "teacher")
+    names = ("world", "act", "replay", "eval", "agents", "teacher", "tasks")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {name: int(child.generate_state(1)[0]) for name, child in zip(names, children)}
 
@@ -228,6 +229,11 @@ class Trainer:
         check_memory(config)
         self.world = engine.World(sc, batch=tc.num_envs, seed=self.seed["world"])
         self.learner = new_learner(config)
+        self.task_rng = np.random.default_rng(self.seed["tasks"])
+        self.task: dict[str, int] | None = None
+        """The drawn settings of the task the world plays now (None: the scenario itself)."""
+        if config.tasks.active:
+            self._new_task()
         self.teacher = (
             PlacementPolicy(sc, sc.objective, rematch=tc.teacher_advice) if tc.teacher == "placement" else None
         )
@@ -238,7 +244,7 @@ class Trainer:
             next_checkpoint=tc.checkpoint_every or tc.episodes,
             teaching=np.zeros(tc.num_envs, dtype=bool),
             visits=np.zeros((sc.width, sc.height), dtype=np.int64),
-            losses=[math.nan] * sc.n_uavs,
+            losses=[math.nan] * config.max_uavs,
         )
         self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
         self.out: Path | None = None
@@ -275,7 +281,11 @@ class Trainer:
                 actions, epsilons = learner.act(obs, episode, self.act_rng)
                 advice = self._advice(obs, actions)
                 step = world.step(actions)
-                np.add.at(self.loop.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
+                if (
+                    world.scenario.width == self.config.scenario.width
+                    and world.scenario.height == self.config.scenario.height
+                ):
+                    np.add.at(self.loop.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
                 next_obs = observe(world)
                 learner.store(obs, actions, step, next_obs, advice)
 
@@ -283,6 +293,8 @@ class Trainer:
                     self._log_episodes(step.done, epsilons)
                     world.reset(step.done)
                     self._draw_teaching(step.done)
+                    if self.task is not None and step.done.all():  # a round ends together: the next task
+                        world = self._new_task()
                     next_obs = observe(world)
                     bar.update(int(step.done.sum()))
                     bar.set_postfix(ret=f"{np.mean(self.loop.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
@@ -326,6 +338,18 @@ class Trainer:
             )
         return result
 
+    def _new_task(self, values: dict[str, int] | None = None) -> engine.World:
+        """A world of B environments on the next task of the distribution (or on the task ``values``)."""
+        if values is None:
+            values, scenario = draw_task(self.config, self.task_rng)
+        else:
+            scenario = task(self.config, values)
+        self.task = values
+        self.world = engine.World(scenario, batch=self.config.train.num_envs, seed=int(self.task_rng.integers(2**62)))
+        if isinstance(self.learner, AssignmentLearner):  # the config allows tasks for it alone
+            self.learner.task(scenario)
+        return self.world
+
     def _advice(self, obs: NDArray[np.float32], actions: NDArray[np.int64]) -> NDArray[np.int64] | None:
         """The teacher's actions (NO_ADVICE where it gives none), put in ``actions`` where it drives."""
         if self.teacher is None:
@@ -355,7 +379,8 @@ class Trainer:
             self.loop.recent = [*self.loop.recent, row["return"]][-100:]
             if self.writer is not None:
                 uavs = {name: values[env].tolist() for name, values in per_uav.items()}
-                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.loop.losses)
+                task = self.world.scenario if self.task is not None else None
+                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.loop.losses, task)
 
     def _check_finite(self, losses: list[float]) -> None:
         bad = next(((i, v) for i, v in enumerate(losses) if not math.isfinite(v)), None)
@@ -416,11 +441,13 @@ class Trainer:
         return {
             **self.loop.saved(self.result),
             "world": self.world.state_dict(),
+            "task": self.task,
             "replay": [b.state_dict() for b in self.learner.replays()] if keep_replay else None,
             "rngs": {
                 "act": self.act_rng.bit_generator.state,
                 "replay": self.replay_rng.bit_generator.state,
                 "teacher": self.teacher_rng.bit_generator.state,
+                "tasks": self.task_rng.bit_generator.state,
                 "torch": torch.get_rng_state(),
             },
         }
@@ -429,6 +456,8 @@ class Trainer:
         """Restore the learner's ``state`` and the ``training`` state of :meth:`training_state`."""
         self.learner.load_state_dict(state)
         self.loop.restore(training, self.result)
+        if self.task is not None:
+            self._new_task({key: int(v) for key, v in training["task"].items()})
         self.world.load_state_dict(training["world"])
         replays = self.learner.replays()
         if training["replay"] is not None:
@@ -441,6 +470,8 @@ class Trainer:
         rngs = training["rngs"]
         self.act_rng.bit_generator.state = rngs["act"]
         self.replay_rng.bit_generator.state = rngs["replay"]
+        if self.task is not None:
+            self.task_rng.bit_generator.state = rngs["tasks"]
         if "teacher" in rngs:  # checkpoints from before teachers have neither
             self.teacher_rng.bit_generator.state = rngs["teacher"]
             self.loop.teaching = np.asarray(training["loop"]["teaching"], dtype=bool).copy()

@@ -31,10 +31,11 @@ from typing import Any
 import numpy as np
 
 from dqtcp import config as config_mod
-from dqtcp.config import RunConfig
+from dqtcp.config import TASK_KEYS, RunConfig
 from dqtcp.errors import DqtcpError, RunError
 from dqtcp.rundir.lock import LOCK_NAME, WriterLock, writing
 from dqtcp.world import metrics
+from dqtcp.world.scenario import Scenario
 
 EPISODE_COLUMNS = ("episode", *metrics.EPISODE, "epsilon", "loss")
 TEMPORARY_PREFIX = ".tmp-"
@@ -198,9 +199,12 @@ class RunWriter:
         self._metrics_csv = csv.writer(self._metrics)
         self._eval = (self.folder / "eval.csv").open(mode, newline="", encoding="utf-8")
         self._eval_csv = csv.writer(self._eval)
+        # Over a distribution of tasks a row has as many UAV columns as the largest team, empty beyond its own.
+        self.n_uavs = config.max_uavs
+        self.task_columns = [f"task/{key}" for key in TASK_KEYS] if config.tasks.active else []
         if resume_from is None:
-            per_uav = [f"uav_{i}/{c}" for i in range(config.scenario.n_uavs) for c in AGENT_COLUMNS]
-            self._metrics_csv.writerow([*EPISODE_COLUMNS, *per_uav])
+            per_uav = [f"uav_{i}/{c}" for i in range(self.n_uavs) for c in AGENT_COLUMNS]
+            self._metrics_csv.writerow([*EPISODE_COLUMNS, *self.task_columns, *per_uav])
             self._eval_csv.writerow(EVAL_COLUMNS)
         self._tb: Any = None
         if config.train.tensorboard:
@@ -221,15 +225,24 @@ class RunWriter:
         uavs: dict[str, list[float]],
         epsilons: list[float],
         losses: list[float],
+        task: Scenario | None = None,
     ) -> None:
-        """Append one training episode's metrics, the team's and each UAV's (columns ``uav_i/...``)."""
+        """Append one training episode's metrics, the team's, its task's (columns ``task/...``, over a
+        distribution of tasks) and each UAV's (columns ``uav_i/...``)."""
         values = {**row, "episode": episode, "epsilon": float(np.mean(epsilons)), "loss": float(np.mean(losses))}
         own = [
             _fmt(v)
-            for i in range(self.config.scenario.n_uavs)
-            for v in (uavs["return"][i], uavs["blocked_moves"][i], epsilons[i], losses[i])
+            for i in range(self.n_uavs)
+            for v in (
+                (uavs["return"][i], uavs["blocked_moves"][i], epsilons[i], losses[i])
+                if i < len(uavs["return"])
+                else (math.nan,) * len(AGENT_COLUMNS)
+            )
         ]
-        self._metrics_csv.writerow([_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + own)
+        drawn = [str(task.width if key == "size" else getattr(task, key)) if task else "" for key in TASK_KEYS]
+        self._metrics_csv.writerow(
+            [_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + (drawn if self.task_columns else []) + own
+        )
         if self._tb is not None:
             for name in (*metrics.EPISODE, "epsilon"):
                 self._tb.add_scalar(f"charts/{name}", values[name], episode)
