@@ -412,7 +412,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
     ]
     (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
     if args.json:
-        print(_json({"run": str(args.run), "layouts": source, "seed": args.seed, **summary}))
+        print(_json({"run": str(args.run), "source": source, "seed": args.seed, **summary}))
     else:
         _print_table(
             {k: v for k, v in summary.items() if k != "score"},
