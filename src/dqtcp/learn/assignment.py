@@ -33,9 +33,11 @@ from dqtcp.judge.oracle import cover_matrix
 from dqtcp.judge.policies import CACHED_LAYOUTS, PlacementPolicy, grid_distances
 from dqtcp.learn.dqn import (
     LazyAdam,
+    chosen,
     gradient_step,
     learning_rate,
     linear_epsilon,
+    next_values,
     set_learning_rate,
     sync_targets,
     td_loss,
@@ -435,12 +437,9 @@ class AssignmentLearner:
             x, x_next = _trimmed(self.replay.features[rows]), _trimmed(self.replay.features[following])
             last = torch.from_numpy(self.replay.last[rows])
             target = torch.from_numpy(self.replay.rewards[rows])
-            with torch.no_grad():
-                best = self.online(x_next).argmax(-1, keepdim=True) if ac.double else None
-                q_next = self.target(x_next)
-                value = q_next.gather(1, best).squeeze(1) if best is not None else q_next.max(-1).values
-                target = target + torch.where(last, 0.0, value)
-            q = self.online(x).gather(1, torch.from_numpy(self.replay.actions[rows])[:, None]).squeeze(1)
+            value = next_values(self.online, self.target, x_next, ac.double)
+            target = target + torch.where(last, 0.0, value)
+            q = chosen(self.online(x), torch.from_numpy(self.replay.actions[rows]))
             total += gradient_step(optimizer, td_loss(q, target, ac.loss), self.online.parameters(), ac.grad_clip)
             self.updates += 1
             sync_targets([self.online], [self.target], ac, self.updates)
