@@ -14,6 +14,7 @@ import numpy as np
 from dqtcp.config import RunConfig
 from dqtcp.errors import ConfigError
 from dqtcp.judge.policies import index_shape
+from dqtcp.learn.decisions import FEATURES, candidate_cap
 from dqtcp.world.observation import obs_shape
 
 
@@ -43,8 +44,6 @@ def replay_layout(config: RunConfig) -> list[ReplaySpec]:
     if tc.learner == "vdn":
         return [(tc.buffer_size, tc.num_envs, (sc.n_uavs, *shape), (sc.n_uavs,))]
     if tc.learner == "assign":  # decisions, each with its candidates' features (counted twice: an upper bound)
-        from dqtcp.learn.assignment import FEATURES, candidate_cap  # it builds on the replay, which needs this module
-
         return [(tc.buffer_size, 1, (candidate_cap(sc), FEATURES), ())]
     return [(tc.buffer_size, tc.num_envs, shape, ())] * sc.n_uavs
 
