@@ -125,6 +125,7 @@ def test_a_team_plot_draws_the_placement_bound_and_render_writes_a_still(tmp_pat
     assert main(["train", "--preset", "paper-kcov", "--episodes", "16", "--quiet", "--out", str(run)]) == 0
     assert main(["plot", str(run), "--out", str(tmp_path / "plots"), "--format", "svg"]) == 0
     assert "bound: the best placement every step (3000)" in (tmp_path / "plots" / "reward.svg").read_text()
+    assert "oracle maximum, reachable at step 30 (100%)" in (tmp_path / "plots" / "kcoverage.svg").read_text()
     still = tmp_path / "end.png"
     assert main(["render", str(run), "--frame", "30", "--out", str(still)]) == 0
     assert Image.open(still).size == (20 * PX, 20 * PX + HEADER_PX)

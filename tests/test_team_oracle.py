@@ -8,8 +8,9 @@ import pytest
 
 from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import run_episodes
+from dqtcp.judge.oracle import best_placement
 from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
-from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum
+from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum, reachable_k_covered
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
 
@@ -69,6 +70,23 @@ def test_no_policy_beats_it_and_the_k_coverage_objective_reaches_the_most_at_the
             assert episodes.metrics["return"].max() <= best.value + 1e-9
             assert (episodes.metrics["k_coverage"] * sc.n_targets).max() <= most.value + 1e-9
         assert most.k_covered_end >= best.k_covered_end and most.episode_return <= best.episode_return
+
+
+def test_the_reachable_k_coverage_equals_the_program_with_or_without_its_shortcut():
+    # With 8 steps the greedy episode reaches the static maximum on some layouts (the shortcut's proof);
+    # with 3 steps travel keeps the team from it on others, and the program must answer.
+    sc = Scenario(width=7, height=7, n_uavs=3, k=2, n_targets=3, radius=2.0, max_steps=8, layout="random")
+    paths = set()
+    for steps in (8, 3):
+        for targets in layouts(sc, 4, seed=steps):
+            short = sc.replace(max_steps=steps)
+            most = reachable_k_covered(short, targets)
+            assert most.optimal and most.value == episode_optimum(short, targets, "k_coverage").value
+            assert most.value == most.k_covered_end
+            paths.add(most.value == best_placement(short, targets, "k_coverage").k_covered)
+    assert paths == {True, False}
+    most = reachable_k_covered(preset("paper-kcov"))  # at once, where the program takes about a minute
+    assert most.optimal and most.value == 5 and most.seconds < 10
 
 
 def test_a_time_limit_reports_the_bound_and_the_gap():

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
 from dqtcp.judge.policies import Policy
-from dqtcp.judge.team_oracle import TeamPlan, episode_optimum
+from dqtcp.judge.team_oracle import TeamPlan, episode_optimum, reachable_k_covered
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.metrics import TEAM, mean_interval
@@ -45,7 +45,7 @@ class TeamOptima:
         rows = []
         for layout in tqdm(layouts, desc="episode optima", unit="layout", disable=not progress, leave=False):
             best = _team_plan(scenario, layout.tobytes(), "reward", time_limit)
-            most = _team_plan(scenario, layout.tobytes(), "k_coverage", time_limit)
+            most = _most_k_covered(scenario, layout.tobytes(), time_limit)
             rows.append(
                 (best.value, best.bound, most.k_covered_end / max(1, scenario.n_targets), best.optimal and most.optimal)
             )
@@ -204,3 +204,9 @@ def _k_max(scenario: Scenario, layout: bytes) -> float:
 def _team_plan(scenario: Scenario, layout: bytes, objective: str, time_limit: float) -> TeamPlan:
     """A layout's team episode plan, kept: a policy and its baselines are judged on the same layouts."""
     return episode_optimum(scenario, _layout(scenario, layout), objective=objective, time_limit=time_limit)
+
+
+@functools.lru_cache(maxsize=1024)
+def _most_k_covered(scenario: Scenario, layout: bytes, time_limit: float) -> TeamPlan:
+    """A layout's reachable end k-coverage and a plan reaching it, kept like the episode optimum."""
+    return reachable_k_covered(scenario, _layout(scenario, layout), time_limit=time_limit)

@@ -241,6 +241,27 @@ def episode_optimum(
     return TeamPlan(value, bound, plan, episode_return, k_end, time.perf_counter() - started)
 
 
+def reachable_k_covered(
+    scenario: Scenario, targets: NDArray[np.integer] | None = None, time_limit: float = 60.0
+) -> TeamPlan:
+    """The most targets any team can k-cover at the last step of an episode (the reachable maximum of
+    the paper's Fig. 6), with a plan that reaches it.
+
+    No step k-covers more than the best static placement, so a greedy baseline's episode that ends at
+    that maximum proves it at once; only where it does not is the k-coverage program solved (unlike
+    :func:`episode_optimum`, ties are not then broken by return).
+    """
+    _check(scenario)
+    started = time.perf_counter()
+    layout = _layout(scenario, targets)
+    static = best_placement(scenario, layout, "k_coverage").k_covered
+    plan = _greedy_plan(scenario, layout, "k_coverage")
+    episode_return, k_end = _replay(scenario, layout, plan)
+    if k_end >= static:
+        return TeamPlan(float(k_end), float(static), plan, episode_return, k_end, time.perf_counter() - started)
+    return episode_optimum(scenario, layout, "k_coverage", time_limit)
+
+
 def _reachable(options: list[list[tuple[int, int]]], starts: list[int], steps: int) -> NDArray[np.bool_]:
     reach = np.zeros((steps + 1, len(options)), dtype=bool)
     reach[0, starts] = True

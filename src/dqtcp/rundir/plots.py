@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,49 @@ def run_k_max(folder: Path) -> float | None:
         value = json.loads(summary.read_text()).get("final", {}).get("k_coverage_max")
         return float(value) if value is not None else None
     return None
+
+
+REACH_SECONDS = 10.0
+"""The time the k-coverage program gets in ``plot`` (the shortcut of
+:func:`dqtcp.judge.team_oracle.reachable_k_covered` answers most layouts at once)."""
+
+
+def run_k_reachable(folder: Path) -> tuple[float, bool] | None:
+    """The largest fraction of targets any team can k-cover at the last step of a run's episodes, travel
+    included, and whether that is proven (else it is the solver's bound); only for one fixed layout
+    without batteries, where the team episode program applies."""
+    from dqtcp.judge.team_oracle import reachable_k_covered
+
+    sc = load_config(folder).scenario
+    if (
+        sc.layout == "random"
+        or sc.battery > 0
+        or sc.energy_cost != 0
+        or sc.terminate_on_full_coverage
+        or not oracle.rewards_grow_with_coverage(sc)
+    ):
+        return None
+    plan = reachable_k_covered(sc, time_limit=REACH_SECONDS)
+    value = plan.value if plan.optimal else plan.bound
+    return value / max(1, sc.n_targets), plan.optimal
+
+
+def _k_lines(folders: list[Path], steps: int) -> list[tuple[float, str]]:
+    """Fig. 6's limits: the most any one step can k-cover, and the most a team reaches at the end."""
+    k_maxima = [run_k_max(f) for f in folders]
+    if any(k is None for k in k_maxima):
+        return []
+    static = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
+    reach = run_k_reachable(folders[0])  # plot averages runs of one setting, so of one layout
+    if reach is None:
+        return [(static, f"oracle maximum at any one step ({static:.0f}%)")]
+    value, proven = 100 * reach[0], reach[1]
+    if proven and abs(value - static) < 1e-9:
+        return [(static, f"oracle maximum, reachable at step {steps} ({static:.0f}%)")]
+    reached = (
+        f"reachable at step {steps} ({value:.0f}%)" if proven else f"reachable at step {steps}: at most {value:.0f}%"
+    )
+    return [(static, f"oracle maximum at any one step ({static:.0f}%)"), (value, reached)]
 
 
 def check_comparable(folders: list[Path], configs: list[RunConfig]) -> None:
@@ -110,11 +154,7 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     elif config.scenario.n_uavs > 1 and config.scenario.layout != "random":
         value = oracle.best_placement(config.scenario).step_reward * config.scenario.max_steps
         line = (value, f"bound: the best placement every step ({value:g})")
-    k_maxima = [run_k_max(f) for f in folders]
-    k_line = None
-    if all(k is not None for k in k_maxima):
-        value = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
-        k_line = (value, f"oracle maximum ({value:.0f}%)")
+    k_lines = _k_lines(folders, config.scenario.max_steps)
     evals = _evaluations(folders)
     eval_x = np.asarray(evals.get("episode", []))
 
@@ -131,7 +171,7 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
             ylabel="return (sum of team rewards)",
             title=f"Reward per episode: {title}",
             colours=("#9ab", "#136"),
-            line=line,
+            lines=[] if line is None else [line],
             points=(eval_x, np.asarray(evals.get("return", []))),
         ),
         _curve(
@@ -145,7 +185,7 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
             colours=("#9b9", "#263"),
             ylim=(-2, 102),
             clip=(0.0, 100.0),
-            line=k_line,
+            lines=k_lines,
             points=(eval_x, 100 * np.asarray(evals.get("k_coverage", []))),
         ),
     ]
@@ -222,12 +262,12 @@ def _curve(
     ylabel: str,
     title: str,
     colours: tuple[str, str],
-    line: tuple[float, str] | None = None,
+    lines: Sequence[tuple[float, str]] = (),
     ylim: tuple[float, float] | None = None,
     clip: tuple[float, float] | None = None,
     points: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Path:
-    """One per-episode curve with its moving average (and a reference line), saved to ``path``."""
+    """One per-episode curve with its moving average (and reference lines), saved to ``path``."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
@@ -251,8 +291,8 @@ def _curve(
     if points is not None and len(points[0]):
         several = "mean over runs, " if len(values) > 1 else ""
         ax.plot(*points, "o", color="#e80", ms=3.5, label=f"greedy policy ({several}evaluation)")
-    if line is not None:
-        ax.axhline(line[0], color="#c33", ls="--", lw=1.2, label=line[1])
+    for (value, text), style in zip(lines, ("--", ":")):
+        ax.axhline(value, color="#c33" if style == "--" else "#63a", ls=style, lw=1.2, label=text)
     if ylim is not None:
         ax.set_ylim(*ylim)
     ax.set_xlabel("episode")
