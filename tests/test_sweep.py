@@ -73,6 +73,19 @@ def test_grid_times_seeds_gives_one_ordinary_run_per_trial(tmp_path):
     assert t.config.scenario.radius == 2.0 and t.config.train.seed == 1 and t.config.train.episodes == 48
 
 
+def test_a_grid_too_long_for_a_file_name_gets_short_distinct_trial_folders(tmp_path):
+    keys = ("gamma", "tau", "epsilon_start", "epsilon_end", "lr_end", "grad_clip", "reward_scale")
+    grid = "".join(f'"agent.{key}" = [0.{"3" * 16}]\n' for key in keys)
+    path = sweep_file(tmp_path, f'seeds = [0]\n[grid]\n"agent.lr" = [0.0011111111111111, 0.0011111111111112]\n{grid}')
+    plan = sweep.load(path, out=tmp_path / "out")
+    names = [t.name for t in plan.trials]
+    assert len(set(names)) == 2 and all(len(n.encode()) <= sweep.NAME_BYTES for n in names)
+    assert all(n.startswith("agent.lr=0.00111111") and n.endswith(",seed=0") for n in names)
+    assert [t.name for t in sweep.load(path, out=tmp_path / "out").trials] == names  # a rerun finds them
+    for trial in plan.trials:
+        plan.trial_folder(trial).mkdir(parents=True)  # the file system takes the name
+
+
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
     """A four-trial sweep run with the local backend and two workers."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import fcntl
+import hashlib
 import itertools
 import json
 import os
@@ -160,9 +161,19 @@ def _flat(table: Any, where: str) -> dict[str, Any]:
     return out
 
 
+NAME_BYTES = 200
+"""The longest trial folder name: most file systems take 255 bytes, and a longer grid is shortened to
+its start, a hash of the whole name and the seed (the settings are in the trial's config.toml)."""
+
+
 def _name(setting: Mapping[str, Any], seed: int) -> str:
     parts = [f"{key.removeprefix('scenario.')}={_short(value)}" for key, value in setting.items()]
-    return ",".join([*parts, f"seed={seed}"])
+    name = ",".join([*parts, f"seed={seed}"])
+    if len(name.encode()) <= NAME_BYTES:
+        return name
+    digest = hashlib.sha256(name.encode()).hexdigest()[:16]
+    head = ",".join(parts).encode()[: NAME_BYTES - 40].decode(errors="ignore")
+    return f"{head}...{digest},seed={seed}"
 
 
 def _short(value: Any) -> str:
