@@ -1,19 +1,22 @@
-"""Energy: learned policies on energy-single and energy-kcov against the no-energy learner and the greedy baseline.
+"""Energy: learned policies on energy-single and energy-kcov against their limit, the no-energy learner and the greedy baseline.
 
-For each preset, trains the energy-aware learner (``examples/energy-*.toml``) and the same learner on
-the preset without batteries or energy cost (the "no-energy learner"). Then plays one episode of each
-policy: the energy learner and the greedy baseline on the preset, and the no-energy learner both
-without batteries (what it reaches there) and with them. Reports the k-coverage achievement at the
-end of the episode, the mean k-coverage over it, the energy spent and the UAVs lost. Writes
+For each preset and seed, trains the energy-aware learner (``examples/energy-*.toml``) and the same
+learner on the preset without batteries or energy cost (the "no-energy learner"). Then plays one
+episode of each policy: the energy learner and the greedy baseline on the preset, and the no-energy
+learner both without batteries (what it reaches there) and with them. Reports the k-coverage
+achievement at the end of the episode, the mean k-coverage over it, the energy spent, the UAVs lost
+and the return over the preset's limit: the exact optimum for one UAV (the battery DP), the placement
+bound for a team. Each is a mean over seeds with its 95% interval. Writes
 ``benchmarks/results/energy.md`` and ``energy.png``.
 
-    python -m benchmarks.energy              # about 20 minutes, two runs at a time
-    python -m benchmarks.energy --seeds 0 1  # about 40; trained runs are reused
+    python -m benchmarks.energy --seeds 0 1 2 3 4  # about 100 minutes, two runs at a time
+    python -m benchmarks.energy --seeds 0          # about 20; trained runs are reused
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +32,6 @@ def no_energy(scenario: Any) -> Any:
 
 def train_one(job: tuple[str, bool, int, str]) -> dict[str, Any]:
     name, energy, seed, out = job
-    import dataclasses
 
     import torch
 
@@ -70,12 +72,74 @@ def measure(scenario: Any, policy: Any) -> dict[str, float]:
     from dqtcp.judge.evaluate import run_episodes
 
     s = run_episodes(scenario, policy, 1).summary()
-    return {k: s[k] for k in ("k_coverage", "mean_k_coverage", "energy", "uavs_lost", "return")}
+    return {k: s[k] for k in KEYS}
+
+
+KEYS = ("k_coverage", "mean_k_coverage", "energy", "uavs_lost", "return")
+HEADS = ("k-coverage (end)", "mean k-coverage", "energy", "UAVs lost", "return")
+DIGITS = (2, 3, 0, 1, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Ruler:
+    """A scenario's limit: the exact optimum's episode (one UAV, the battery DP) or, for a team, only
+    the placement bound on the return (batteries ignored)."""
+
+    scenario: Any
+    best: dict[str, float] | None
+    """The exact optimum's own episode, where there is one."""
+    value: float
+    said: str
+
+    @property
+    def exact(self) -> bool:
+        return self.best is not None
+
+    def score(self, episode_return: float) -> float:
+        from dqtcp.world.engine import optimality_score
+
+        return float(optimality_score(episode_return, self.value, self.scenario))
+
+
+def limit(sc: Any) -> Ruler:
+    from dqtcp.judge import oracle
+    from dqtcp.judge.policies import OraclePolicy
+
+    if sc.n_uavs == 1:
+        best = measure(sc, OraclePolicy(sc))
+        return Ruler(
+            sc, best, best["return"], f"the exact optimum (a DP over cell, charge and step) is {best['return']:.0f}"
+        )
+    bound = oracle.best_placement(sc).step_reward * sc.max_steps
+    return Ruler(
+        sc,
+        None,
+        bound,
+        f"no exact optimum for a team here; the return is at most {bound:.0f} (the best placement every step)",
+    )
+
+
+def cell(values: list[float], digits: int) -> str:
+    """'mean ± half-width of the 95% interval' over seeds (the mean alone for one value)."""
+    import math
+
+    from dqtcp.world.metrics import mean_interval
+
+    mean, half = mean_interval(values)
+    return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument(
+        "--reference-seeds",
+        nargs="*",
+        default=[],
+        metavar="PRESET=SEEDS",
+        help="the no-energy learner's seeds for a preset, e.g. energy-kcov=0,1 or energy-kcov= for none "
+        "(default: --seeds)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/energy"))
     args = parser.parse_args()
@@ -83,106 +147,152 @@ def main() -> None:
     from dqtcp.learn.train import load_learner
     from dqtcp.world.scenario import preset
 
-    jobs = [(name, energy, seed, str(args.out)) for name in PRESETS for seed in args.seeds for energy in (True, False)]
+    reference = {name: list(args.seeds) for name in PRESETS}
+    for item in args.reference_seeds:
+        name, _, seeds = item.partition("=")
+        if name not in PRESETS:
+            parser.error(f"--reference-seeds: {name!r} is not one of {PRESETS}")
+        reference[name] = [int(v) for v in seeds.split(",") if v]
+    jobs = [
+        (name, energy, seed, str(args.out))
+        for name in PRESETS
+        for seed in args.seeds
+        for energy in (True, False)
+        if energy or seed in reference[name]
+    ]
     runs = run_jobs(
         train_one, jobs, args.workers, lambda r: f"{Path(r['folder']).name} in {float(r['minutes']):.1f} min"
     )
-    rows: list[dict[str, Any]] = []
+    rows: list[dict[str, Any]] = []  # one per policy and seed
     for name in PRESETS:
         sc = preset(name)
         for r in sorted((r for r in runs if r["name"] == name), key=lambda r: (r["seed"], not r["energy"])):
             _, learner = load_learner(Path(r["folder"]))
             policy = learner.policy()
-            if r["energy"]:
-                rows.append({"preset": name, "policy": "energy learner", "seed": r["seed"], **measure(sc, policy)})
-            else:
-                rows.append(
-                    {
-                        "preset": name,
-                        "policy": "no-energy learner, no batteries",
-                        "seed": r["seed"],
-                        **measure(no_energy(sc), policy),
-                    }
-                )
-                rows.append(
-                    {
-                        "preset": name,
-                        "policy": "no-energy learner, with batteries",
-                        "seed": r["seed"],
-                        **measure(sc, BatteryBlind(policy, sc)),
-                    }
-                )
+            played = (
+                [("energy learner", measure(sc, policy))]
+                if r["energy"]
+                else [
+                    ("no-energy learner, no batteries", measure(no_energy(sc), policy)),
+                    ("no-energy learner, with batteries", measure(sc, BatteryBlind(policy, sc))),
+                ]
+            )
+            rows += [{"preset": name, "policy": p, "seed": r["seed"], **m} for p, m in played]
         rows.append({"preset": name, "policy": "greedy baseline", "seed": "", **measure(sc, PlacementPolicy(sc))})
+        plain = no_energy(sc)
         rows.append(
             {
                 "preset": name,
                 "policy": "greedy baseline, no batteries",
                 "seed": "",
-                **measure(no_energy(sc), PlacementPolicy(no_energy(sc))),
+                **measure(plain, PlacementPolicy(plain)),
             }
         )
     lines = [
-        "| preset | policy | seed | k-coverage (end) | mean k-coverage | energy | UAVs lost | return |",
-        "|---|---|---|---|---|---|---|---|",
+        "| preset | policy | seeds | " + " | ".join(HEADS) + " | optimality score |",
+        "|---|---|---|" + "---|" * (len(HEADS) + 1),
     ]
-    for row in rows:
-        lines.append(
-            f"| {row['preset']} | {row['policy']} | {row['seed']} | {row['k_coverage']:.2f} | {row['mean_k_coverage']:.3f} "
-            f"| {row['energy']:.0f} | {row['uavs_lost']:.0f} | {row['return']:.0f} |"
-        )
-    kept = []
+    bullets, summary = [], []
     for name in PRESETS:
-        for seed in args.seeds:
-            mine = next(
-                r for r in rows if r["preset"] == name and r["policy"] == "energy learner" and r["seed"] == seed
+        rulers = {False: limit(preset(name)), True: limit(no_energy(preset(name)))}
+        same = rulers[False].value == rulers[True].value
+        bullets.append(f"{name}: {rulers[False].said}" + ("" if same else f"; without batteries, {rulers[True].said}"))
+        policies = dict.fromkeys(r["policy"] for r in rows if r["preset"] == name)
+        groups = [(p, [r for r in rows if r["preset"] == name and r["policy"] == p]) for p in policies]
+        if rulers[False].best is not None:
+            groups.append(("exact optimum", [{"seed": "", **rulers[False].best}]))
+        for policy, group in groups:
+            ruler = rulers["no batteries" in policy]
+            cells = [cell([float(r[k]) for r in group], d) for k, d in zip(KEYS, DIGITS)]
+            scores = cell([ruler.score(r["return"]) for r in group], 3)
+            seeds = len(group) if group[0]["seed"] != "" else "-"
+            lines.append(
+                f"| {name} | {policy} | {seeds} | "
+                + " | ".join(cells)
+                + f" | {scores}{'' if ruler.exact else ' (bound)'} |"
             )
-            ref = next(
-                r
-                for r in rows
-                if r["preset"] == name and r["policy"] == "no-energy learner, no batteries" and r["seed"] == seed
-            )
-            share = mine["k_coverage"] / ref["k_coverage"] if ref["k_coverage"] > 0 else float("nan")
-            mean_share = (
-                mine["mean_k_coverage"] / ref["mean_k_coverage"] if ref["mean_k_coverage"] > 0 else float("nan")
-            )
-            kept.append(
-                f"{name} seed {seed}: {share:.0%} of the no-energy learner's end-of-episode k-coverage "
-                f"({mean_share:.0%} of its mean k-coverage), {mine['uavs_lost']:.0f} UAVs lost"
-            )
+            summary.append({"preset": name, "policy": policy, "rows": group, "ruler": ruler})
+        mine = [r for r in rows if r["preset"] == name and r["policy"] == "energy learner"]
+        ref = {r["seed"]: r for r in rows if r["preset"] == name and r["policy"] == "no-energy learner, no batteries"}
+        shares = [
+            r["mean_k_coverage"] / ref[r["seed"]]["mean_k_coverage"]
+            for r in mine
+            if r["seed"] in ref and ref[r["seed"]]["mean_k_coverage"] > 0
+        ]
+        kept = (
+            f"keeps {cell(shares, 2)} of the no-energy learner's mean k-coverage ({len(shares)} seeds), "
+            if shares
+            else ""
+        )
+        ruler = rulers[False]
+        against = "the optimum" if ruler.exact else "the bound (a lower bound on its score against the optimum)"
+        bullets.append(
+            f"{name}: the energy learner ({len(mine)} seeds) {kept}scores "
+            f"{cell([ruler.score(r['return']) for r in mine], 3)} against {against}, ends with "
+            f"{cell([r['k_coverage'] for r in mine], 2)} of the targets k-covered and loses "
+            f"{cell([r['uavs_lost'] for r in mine], 1)} UAVs"
+        )
     header = (
         "# Energy: batteries, recharging and no-fly zones\n\n"
-        "One greedy episode per policy (the layouts are fixed). 'No batteries' is the same preset with "
-        "battery = 0, energy_cost = 0 and penalty_lost = 0; energy is counted there too, with the same "
-        "per-action costs. Written by `python -m benchmarks.energy`.\n\n" + "\n".join(f"- {k}" for k in kept)
+        "One greedy episode per policy and seed (the layouts are fixed); each cell is the mean over seeds "
+        "± the half-width of its 95% Student-t interval. 'No batteries' is the same preset with battery = 0, "
+        "energy_cost = 0 and penalty_lost = 0; energy is counted there too, with the same per-action "
+        f"costs. Seeds {', '.join(map(str, args.seeds))}. Written by "
+        f"`python -m benchmarks.energy --seeds {' '.join(map(str, args.seeds))}"
+        + (f" --reference-seeds {' '.join(args.reference_seeds)}" if args.reference_seeds else "")
+        + "`.\n\n"
+        + "\n".join(f"- {b}" for b in bullets)
     )
     write_report(
         RESULTS / "energy.md",
         header,
         "\n".join(lines),
-        ("run", "minutes"),
-        [(Path(r["folder"]).name, f"{float(r['minutes']):.1f}") for r in runs],
+        ("run", "minutes", *HEADS),
+        [
+            (Path(r["folder"]).name, f"{float(r['minutes']):.1f}", *_per_run(rows, r))
+            for r in sorted(runs, key=lambda r: (r["name"], not r["energy"], r["seed"]))
+        ],
     )
-    _figure(rows)
+    _figure(summary)
 
 
-def _figure(rows: list[dict[str, Any]]) -> None:
+def _per_run(rows: list[dict[str, Any]], run: dict[str, Any]) -> list[str]:
+    """The run's own episode: the energy learner on the preset, the no-energy learner without batteries."""
+    policy = "energy learner" if run["energy"] else "no-energy learner, no batteries"
+    row = next(r for r in rows if (r["preset"], r["policy"], r["seed"]) == (run["name"], policy, run["seed"]))
+    return [f"{float(row[k]):.{d}f}" for k, d in zip(KEYS, DIGITS)]
+
+
+def _figure(summary: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    from dqtcp.world.metrics import mean_interval
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    labels = [f"{s['preset'].replace('energy-', '')}: {s['policy']}" for s in summary]
     for ax, key, title in zip(
-        axes, ("mean_k_coverage", "energy", "uavs_lost"), ("mean k-coverage", "energy per episode", "UAVs lost")
+        axes, ("mean_k_coverage", "return", "uavs_lost"), ("mean k-coverage", "optimality score", "UAVs lost")
     ):
-        labels = [
-            f"{r['preset'].replace('energy-', '')}: {r['policy']}" + (f" s{r['seed']}" if r["seed"] != "" else "")
-            for r in rows
+        stats = [
+            mean_interval([s["ruler"].score(r[key]) if key == "return" else float(r[key]) for r in s["rows"]])
+            for s in summary
         ]
-        ax.barh(
-            range(len(rows)),
-            [r[key] for r in rows],
-            color=["tab:green" if r["policy"] == "energy learner" else "tab:grey" for r in rows],
-        )
-        ax.set_yticks(range(len(rows)), labels if ax is axes[0] else [""] * len(rows), fontsize=7)
-        ax.set_title(title)
+        means = [m for m, _ in stats]
+        halves = [0.0 if h != h else h for _, h in stats]  # NaN: one value, no interval
+        colours = [
+            "tab:green"
+            if s["policy"] == "energy learner"
+            else "tab:red"
+            if s["policy"] == "exact optimum"
+            else "tab:grey"
+            for s in summary
+        ]
+        ax.barh(range(len(summary)), means, xerr=halves, color=colours, capsize=3)
+        ax.set_yticks(range(len(summary)), labels if ax is axes[0] else [""] * len(summary), fontsize=7)
+        ax.set_title(title + (" (95% intervals over seeds)" if ax is axes[0] else ""), fontsize=9)
+        if key == "return":
+            ax.axvline(1.0, color="tab:red", ls="--", lw=1, label="the optimum (single), the bound (kcov)")
+            ax.legend(fontsize=7, loc="lower right")
         ax.invert_yaxis()
     fig.tight_layout()
     fig.savefig(RESULTS / "energy.png", dpi=120)
