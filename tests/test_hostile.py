@@ -62,6 +62,22 @@ CASES = {
         "--force",
     ],
     "train a 50 MB value": ["train", "--set", "radius=" + "9" * 50_000_000, "--out", "{root}/r"],
+    "train --config /dev/zero": ["train", "--config", "/dev/zero", "--out", "{root}/z"],
+    "evaluate --layouts-file /dev/zero": ["evaluate", "{run}", "--layouts-file", "/dev/zero"],
+    "train a huge batch of huge grid worlds": [
+        "train",
+        "--set",
+        "observation=grid",
+        "--set",
+        "width=4096",
+        "--set",
+        "height=4096",
+        "--set",
+        "train.num_envs=65536",
+        "--out",
+        "{root}/huge",
+    ],
+    "train a billion targets": ["train", "--set", "n_targets=1000000000", "--out", "{root}/t"],
 }
 
 
