@@ -165,6 +165,24 @@ def test_ctrl_c_checkpoints_between_steps_and_says_how_to_go_on(single, tmp_path
     assert_same_run(whole, run)
 
 
+@pytest.mark.parametrize("gap", [0.0, 0.05])
+def test_a_second_ctrl_c_while_stopping_prints_no_traceback_and_the_run_still_resumes(single, tmp_path, gap):
+    cfg, whole = single
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "dqtcp.cli", "train", "--config", str(cfg), "--out", str(run), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (run / checkpoints.NAME).exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(gap)  # the second lands in the checkpoint's write, or in the shutdown after it
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err and f"dqtcp train --resume {run}" in err, err
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    assert_same_run(whole, run)
+
+
 TEACHER = ("train.teacher=placement", "train.teacher_share=0.5", "train.teacher_episodes=100")
 
 

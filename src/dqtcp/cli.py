@@ -321,6 +321,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         ]
         if given:
             raise DqtcpError(f"--resume takes every setting from the run folder; drop {', '.join(given)}")
+        args.run_folder = args.resume
         return _report(resume(args.resume, progress=not args.quiet), args.resume)
     extra = []
     if args.seed is not None:
@@ -336,6 +337,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not args.force:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
         replace_run_folder(out)
+    args.run_folder = out
     return _report(train(cfg, out=out, progress=not args.quiet), out)
 
 
@@ -688,6 +690,16 @@ def _say(text: str) -> None:
     print(text, file=sys.stderr)
 
 
+def _exiting() -> None:
+    """After a Ctrl-C the process is on its way out: a further one must not break the shutdown (torch's
+    and the interpreter's clean-up) with a traceback."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _crash_report(exc: BaseException) -> Path | None:
     """Save the traceback of an unexpected error where the user can find it and send it."""
     import tempfile
@@ -711,13 +723,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return COMMANDS[args.command](args)
     except TrainingInterrupted as exc:
+        _exiting()
         _say(f"dqtcp: {exc}")
         return 130
     except DqtcpError as exc:
         _say(f"dqtcp: error: {exc}")
         return 2
-    except KeyboardInterrupt:
-        _say("dqtcp: interrupted")
+    except KeyboardInterrupt:  # a second Ctrl-C, or one outside training's own handling
+        _exiting()
+        from dqtcp.rundir import checkpoints
+
+        folder = getattr(args, "run_folder", None)
+        kept = folder is not None and (Path(folder) / checkpoints.NAME).is_file()
+        _say("dqtcp: interrupted" + (f"; the last checkpoint is kept: dqtcp train --resume {folder}" if kept else ""))
         return 130
     except OSError as exc:
         where = f": {exc.filename}" if exc.filename else ""
