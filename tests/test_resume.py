@@ -150,35 +150,29 @@ def test_killed_from_outside_at_an_unplanned_moment_still_resumes_exactly(single
     assert_same_run(whole, run)
 
 
-def test_ctrl_c_checkpoints_between_steps_and_says_how_to_go_on(single, tmp_path):
-    cfg, whole = single
-    run = tmp_path / "run"
+def ctrl_c(cfg: Path, run: Path, gaps: tuple[float, ...]) -> tuple[int, str]:
+    """Train in a subprocess, press Ctrl-C once its first checkpoint exists and again after each gap;
+    its exit code and stderr."""
     cmd = [sys.executable, "-m", "dqtcp.cli", "train", "--config", str(cfg), "--out", str(run), "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (run / checkpoints.NAME).exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
+    for gap in gaps:
+        time.sleep(gap)
+        proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and f"dqtcp train --resume {run}" in err
-    assert main(["train", "--resume", str(run), "--quiet"]) == 0
-    assert_same_run(whole, run)
+    return proc.returncode, err
 
 
-@pytest.mark.parametrize("gap", [0.0, 0.05])
-def test_a_second_ctrl_c_while_stopping_prints_no_traceback_and_the_run_still_resumes(single, tmp_path, gap):
+@pytest.mark.parametrize("gaps", [(), (0.0,), (0.05,)], ids=["once", "twice at once", "twice 50 ms apart"])
+def test_ctrl_c_checkpoints_says_how_to_go_on_and_a_second_one_prints_no_traceback(single, tmp_path, gaps):
+    # A second press lands in the checkpoint's write or in the shutdown after it.
     cfg, whole = single
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "dqtcp.cli", "train", "--config", str(cfg), "--out", str(run), "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (run / checkpoints.NAME).exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    proc.send_signal(signal.SIGINT)
-    time.sleep(gap)  # the second lands in the checkpoint's write, or in the shutdown after it
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and "Traceback" not in err and f"dqtcp train --resume {run}" in err, err
+    code, err = ctrl_c(cfg, run, gaps)
+    assert code == 130 and "Traceback" not in err and f"dqtcp train --resume {run}" in err, err
     assert main(["train", "--resume", str(run), "--quiet"]) == 0
     assert_same_run(whole, run)
 
