@@ -5,6 +5,7 @@ import dataclasses
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -183,6 +184,30 @@ def test_two_drivers_on_one_sweep_folder_train_each_trial_once(local_sweep, tmp_
     trained = [int(re.search(r"(\d+) trained, (\d+) already finished, 0 failed", t).group(1)) for t in texts]
     assert sum(trained) == 4, texts
     assert metrics(out) == metrics(local)
+
+
+def test_a_finished_trial_that_lost_its_summary_is_trained_again_to_the_same_result(local_sweep, tmp_path):
+    path, local = local_sweep
+    out = tmp_path / "out"
+    shutil.copytree(local, out)
+    lost = sorted((out / "trials").iterdir())[1]
+
+    def final() -> dict[str, float]:
+        return {k: v for k, v in json.loads((lost / "summary.json").read_text())["final"].items() if k != "wall_time"}
+
+    before = final()
+
+    def rerun(retry: bool) -> None:
+        outcomes = sweep.run(sweep.load(path, out=out), "local", workers=1, retry=retry)
+        assert {o.trial: o.status for o in outcomes if o.status != "skipped"} == {lost.name: "done"}
+        assert final() == before
+        assert metrics(out) == metrics(local)
+
+    (lost / "summary.json").unlink()
+    rerun(retry=False)
+    (lost / "summary.json").unlink()  # and as a rerun before this fix left it: failed, waiting for --retry
+    (lost / sweep.ERROR_FILE).write_text("RunError: run has finished; there is nothing to resume\n")
+    rerun(retry=True)
 
 
 def test_failed_trials_are_reported_kept_and_retried_on_request(tmp_path, capsys):

@@ -27,6 +27,7 @@ import hashlib
 import itertools
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -195,6 +196,16 @@ def status(folder: Path) -> Literal["done", "failed", "partial", "new"]:
 ERROR_FILE = "error.txt"
 
 
+def _finished_without_summary(folder: Path) -> bool:
+    """A trial whose training finished but whose summary.json, which the sweep's report reads, is gone."""
+    if (folder / "summary.json").is_file() or not (folder / checkpoints.NAME).is_file():
+        return False
+    try:
+        return bool(checkpoints.load(folder / checkpoints.NAME).get("complete"))
+    except DqtcpError:
+        return False
+
+
 def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
     """Train (or resume) one trial in its folder; runs in a worker process, local or on Ray.
 
@@ -210,6 +221,10 @@ def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
             return {"status": "skipped", "seconds": 0.0, "error": ""}
         (path / ERROR_FILE).unlink(missing_ok=True)
         try:
+            if _finished_without_summary(path):  # the result is gone with its summary: train it again
+                for entry in path.iterdir():
+                    if entry.name != ".lock":
+                        shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
             if (path / "config.toml").is_file():
                 resume(path, progress=False)
             else:
