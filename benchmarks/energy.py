@@ -133,12 +133,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument(
+        "--preset-seeds",
+        nargs="*",
+        default=[],
+        metavar="PRESET=SEEDS",
+        help="other seeds for one preset, e.g. energy-kcov=0,1,2 (default: --seeds)",
+    )
+    parser.add_argument(
         "--reference-seeds",
         nargs="*",
         default=[],
         metavar="PRESET=SEEDS",
         help="the no-energy learner's seeds for a preset, e.g. energy-kcov=0,1 or energy-kcov= for none "
-        "(default: --seeds)",
+        "(default: the preset's seeds)",
     )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/energy"))
@@ -147,16 +154,21 @@ def main() -> None:
     from dqtcp.learn.train import load_learner
     from dqtcp.world.scenario import preset
 
-    reference = {name: list(args.seeds) for name in PRESETS}
-    for item in args.reference_seeds:
-        name, _, seeds = item.partition("=")
-        if name not in PRESETS:
-            parser.error(f"--reference-seeds: {name!r} is not one of {PRESETS}")
-        reference[name] = [int(v) for v in seeds.split(",") if v]
+    def per_preset(option: str, items: list[str], default: dict[str, list[int]]) -> dict[str, list[int]]:
+        chosen = dict(default)
+        for item in items:
+            name, _, seeds = item.partition("=")
+            if name not in PRESETS:
+                parser.error(f"{option}: {name!r} is not one of {PRESETS}")
+            chosen[name] = [int(v) for v in seeds.split(",") if v]
+        return chosen
+
+    seeds = per_preset("--preset-seeds", args.preset_seeds, {name: list(args.seeds) for name in PRESETS})
+    reference = per_preset("--reference-seeds", args.reference_seeds, seeds)
     jobs = [
         (name, energy, seed, str(args.out))
         for name in PRESETS
-        for seed in args.seeds
+        for seed in seeds[name]
         for energy in (True, False)
         if energy or seed in reference[name]
     ]
@@ -237,9 +249,13 @@ def main() -> None:
         "One greedy episode per policy and seed (the layouts are fixed); each cell is the mean over seeds "
         "± the half-width of its 95% Student-t interval. 'No batteries' is the same preset with battery = 0, "
         "energy_cost = 0 and penalty_lost = 0; energy is counted there too, with the same per-action "
-        f"costs. Seeds {', '.join(map(str, args.seeds))}. Written by "
+        f"costs. Seeds: {'; '.join(f'{n} {seeds[n]}' for n in PRESETS)}. Written by "
         f"`python -m benchmarks.energy --seeds {' '.join(map(str, args.seeds))}"
-        + (f" --reference-seeds {' '.join(args.reference_seeds)}" if args.reference_seeds else "")
+        + "".join(
+            f" {o} {' '.join(v)}"
+            for o, v in (("--preset-seeds", args.preset_seeds), ("--reference-seeds", args.reference_seeds))
+            if v
+        )
         + "`.\n\n"
         + "\n".join(f"- {b}" for b in bullets)
     )
