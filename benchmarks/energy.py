@@ -107,9 +107,8 @@ def limit(sc: Any) -> Ruler:
 
     if sc.n_uavs == 1:
         best = measure(sc, OraclePolicy(sc))
-        return Ruler(
-            sc, best, best["return"], f"the exact optimum (a DP over cell, charge and step) is {best['return']:.0f}"
-        )
+        dp = "a DP over cell, charge and step" if sc.battery > 0 else "a DP over cell and step"
+        return Ruler(sc, best, best["return"], f"the exact optimum ({dp}) is {best['return']:.0f}")
     bound = oracle.best_placement(sc).step_reward * sc.max_steps
     return Ruler(
         sc,
@@ -217,9 +216,9 @@ def main() -> None:
             ruler = rulers["no batteries" in policy]
             cells = [cell([float(r[k]) for r in group], d) for k, d in zip(KEYS, DIGITS)]
             scores = cell([ruler.score(r["return"]) for r in group], 3)
-            seeds = len(group) if group[0]["seed"] != "" else "-"
+            count = len(group) if group[0]["seed"] != "" else "-"
             lines.append(
-                f"| {name} | {policy} | {seeds} | "
+                f"| {name} | {policy} | {count} | "
                 + " | ".join(cells)
                 + f" | {scores}{'' if ruler.exact else ' (bound)'} |"
             )
@@ -232,14 +231,14 @@ def main() -> None:
             if r["seed"] in ref and ref[r["seed"]]["mean_k_coverage"] > 0
         ]
         kept = (
-            f"keeps {cell(shares, 2)} of the no-energy learner's mean k-coverage ({len(shares)} seeds), "
+            f"keeps {cell(shares, 2)} of the no-energy learner's mean k-coverage ({len(shares)} seed{'s' * (len(shares) > 1)}), "
             if shares
             else ""
         )
         ruler = rulers[False]
         against = "the optimum" if ruler.exact else "the bound (a lower bound on its score against the optimum)"
         bullets.append(
-            f"{name}: the energy learner ({len(mine)} seeds) {kept}scores "
+            f"{name}: the energy learner ({len(mine)} seed{'s' * (len(mine) > 1)}) {kept}scores "
             f"{cell([ruler.score(r['return']) for r in mine], 3)} against {against}, ends with "
             f"{cell([r['k_coverage'] for r in mine], 2)} of the targets k-covered and loses "
             f"{cell([r['uavs_lost'] for r in mine], 1)} UAVs"
