@@ -223,8 +223,10 @@ def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
         try:
             if _finished_without_summary(path):  # the result is gone with its summary: train it again
                 for entry in path.iterdir():
-                    if entry.name != ".lock":
-                        shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+                    if entry.is_dir():
+                        shutil.rmtree(entry)
+                    elif entry.name != ".lock":
+                        entry.unlink()
             if (path / "config.toml").is_file():
                 resume(path, progress=False)
             else:
