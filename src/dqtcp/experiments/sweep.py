@@ -184,10 +184,8 @@ def _short(value: Any) -> str:
 
 def status(folder: Path) -> Literal["done", "failed", "partial", "new"]:
     """Where a trial's folder stands: finished, failed last time, started, or not begun."""
-    if (folder / "summary.json").is_file() and (folder / checkpoints.NAME).is_file():
-        with contextlib.suppress(DqtcpError):
-            if checkpoints.load(folder / checkpoints.NAME).get("complete"):
-                return "done"
+    if (folder / "summary.json").is_file() and _complete(folder):
+        return "done"
     if (folder / ERROR_FILE).is_file():
         return "failed"
     return "partial" if folder.exists() else "new"
@@ -196,14 +194,19 @@ def status(folder: Path) -> Literal["done", "failed", "partial", "new"]:
 ERROR_FILE = "error.txt"
 
 
-def _finished_without_summary(folder: Path) -> bool:
-    """A trial whose training finished but whose summary.json, which the sweep's report reads, is gone."""
-    if (folder / "summary.json").is_file() or not (folder / checkpoints.NAME).is_file():
+def _complete(folder: Path) -> bool:
+    """The trial's checkpoint says its training finished (an unreadable one does not)."""
+    if not (folder / checkpoints.NAME).is_file():
         return False
     try:
         return bool(checkpoints.load(folder / checkpoints.NAME).get("complete"))
     except DqtcpError:
         return False
+
+
+def _finished_without_summary(folder: Path) -> bool:
+    """A trial whose training finished but whose summary.json, which the sweep's report reads, is gone."""
+    return not (folder / "summary.json").is_file() and _complete(folder)
 
 
 def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
