@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dqtcp.errors import ConfigError
+from dqtcp.judge import team_oracle
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.oracle import best_placement
 from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
@@ -72,7 +73,7 @@ def test_no_policy_beats_it_and_the_k_coverage_objective_reaches_the_most_at_the
         assert most.k_covered_end >= best.k_covered_end and most.episode_return <= best.episode_return
 
 
-def test_the_reachable_k_coverage_equals_the_program_with_or_without_its_shortcut():
+def test_the_reachable_k_coverage_equals_the_program_with_or_without_its_shortcut(monkeypatch):
     # With 8 steps the greedy episode reaches the static maximum on some layouts (the shortcut's proof);
     # with 3 steps travel keeps the team from it on others, and the program must answer.
     sc = Scenario(width=7, height=7, n_uavs=3, k=2, n_targets=3, radius=2.0, max_steps=8, layout="random")
@@ -85,8 +86,13 @@ def test_the_reachable_k_coverage_equals_the_program_with_or_without_its_shortcu
             assert most.value == most.k_covered_end
             paths.add(most.value == best_placement(short, targets, "k_coverage").k_covered)
     assert paths == {True, False}
-    most = reachable_k_covered(preset("paper-kcov"))  # at once, where the program takes about a minute
-    assert most.optimal and most.value == 5 and most.seconds < 10
+
+    def no_program(*args, **kwargs):
+        raise AssertionError("the greedy episode proves paper-kcov's maximum; no program is needed")
+
+    monkeypatch.setattr(team_oracle, "episode_optimum", no_program)  # it takes about a minute there
+    most = reachable_k_covered(preset("paper-kcov"))
+    assert most.optimal and most.value == 5 == most.k_covered_end
 
 
 def test_a_time_limit_reports_the_bound_and_the_gap():
