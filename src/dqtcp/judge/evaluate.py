@@ -33,7 +33,8 @@ class TeamOptima:
     """(E,) the largest fraction of targets any team can k-cover at the last step (proven where
     ``k_proven``)."""
     proven: NDArray[np.bool_]
-    """(E,) both programs solved to optimality within the time limit."""
+    """(E,) both answers proven within the time limit (the end k-coverage by the program, or at once
+    where the greedy episode reaches the static maximum)."""
 
     @classmethod
     def of(

@@ -248,8 +248,8 @@ def reachable_k_covered(
     the paper's Fig. 6), with a plan that reaches it.
 
     No step k-covers more than the best static placement, so a greedy baseline's episode that ends at
-    that maximum proves it at once; only where it does not is the k-coverage program solved (unlike
-    :func:`episode_optimum`, ties are not then broken by return).
+    that maximum proves it at once, with the greedy plan (so ties are then not broken by return, as
+    :func:`episode_optimum` breaks them); only where it does not is the k-coverage program solved.
     """
     _check(scenario)
     started = time.perf_counter()
