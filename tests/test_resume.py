@@ -246,7 +246,7 @@ def interrupted_run(killed: Path, tmp_path: Path) -> Path:
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_without_replay_checkpoints_are_smaller_and_the_run_still_completes(killed, tmp_path):
@@ -254,7 +254,7 @@ def test_without_replay_checkpoints_are_smaller_and_the_run_still_completes(kill
     run = tmp_path / "lean"
     assert dqtcp("step:150", "train", "--config", cfg, "--out", run) == -signal.SIGKILL
     assert checkpoints.load(run / checkpoints.NAME)["training"]["replay"] is None
-    assert (run / checkpoints.NAME).stat().st_size < (killed / checkpoints.NAME).stat().st_size
+    assert not (run / "replay").exists() and any((killed / "replay").iterdir())
     assert resume(run, progress=False).episodes == 200
     rows = (run / "metrics.csv").read_text().splitlines()
     assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(1, 201))
@@ -268,7 +268,9 @@ def _evil_pickle(path: Path, marker: Path) -> None:
     torch.save({"format": "dqtcp-checkpoint", "version": 2, "state": Evil()}, path)
 
 
-@pytest.mark.parametrize("damage", ["truncate", "garbage", "pickle", "version", "foreign"])
+@pytest.mark.parametrize(
+    "damage", ["truncate", "garbage", "pickle", "version", "foreign", "chunk-gone", "chunk-garbage", "chunk-name"]
+)
 def test_a_bad_checkpoint_is_refused_and_the_run_folder_is_left_as_it_was(killed, tmp_path, damage, capsys):
     run = interrupted_run(killed, tmp_path)
     ckpt = run / checkpoints.NAME
@@ -283,6 +285,15 @@ def test_a_bad_checkpoint_is_refused_and_the_run_folder_is_left_as_it_was(killed
         _evil_pickle(ckpt, tmp_path / "pwned")
     elif damage == "version":
         torch.save({**payload, "version": 99}, ckpt)
+    elif damage.startswith("chunk"):
+        chunk = run / "replay" / payload["training"]["replay"][0]["chunks"][0]
+        if damage == "chunk-gone":
+            chunk.unlink()
+        elif damage == "chunk-garbage":
+            chunk.write_bytes(os.urandom(chunk.stat().st_size))
+        else:
+            payload["training"]["replay"][0]["chunks"][0] = "../config.toml"
+            torch.save(payload, ckpt)
     else:
         torch.save({**payload, "config": payload["config"].replace("radius = 2.0", "radius = 3.0")}, ckpt)
     before = snapshot(run)

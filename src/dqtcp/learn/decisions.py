@@ -6,11 +6,12 @@ the learner (imports point one way: the replay and its estimate below the learne
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from dqtcp.rundir.replay_files import added_before
 from dqtcp.world.scenario import Scenario
 
 FEATURES = 17
@@ -27,7 +28,7 @@ class DecisionReplay:
     """A ring of decisions; the decisions of one episode lie in consecutive rows, the last of them
     holding the episode's return, so a decision's successor is the next row."""
 
-    FIELDS = ("features", "actions", "rewards", "last", "chain")
+    FIELDS: ClassVar[tuple[str, ...]] = ("features", "actions", "rewards", "last", "chain")
 
     def __init__(self, capacity: int, candidates: int) -> None:
         self.capacity = capacity
@@ -39,6 +40,7 @@ class DecisionReplay:
         self.cursor = 0
         self.filled = 0
         self.chains = 0
+        self.added = 0
 
     def __len__(self) -> int:
         return self.filled
@@ -53,6 +55,7 @@ class DecisionReplay:
         self.chains += 1
         self.cursor = int(rows[-1] + 1) % self.capacity
         self.filled = min(self.capacity, self.filled + len(actions))
+        self.added += len(actions)
 
     def sample(self, size: int, rng: np.random.Generator) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Rows and their successors; a row whose successor was overwritten is left out."""
@@ -61,13 +64,11 @@ class DecisionReplay:
         whole = self.last[rows] | (self.chain[following] == self.chain[rows])
         return rows[whole], following[whole]
 
+    def counters(self) -> dict[str, int]:
+        return {"cursor": self.cursor, "filled": self.filled, "added": self.added, "chains": self.chains}
+
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS},
-            "cursor": self.cursor,
-            "filled": self.filled,
-            "chains": self.chains,
-        }
+        return {"fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS}, **self.counters()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled, cursor = int(state["filled"]), int(state["cursor"])
@@ -81,3 +82,4 @@ class DecisionReplay:
                 )
             target[:filled] = value
         self.cursor, self.filled, self.chains = cursor, filled, int(state["chains"])
+        self.added = int(state.get("added", added_before(filled, cursor, self.capacity)))

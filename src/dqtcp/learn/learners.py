@@ -43,13 +43,14 @@ from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.networks import TargetFeatures, network_for
 from dqtcp.learn.replay import Batch, ReplayBuffer
 from dqtcp.learn.symmetry import Symmetries
+from dqtcp.rundir.replay_files import Ring
 from dqtcp.world import engine
 from dqtcp.world.observation import VectorLayout, obs_shape
 from dqtcp.world.scenario import Scenario
 
 
-class Saved(Protocol):
-    """A replay as checkpoints see it."""
+class Saved(Ring, Protocol):
+    """A replay as checkpoints see it: rows to save in chunks, or whole."""
 
     def state_dict(self) -> dict[str, Any]: ...
 

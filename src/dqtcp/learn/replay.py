@@ -9,13 +9,14 @@ an episode. A ``no_bootstrap`` flag keeps "the episode ended here and its value 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
 
 from dqtcp.learn.memory import rows_for
+from dqtcp.rundir.replay_files import added_before
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +65,8 @@ class ReplayBuffer:
         self.advice = np.full((self.rows, width, *action_shape), NO_ADVICE, dtype=np.int64)
         self.cursor = 0
         self.filled = 0
+        self.added = 0
+        """Rows ever added: the rows changed since a checkpoint are the ``added - then`` after its cursor."""
         self._advised = False
 
     def __len__(self) -> int:
@@ -92,16 +95,17 @@ class ReplayBuffer:
         self.no_bootstrap[i] = no_bootstrap
         self.cursor = (i + 1) % self.rows
         self.filled = min(self.filled + 1, self.rows)
+        self.added += 1
 
-    FIELDS = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "advice")
+    FIELDS: ClassVar[tuple[str, ...]] = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "advice")
+
+    def counters(self) -> dict[str, int]:
+        """Where the ring stands: its state apart from the rows themselves."""
+        return {"cursor": self.cursor, "filled": self.filled, "added": self.added}
 
     def state_dict(self) -> dict[str, Any]:
-        """The stored rows (only the filled ones), cursor and count, for an exact resume."""
-        return {
-            "fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS},
-            "cursor": self.cursor,
-            "filled": self.filled,
-        }
+        """The stored rows (only the filled ones) and the counters, for an exact resume."""
+        return {"fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS}, **self.counters()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved into a buffer of the same shape."""
@@ -123,6 +127,7 @@ class ReplayBuffer:
             target[:filled] = value
             target[filled:] = NO_ADVICE if name == "advice" else 0
         self.filled, self.cursor = filled, cursor
+        self.added = int(state.get("added", added_before(filled, cursor, self.rows)))
         self._advised = bool((self.advice[:filled] != NO_ADVICE).any())
 
     def sample(self, size: int, rng: np.random.Generator, n_step: int, gamma: float) -> Batch:

@@ -32,6 +32,7 @@ from dqtcp.learn.replay import NO_ADVICE
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
+from dqtcp.rundir.replay_files import ReplayFiles, is_manifest
 from dqtcp.rundir.runs import RunWriter, load_config, remove_temporaries
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
@@ -195,8 +196,9 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     if not isinstance(payload.get("training"), dict):
         raise CheckpointError(f"checkpoint in {str(out)!r} holds no training state to resume from")
     trainer = Trainer(config, None)
+    replay_files = ReplayFiles(out, saved=payload["training"].get("replay"))
     try:
-        trainer.load_state_dict(payload["state"], payload["training"])
+        trainer.load_state_dict(payload["state"], payload["training"], replay_files)
     except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint in {str(out)!r} does not fit its config: {exc}") from None
     files = payload["training"].get("files", {})
@@ -207,7 +209,7 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     # Everything was read and checked without a change; from here on this process is the folder's writer.
     with writing(out) as lock:
         remove_temporaries(out)
-        trainer.attach(out, files, lock)
+        trainer.attach(out, files, lock, replay_files)
         return trainer.run(progress)
 
 
@@ -248,17 +250,26 @@ class Trainer:
         )
         self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
         self.out: Path | None = None
+        self.replay_files: ReplayFiles | None = None
         self.writer: RunWriter | None = None
         self.lock: WriterLock | None = None
         if out is not None:
             self.attach(Path(out), None)
 
-    def attach(self, out: Path, files: dict[str, int] | None, lock: WriterLock | None = None) -> None:
-        """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths), as its
-        only writer: a RunError, and nothing changed, while another process holds it."""
+    def attach(
+        self,
+        out: Path,
+        files: dict[str, int] | None,
+        lock: WriterLock | None = None,
+        replay_files: ReplayFiles | None = None,
+    ) -> None:
+        """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths and
+        keeps its replay chunks), as its only writer: a RunError, and nothing changed, while another
+        process holds it."""
         self.lock = (lock or WriterLock(out)).acquire()
         self.out = out
         self.writer = RunWriter(out, self.config, resume_from=files)
+        self.replay_files = replay_files or ReplayFiles(out)
 
     def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
         """Train to ``train.episodes`` (or until ``stop``), checkpointing on the way; then finish the folder."""
@@ -330,12 +341,13 @@ class Trainer:
         if self.loop.best is not None:
             self._restore_best(start)
         result.wall_time = time.perf_counter() - start
-        if self.writer is not None and self.out is not None:
+        if self.writer is not None and self.out is not None and self.replay_files is not None:
             self.writer.finish(result.evaluations, result.wall_time, self.loop.visits)
             plot_runs([self.out], self.out)
             checkpoints.save(
                 self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )
+            self.replay_files.committed(None)
         return result
 
     def _new_task(self, values: dict[str, int] | None = None) -> engine.World:
@@ -419,7 +431,7 @@ class Trainer:
             self.writer.evaluation(report)
 
     def _checkpoint(self) -> None:
-        if self.writer is None or self.out is None:
+        if self.writer is None or self.out is None or self.replay_files is None:
             return
         state = self.learner.state_dict()
         if not checkpoints.finite(state):
@@ -432,17 +444,17 @@ class Trainer:
                 f"training diverged by episode {self.result.episodes}: the networks hold NaN or infinite weights; {kept}"
             )
         training = self.training_state()
-        training["files"] = self.writer.sync(self.result.episodes)
+        replay = self.replay_files.save(self.learner.replays()) if self.config.train.checkpoint_replay else None
+        training.update(replay=replay, files=self.writer.sync(self.result.episodes))
         checkpoints.save(self.out / checkpoints.NAME, self.config.to_toml(), self.config.train.learner, state, training)
+        self.replay_files.committed(replay)
 
     def training_state(self) -> dict[str, Any]:
-        """Everything but the learner's weights that the run needs to go on exactly."""
-        keep_replay = self.config.train.checkpoint_replay
+        """Everything but the learner's weights and the replay that the run needs to go on exactly."""
         return {
             **self.loop.saved(self.result),
             "world": self.world.state_dict(),
             "task": self.task,
-            "replay": [b.state_dict() for b in self.learner.replays()] if keep_replay else None,
             "rngs": {
                 "act": self.act_rng.bit_generator.state,
                 "replay": self.replay_rng.bit_generator.state,
@@ -452,8 +464,11 @@ class Trainer:
             },
         }
 
-    def load_state_dict(self, state: dict[str, Any], training: dict[str, Any]) -> None:
-        """Restore the learner's ``state`` and the ``training`` state of :meth:`training_state`."""
+    def load_state_dict(
+        self, state: dict[str, Any], training: dict[str, Any], replay_files: ReplayFiles | None = None
+    ) -> None:
+        """Restore the learner's ``state`` and a checkpoint's ``training`` state, its replay read from
+        ``replay_files`` where the checkpoint names chunk files."""
         self.learner.load_state_dict(state)
         self.loop.restore(training, self.result)
         if self.task is not None:
@@ -466,6 +481,10 @@ class Trainer:
                     f"checkpoint holds {len(training['replay'])} replay buffers, the learner {len(replays)}"
                 )
             for buffer, saved in zip(replays, training["replay"]):
+                if is_manifest(saved):
+                    if replay_files is None:
+                        raise ValueError("the checkpoint's replay lies in chunk files, and no run folder was given")
+                    saved = replay_files.load(saved)
                 buffer.load_state_dict(saved)
         rngs = training["rngs"]
         self.act_rng.bit_generator.state = rngs["act"]

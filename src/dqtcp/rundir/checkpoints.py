@@ -4,14 +4,16 @@ A checkpoint is a ``torch.save`` of tensors and plain containers only (numpy arr
 written atomically, and read back with ``torch.load(weights_only=True)``: a checkpoint from anyone can
 be opened without running their code. Its keys::
 
-    format, version   "dqtcp-checkpoint", 2
+    format, version   "dqtcp-checkpoint", 3
     config            the run's config.toml, as text (a checkpoint from another run is refused)
     learner           the learner's name (train.learner)
     state             the learner's networks, target networks, optimiser states and counters
     complete          true once training has finished (``state`` is then the final policy)
     training          while training, the rest of the run: loop counters, evaluations so far, the
                       replay buffers, the world, every random generator and the lengths of the
-                      metrics files at that moment (resume cuts them back to these lengths)
+                      metrics files at that moment (resume cuts them back to these lengths). The
+                      replay is a manifest of chunk files in the run's replay/ folder
+                      (dqtcp.rundir.replay_files); version 2 held the rows themselves.
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ from dqtcp.errors import CheckpointError
 from dqtcp.rundir.runs import atomic_write
 
 FORMAT = "dqtcp-checkpoint"
-VERSION = 2
-READABLE = (1, 2)
+VERSION = 3
+READABLE = (1, 2, 3)
 """Versions whose weights this dqtcp reads (version 1 had no training state, so it cannot resume)."""
 NAME = "checkpoint.pt"
 
@@ -73,18 +75,7 @@ def save(
 def load(path: Path) -> dict[str, Any]:
     """A checkpoint's contents, read as data only, or one CheckpointError saying what is wrong."""
     path = Path(path)
-    _check_archive(path)
-    try:
-        with warnings.catch_warnings():  # torch's long warning on a refused pickle; our one line says it
-            warnings.simplefilter("ignore")
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
-    except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
-        raise CheckpointError(
-            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): "
-            "it is truncated, corrupt or not a dqtcp checkpoint"
-        ) from None
+    payload = read(path, "checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{str(path)!r} is not a dqtcp checkpoint")
     if payload.get("version") not in READABLE:
@@ -98,7 +89,24 @@ def load(path: Path) -> dict[str, Any]:
     return payload
 
 
-def _check_archive(path: Path) -> None:
+def read(path: Path, what: str) -> Any:
+    """What ``torch.save`` wrote to ``path``, read as data only, or one CheckpointError calling the file
+    ``what`` (a checkpoint, or one of its replay chunks)."""
+    _check_archive(path, what)
+    try:
+        with warnings.catch_warnings():  # torch's long warning on a refused pickle; our one line says it
+            warnings.simplefilter("ignore")
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{what} {str(path)!r} does not exist") from None
+    except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
+        raise CheckpointError(
+            f"{what} {str(path)!r} cannot be read safely ({type(exc).__name__}): "
+            "it is truncated, corrupt or not a dqtcp checkpoint"
+        ) from None
+
+
+def _check_archive(path: Path, what: str) -> None:
     """Refuse, before torch reads a byte of it, a file that is not torch's zip archive or whose entries
     are compressed: torch.save stores them as they are, so what a checkpoint unpacks to is never more
     than its size on disk, and a small compressed file cannot grow into gigabytes while it loads."""
@@ -106,17 +114,17 @@ def _check_archive(path: Path) -> None:
         with zipfile.ZipFile(path) as archive:
             packed = [i.filename for i in archive.infolist() if i.compress_type != zipfile.ZIP_STORED]
     except FileNotFoundError:
-        raise CheckpointError(f"checkpoint {str(path)!r} does not exist") from None
+        raise CheckpointError(f"{what} {str(path)!r} does not exist") from None
     except IsADirectoryError:
-        raise CheckpointError(f"checkpoint {str(path)!r} is a folder, not a file") from None
+        raise CheckpointError(f"{what} {str(path)!r} is a folder, not a file") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
         raise CheckpointError(
-            f"checkpoint {str(path)!r} cannot be read safely ({type(exc).__name__}): "
+            f"{what} {str(path)!r} cannot be read safely ({type(exc).__name__}): "
             "it is truncated, corrupt or not a dqtcp checkpoint"
         ) from None
     if packed:
         raise CheckpointError(
-            f"checkpoint {str(path)!r} holds compressed entries ({packed[0]}); torch.save never writes "
+            f"{what} {str(path)!r} holds compressed entries ({packed[0]}); torch.save never writes "
             "those, so it is not a dqtcp checkpoint"
         )
 

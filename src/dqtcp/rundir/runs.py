@@ -12,6 +12,7 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
     kcoverage.png   k-coverage achievement per episode and the oracle's maximum (the paper's Fig. 6)
     heatmap.png     where the UAVs spent their time
+    replay/         while training, the checkpoint's replay buffers in chunks (dqtcp.rundir.replay_files)
     tb/             TensorBoard event files (with train.tensorboard)
     .writer.lock    held by the one process writing the folder (dqtcp.rundir.lock)
 """
@@ -86,7 +87,10 @@ RUN_FILES = frozenset(
     }
 )
 """Every name dqtcp writes in a run folder, training or later (``evaluate --layouts heldout``, ``render``,
-``plot``; sweep trials add ``error.txt`` and ``.lock``), and ``tb/``."""
+``plot``; sweep trials add ``error.txt`` and ``.lock``), apart from the RUN_FOLDERS."""
+REPLAY_FOLDER = "replay"
+RUN_FOLDERS = frozenset({"tb", REPLAY_FOLDER})
+"""The folders dqtcp writes in a run folder: TensorBoard's events and the checkpoint's replay chunks."""
 
 
 PROVENANCE = "provenance.json"
@@ -149,7 +153,7 @@ def replace_run_folder(folder: Path) -> None:
     strangers = sorted(
         p.name
         for p in folder.iterdir()
-        if not (p.name in RUN_FILES or p.name.startswith(TEMPORARY_PREFIX) or (p.name == "tb" and p.is_dir()))
+        if not (p.name in RUN_FILES or p.name.startswith(TEMPORARY_PREFIX) or (p.name in RUN_FOLDERS and p.is_dir()))
     )
     if not (folder / "config.toml").is_file() or strangers:
         shown = ", ".join(strangers[:5]) + (", ..." if len(strangers) > 5 else "")
@@ -170,8 +174,9 @@ def replace_run_folder(folder: Path) -> None:
 
 def remove_temporaries(folder: Path) -> None:
     """Delete what a write cut short by a crash left behind (the files it was replacing are whole)."""
-    for leftover in Path(folder).glob(f"{TEMPORARY_PREFIX}*"):
-        leftover.unlink(missing_ok=True)
+    for pattern in (f"{TEMPORARY_PREFIX}*", f"{REPLAY_FOLDER}/{TEMPORARY_PREFIX}*"):
+        for leftover in Path(folder).glob(pattern):
+            leftover.unlink(missing_ok=True)
 
 
 class RunWriter:
