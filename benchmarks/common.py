@@ -56,3 +56,13 @@ def write_report(
     path.write_text(text)
     print(text)
     return text
+
+
+def interval(values: Sequence[float], digits: int = 3) -> str:
+    """'mean ± half-width of its 95% Student-t interval' over seeds (the mean alone for one value)."""
+    import math
+
+    from dqtcp.world.metrics import mean_interval
+
+    mean, half = mean_interval(values)
+    return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"

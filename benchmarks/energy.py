@@ -20,7 +20,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, run_jobs, write_report
+from benchmarks.common import RESULTS, interval, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PRESETS = ("energy-single", "energy-kcov")
@@ -118,16 +118,6 @@ def limit(sc: Any) -> Ruler:
     )
 
 
-def cell(values: list[float], digits: int) -> str:
-    """'mean ± half-width of the 95% interval' over seeds (the mean alone for one value)."""
-    import math
-
-    from dqtcp.world.metrics import mean_interval
-
-    mean, half = mean_interval(values)
-    return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -214,8 +204,8 @@ def main() -> None:
             groups.append(("exact optimum", [{"seed": "", **rulers[False].best}]))
         for policy, group in groups:
             ruler = rulers["no batteries" in policy]
-            cells = [cell([float(r[k]) for r in group], d) for k, d in zip(KEYS, DIGITS)]
-            scores = cell([ruler.score(r["return"]) for r in group], 3)
+            cells = [interval([float(r[k]) for r in group], d) for k, d in zip(KEYS, DIGITS)]
+            scores = interval([ruler.score(r["return"]) for r in group], 3)
             count = len(group) if group[0]["seed"] != "" else "-"
             lines.append(
                 f"| {name} | {policy} | {count} | "
@@ -231,7 +221,7 @@ def main() -> None:
             if r["seed"] in ref and ref[r["seed"]]["mean_k_coverage"] > 0
         ]
         kept = (
-            f"keeps {cell(shares, 2)} of the no-energy learner's mean k-coverage ({len(shares)} seed{'s' * (len(shares) > 1)}), "
+            f"keeps {interval(shares, 2)} of the no-energy learner's mean k-coverage ({len(shares)} seed{'s' * (len(shares) > 1)}), "
             if shares
             else ""
         )
@@ -239,9 +229,9 @@ def main() -> None:
         against = "the optimum" if ruler.exact else "the bound (a lower bound on its score against the optimum)"
         bullets.append(
             f"{name}: the energy learner ({len(mine)} seed{'s' * (len(mine) > 1)}) {kept}scores "
-            f"{cell([ruler.score(r['return']) for r in mine], 3)} against {against}, ends with "
-            f"{cell([r['k_coverage'] for r in mine], 2)} of the targets k-covered and loses "
-            f"{cell([r['uavs_lost'] for r in mine], 1)} UAVs"
+            f"{interval([ruler.score(r['return']) for r in mine], 3)} against {against}, ends with "
+            f"{interval([r['k_coverage'] for r in mine], 2)} of the targets k-covered and loses "
+            f"{interval([r['uavs_lost'] for r in mine], 1)} UAVs"
         )
     header = (
         "# Energy: batteries, recharging and no-fly zones\n\n"

@@ -18,11 +18,10 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 LAYOUTS, LAYOUT_SEED = 1000, 2026
@@ -95,18 +94,6 @@ def baselines() -> list[dict[str, Any]]:
             ("random", RandomPolicy(0)),
         )
     ]
-
-
-def interval(values: list[float], digits: int = 3) -> str:
-    """Mean and a 95% t-interval over seeds (just the mean for one seed)."""
-    import numpy as np
-    from scipy import stats
-
-    mean = float(np.mean(values))
-    if len(values) < 2:
-        return f"{mean:.{digits}f}"
-    half = float(stats.t.ppf(0.975, len(values) - 1) * np.std(values, ddof=1) / math.sqrt(len(values)))
-    return f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
 def main() -> None:

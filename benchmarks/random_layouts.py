@@ -11,6 +11,10 @@ layouts, scored against that layout's oracle (paper-kcov's team has its own benc
 
     python -m benchmarks.random_layouts                     # about 50 minutes, two runs at a time
     python -m benchmarks.random_layouts --minutes 3 --only relational
+    python -m benchmarks.random_layouts --only relational --seeds 0 1 2 3 4
+
+Runs already in ``random_layouts.json`` for other networks or seeds are kept, so the table grows; a
+network's row is its mean over seeds with a 95% interval.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
@@ -38,9 +42,9 @@ WHAT = {
 LAYOUTS, LAYOUT_SEED = 1000, 2026
 
 
-def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
+def train_for(job: tuple[str, float, str, int]) -> dict[str, Any]:
     """Train one config until its episodes or the wall-clock budget run out; score it on held-out layouts."""
-    name, minutes, out = job
+    name, minutes, out, seed = job
     import torch
 
     from dqtcp import config
@@ -49,11 +53,17 @@ def train_for(job: tuple[str, float, str]) -> dict[str, Any]:
     from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
-    cfg = config.load(RUNS[name])
+    cfg = config.load(RUNS[name], overrides=[f"train.seed={seed}"])
     clock = Stopwatch()
-    result = train(cfg, out=Path(out) / name, progress=False, stop=lambda r: clock.wall > 60 * minutes)
+    result = train(cfg, out=Path(out) / f"{name}-{seed}", progress=False, stop=lambda r: clock.wall > 60 * minutes)
     layouts = heldout.heldout_layouts(cfg.scenario, LAYOUTS, LAYOUT_SEED)
-    row: dict[str, Any] = {"name": name, "episodes": result.episodes, "minutes": result.wall_time / 60}
+    row: dict[str, Any] = {
+        "name": name,
+        "seed": seed,
+        "episodes": result.episodes,
+        "minutes": result.wall_time / 60,
+        "cpu_minutes": clock.cpu / 60,
+    }
     for label, policy in (
         ("learned", result.learner.policy()),
         ("random", RandomPolicy(0)),
@@ -73,47 +83,59 @@ def main() -> None:
         "--minutes", type=float, default=14.0, help="training budget per run (checked at each evaluation)"
     )
     parser.add_argument("--only", nargs="+", choices=list(RUNS), default=list(RUNS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
     args = parser.parse_args()
 
-    jobs = [(name, args.minutes, str(args.out)) for name in args.only]
-    rows = run_jobs(
+    jobs = [(name, args.minutes, str(args.out), seed) for name in args.only for seed in args.seeds]
+    rows: list[dict[str, Any]] = run_jobs(
         train_for,
         jobs,
         args.workers,
-        lambda r: f"{r['name']}: {r['learned']['mean']:.3f} mean on held-out layouts",  # type: ignore[index]
+        lambda r: f"{r['name']} seed {r['seed']}: {r['learned']['mean']:.3f} mean on held-out layouts",  # type: ignore[index]
     )
-    # Runs not redone this time keep their last results (from random_layouts.json).
+    # Runs not redone this time keep their last results (from random_layouts.json; seed 0 where none is named).
     saved = RESULTS / "random_layouts.json"
-    kept = [r for r in json.loads(saved.read_text()) if r["name"] not in args.only] if saved.exists() else []
-    rows = [*kept, *rows]
-    rows.sort(key=lambda r: list(RUNS).index(r["name"]))  # type: ignore[arg-type]
+    fresh = {(r["name"], r["seed"]) for r in rows}
+    kept = (
+        [r for r in json.loads(saved.read_text()) if (r["name"], r.get("seed", 0)) not in fresh]
+        if saved.exists()
+        else []
+    )
+    rows = sorted([*kept, *rows], key=lambda r: (list(RUNS).index(r["name"]), r.get("seed", 0)))
     saved.write_text(json.dumps(rows))
     lines = [
-        "| run | name | training | policy | score | mean | median | 5th pct. | layouts >= 0.99 |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| run | name | seeds | training (mean per seed) | policy | score | mean | median | 5th pct. | layouts >= 0.99 |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
+    for name in dict.fromkeys(str(r["name"]) for r in rows):
+        mine = [r for r in rows if r["name"] == name]
+        episodes = sum(r["episodes"] for r in mine) / len(mine)
+        minutes = sum(r["minutes"] for r in mine) / len(mine)
         for label in ("learned", "scan in place", "random"):
-            s: Any = r[label]
+            stats: list[Any] = [r[label] for r in mine]
+            cells = [interval([x[key] for x in stats]) for key in ("mean", "median", "p5")]
+            share = interval([100 * x["at_least_0.99"] for x in stats], 0)
             lines.append(
-                f"| {WHAT[str(r['name'])]} | {r['name']} | {r['episodes']:,} episodes, {float(r['minutes']):.1f} min "  # type: ignore[arg-type]
-                f"| {label} | {s['score']} | {s['mean']:.3f} | {s['median']:.3f} | {s['p5']:.3f} | {s['at_least_0.99']:.0%} |"
+                f"| {WHAT[name]} | {name} | {len(mine)} | {episodes:,.0f} episodes, {minutes:.1f} min | {label} "
+                f"| {stats[0]['score']} | {' | '.join(cells)} | {share}% |"
             )
     header = (
         "# Random layouts: scored on held-out layouts\n\n"
         f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this "
         f"2-core machine (one torch thread, two runs at a time), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
-        "against each layout's exact optimum. Configs in `examples/`. Written by `python -m benchmarks.random_layouts`."
+        "against each layout's exact optimum. A row with several seeds gives the mean over seeds of each "
+        "statistic, ± the half-width of its 95% Student-t interval. Configs in `examples/`. Written by "
+        "`python -m benchmarks.random_layouts`."
     )
     write_report(
         RESULTS / "random_layouts.md",
         header,
         "\n".join(lines),
-        ("run", "evaluation episode", "wall time s", "held-out score"),
-        [(r["name"], int(e), f"{w:.0f}", f"{v:.3f}") for r in rows for e, w, v in r["curve"]],  # type: ignore[attr-defined]
+        ("run", "seed", "evaluation episode", "wall time s", "held-out score"),
+        [(r["name"], r.get("seed", 0), int(e), f"{w:.0f}", f"{v:.3f}") for r in rows for e, w, v in r["curve"]],
     )
     _figures(rows)
 
@@ -122,13 +144,15 @@ def _figures(rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    shown = [r for r in rows if r["learned"].get("values") is not None]
-    fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.4), squeeze=False)
-    for ax, r in zip(axes[0], shown):
-        values = np.asarray(r["learned"]["values"])
+    names = list(dict.fromkeys(r["name"] for r in rows if r["learned"].get("values") is not None))
+    fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.4), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        mine = [r for r in rows if r["name"] == name and r["learned"].get("values") is not None]
+        values = np.concatenate([r["learned"]["values"] for r in mine])  # every seed's layouts
         ax.hist(np.clip(values, -0.2, 1.0), bins=np.linspace(-0.2, 1.0, 49).tolist(), color="tab:blue")
         ax.axvline(values.mean(), color="black", linestyle="--", label=f"mean {values.mean():.3f}")
-        ax.set(title=f"{r['name']}: {LAYOUTS} held-out layouts", xlabel=r["learned"]["score"].replace("_", " "))
+        runs = f"{len(mine)} seeds x " if len(mine) > 1 else ""
+        ax.set(title=f"{name}: {runs}{LAYOUTS} held-out layouts", xlabel=mine[0]["learned"]["score"].replace("_", " "))
         ax.legend(fontsize=8, loc="upper left")
     axes[0][0].set_ylabel("layouts")
     fig.tight_layout()
@@ -137,7 +161,7 @@ def _figures(rows: list[dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(6, 3.4))
     for r in rows:
         curve = np.asarray([(w, v) for _, w, v in r["curve"]], dtype=float)
-        ax.plot(curve[:, 0] / 60, curve[:, 1], marker=".", label=str(r["name"]))
+        ax.plot(curve[:, 0] / 60, curve[:, 1], marker=".", label=f"{r['name']} seed {r.get('seed', 0)}")
     ax.set(xlabel="training wall time (min)", ylabel="held-out score", ylim=(0, 1.02), title="during training")
     ax.axhline(0.95, color="grey", linestyle=":")
     ax.legend(fontsize=8)
