@@ -507,6 +507,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     else:
         cfg = _load(args)
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
+    if policy_name != "greedy":  # a baseline reads the whole layout from its observation
+        scenario = scenario.full_view
     if policy_name == "greedy":
         policy: Any = learner.policy()
     elif policy_name == "random":

@@ -292,7 +292,7 @@ def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) 
     from dqtcp.judge.policies import PlacementPolicy
     from dqtcp.world.observation import observe
 
-    fixed = _pinned(scenario, layout)
+    fixed = _pinned(scenario.full_view, layout)
     world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
     plan = np.empty((scenario.max_steps, scenario.n_uavs), dtype=np.int64)
     for t in range(scenario.max_steps):

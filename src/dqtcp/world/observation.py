@@ -15,6 +15,11 @@ energy (with a battery)    3      own battery / capacity, in [0, 1]; offset to t
 time left                  1      (max_steps - t) / max_steps, in [0, 1]
 =========================  =====  =====================================================
 
+With ``scenario.observe_nearest = K > 0`` the other UAVs and the targets are only the K nearest of each
+(fewer where there are fewer), nearest first by squared distance, ties by index: the parts keep their
+features, so a set network reads them alike, and the vector has 2 + 2 min(K, n - 1) + 4 min(K, m) (+ 3)
++ 1 entries. For teams of hundreds this keeps cost and memory at n K per environment instead of n².
+
 With ``scenario.observation = "grid"`` each UAV sees instead GRID_CHANNELS planes of W x H cells, all
 in [0, 1]: its own cell, the other UAVs, the targets, each target's coverage degree / n, the cells its
 sensor reaches, and the time left (a constant plane); with a battery also the charging cells and its
@@ -61,11 +66,12 @@ class VectorLayout:
 
     @classmethod
     def of(cls, scenario: Scenario) -> VectorLayout:
-        others = 2 * (scenario.n_uavs - 1)
-        targets = slice(2 + others, 2 + others + TARGET_FEATURES * scenario.n_targets)
+        shown_uavs, shown_targets = shown(scenario)
+        others = 2 * shown_uavs
+        targets = slice(2 + others, 2 + others + TARGET_FEATURES * shown_targets)
         battery = targets.stop if scenario.energy else None
         time = targets.stop + 3 * scenario.energy
-        return cls(slice(0, 2), slice(2, 2 + others), targets, battery, time, time + 1, scenario.n_targets)
+        return cls(slice(0, 2), slice(2, 2 + others), targets, battery, time, time + 1, shown_targets)
 
     @property
     def charger(self) -> slice | None:
@@ -81,6 +87,14 @@ class VectorLayout:
         pairs = [self.own.start, *range(self.others.start, self.others.stop, 2)]
         pairs += list(range(self.targets.start, self.targets.stop, TARGET_FEATURES))
         return pairs if self.charger is None else [*pairs, self.charger.start]
+
+
+def shown(scenario: Scenario) -> tuple[int, int]:
+    """How many other UAVs and targets one UAV's vector observation holds."""
+    others, targets = scenario.n_uavs - 1, scenario.n_targets
+    if scenario.observe_nearest:
+        return min(scenario.observe_nearest, others), min(scenario.observe_nearest, targets)
+    return others, targets
 
 
 def obs_size(scenario: Scenario) -> int:
@@ -133,32 +147,96 @@ def observe(world: World) -> NDArray[np.float32]:
     if world.scenario.observation == "grid":
         return observe_grid(world)
     sc = world.scenario
-    b, n, m = world.batch, sc.n_uavs, sc.n_targets
+    b, n = world.batch, sc.n_uavs
     layout = VectorLayout.of(sc)
     scale = np.array([sc.width - 1, sc.height - 1], dtype=np.float32)
     pos = world.uav_pos.astype(np.int32)
     out = np.empty((b, n, layout.size), dtype=np.float32)
     np.divide(pos, scale, out=out[..., layout.own], dtype=np.float32)
-    if n > 1:
-        rel = pos[:, None, :, :] - pos[:, :, None, :]  # rel[b, i, o] = pos_o - pos_i
-        others = ~np.eye(n, dtype=bool)
-        np.divide(
-            rel[:, others].reshape(b, n, n - 1, 2),
-            scale,
-            out=out[..., layout.others].reshape(b, n, n - 1, 2),
-            dtype=np.float32,
-        )
-    per_target = out[..., layout.targets].reshape(b, n, m, TARGET_FEATURES)  # a view into out
-    diff = world.target_pos.astype(np.int32)[:, None, :, :] - pos[:, :, None, :]  # (B, n, m, 2)
-    np.divide(diff, scale, out=per_target[..., 0:2], dtype=np.float32)
-    per_target[..., 2] = np.einsum("...i,...i->...", diff, diff) <= world.radius_sq
-    per_target[..., 3] = (world.degree.astype(np.float32) / np.float32(n))[:, None, :]
+    if sc.observe_nearest:
+        _nearest_parts(world, layout, scale, out)
+    else:
+        if n > 1:
+            rel = pos[:, None, :, :] - pos[:, :, None, :]  # rel[b, i, o] = pos_o - pos_i
+            others = ~np.eye(n, dtype=bool)
+            np.divide(
+                rel[:, others].reshape(b, n, n - 1, 2),
+                scale,
+                out=out[..., layout.others].reshape(b, n, n - 1, 2),
+                dtype=np.float32,
+            )
+        per_target = layout.per_target(out)  # a view into out
+        diff = world.target_pos.astype(np.int32)[:, None, :, :] - pos[:, :, None, :]  # (B, n, m, 2)
+        np.divide(diff, scale, out=per_target[..., 0:2], dtype=np.float32)
+        per_target[..., 2] = np.einsum("...i,...i->...", diff, diff) <= world.radius_sq
+        per_target[..., 3] = (world.degree.astype(np.float32) / np.float32(n))[:, None, :]
     if layout.battery is not None and layout.charger is not None:
         out[..., layout.battery] = world.battery / sc.battery
         out[..., layout.charger] = nearest_charger(world) / scale.astype(np.float64)
     left = (sc.max_steps - world.t).astype(np.float32) / np.float32(sc.max_steps)
     out[..., layout.time] = left[:, None]
     return out
+
+
+NEAREST_BLOCK = 1 << 22
+"""Pairs (UAV, other UAV or target) the nearest observation ranks at once: it works through the batch in
+blocks of environments, so its scratch arrays stay at about 100 MB however large the team."""
+
+
+def _nearest_parts(world: World, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+    """Write the K nearest other UAVs and targets of every UAV into ``out`` (B, n, D)."""
+    sc = world.scenario
+    b, n, m = world.batch, sc.n_uavs, sc.n_targets
+    shown_uavs, shown_targets = shown(sc)
+    pos = world.uav_pos.astype(np.int32)
+    targets = world.target_pos.astype(np.int32)
+    degree = world.degree.astype(np.float32) / np.float32(n)
+    block = max(1, NEAREST_BLOCK // (n * max(n, m)))
+    for start in range(0, b, block):
+        part = slice(start, min(b, start + block))
+        here = pos[part]
+        c = len(here)
+        if shown_uavs:
+            rel = here[:, None, :, :] - here[:, :, None, :]  # rel[b, i, o] = pos_o - pos_i
+            near = _nearest(rel, shown_uavs, skip_diagonal=True)
+            np.divide(
+                np.take_along_axis(rel, near[..., None], axis=2),
+                scale,
+                out=out[part][..., layout.others].reshape(c, n, shown_uavs, 2),
+                dtype=np.float32,
+            )
+        diff = targets[part][:, None, :, :] - here[:, :, None, :]  # (c, n, m, 2)
+        near = _nearest(diff, shown_targets)
+        chosen = np.take_along_axis(diff, near[..., None], axis=2)  # (c, n, K, 2)
+        per_target = layout.per_target(out[part])  # a view into out
+        np.divide(chosen, scale, out=per_target[..., 0:2], dtype=np.float32)
+        per_target[..., 2] = np.einsum("...i,...i->...", chosen, chosen) <= world.radius_sq
+        per_target[..., 3] = np.take_along_axis(np.broadcast_to(degree[part][:, None, :], (c, n, m)), near, axis=2)
+
+
+RADIX_LIMIT = int(np.iinfo(np.uint16).max)
+"""Squared distances below this are ranked as 16-bit keys (1.4x faster than 64-bit keys at n = 256)."""
+
+
+def _nearest(offsets: NDArray[np.int32], k: int, skip_diagonal: bool = False) -> NDArray[np.int64]:
+    """Indices of the ``k`` smallest squared offsets (…, j, 2) along j, nearest first, ties by index j
+    (``skip_diagonal``: never j = i, the UAV itself, for (c, i, j, 2) offsets)."""
+    squared = np.einsum("...i,...i->...", offsets, offsets)
+    count = squared.shape[-1]
+    if squared.size and int(squared.max()) < RADIX_LIMIT:
+        # Small distances: a stable (radix) sort of 16-bit keys breaks ties by index by itself.
+        keys = squared.astype(np.uint16)
+        if skip_diagonal:
+            keys[:, np.arange(count), np.arange(count)] = RADIX_LIMIT
+        return np.argsort(keys, axis=-1, kind="stable")[..., :k]
+    ranked = squared.astype(np.int64) * count + np.arange(count, dtype=np.int64)  # distinct keys
+    if skip_diagonal:
+        ranked[:, np.arange(count), np.arange(count)] = np.iinfo(np.int64).max
+    if k < count:
+        picked = np.argpartition(ranked, k - 1, axis=-1)[..., :k]
+        order = np.argsort(np.take_along_axis(ranked, picked, axis=-1), axis=-1)
+        return np.take_along_axis(picked, order, axis=-1)
+    return np.argsort(ranked, axis=-1)
 
 
 def nearest_charger(world: World) -> NDArray[np.int64]:
@@ -208,6 +286,11 @@ def decode(
     """Recover from observations (B, n, ...) each UAV's cell (B, n, 2), the target cells (B, m, 2) and
     the fraction of the episode left (B,): what a hand-written policy needs, read from the one layout.
     (From the grid, targets come in cell order rather than the scenario's.)"""
+    if scenario.observe_nearest:
+        raise ValueError(
+            "an observation of the nearest UAVs and targets does not hold the whole layout; give a hand-written "
+            "policy the scenario's full_view"
+        )
     if scenario.observation == "grid":
         b, n = obs.shape[:2]
         flat_own = obs[:, :, 0].reshape(b, n, -1).argmax(-1)

@@ -78,6 +78,12 @@ class Scenario:
         "each UAV's observation: 'vector' (offsets and flags, for an MLP) or 'grid' (image-like "
         "planes: own cell, other UAVs, targets, their coverage, own sensor footprint, time left; for a CNN)",
     )
+    observe_nearest: int = setting(
+        0,
+        "vector observation of large teams: 0 shows every other UAV and every target in index order; K > 0 "
+        "shows only the K nearest other UAVs and the K nearest targets, nearest first, so its size and cost "
+        "grow as n K rather than n (n + m)",
+    )
     holdout: float = setting(
         0.05,
         "share of all target layouts reserved for held-out evaluation (dqtcp evaluate --layouts heldout); "
@@ -109,6 +115,14 @@ class Scenario:
             require(math.isfinite(value), key, f"must be a finite number, got {value}")
         require(0 <= self.holdout <= 0.5, "holdout", f"must be in [0, 0.5], got {self.holdout}")
         require(1 <= self.max_steps <= 100_000, "max_steps", f"must be in [1, 100000], got {self.max_steps}")
+        require(
+            0 <= self.observe_nearest <= 1024, "observe_nearest", f"must be in [0, 1024], got {self.observe_nearest}"
+        )
+        require(
+            not (self.observe_nearest and self.observation == "grid"),
+            "observe_nearest",
+            "applies to the vector observation; the grid observation shows every UAV and target",
+        )
         if self.base is not None:
             require(
                 self.in_grid(self.base),
@@ -257,6 +271,12 @@ class Scenario:
             "no-fly zones are not in the vector observation, so a mirrored transition would not be one of "
             "this world's; use the grid observation, which shows them",
         )
+
+    @property
+    def full_view(self) -> Scenario:
+        """The same world with every UAV and target in the observation: for hand-written policies, which read
+        the whole layout from it (the observation changes nothing in the world)."""
+        return self.replace(observe_nearest=0) if self.observe_nearest else self
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with ``changes`` applied and checked."""
