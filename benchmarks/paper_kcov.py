@@ -16,8 +16,9 @@ import argparse
 import multiprocessing as mp
 import statistics
 from pathlib import Path
+from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_report
 
 COMMON = [
     "train.teacher=none",
@@ -121,12 +122,12 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for learner in args.learners:
-        rs = [r for r in rows if r["learner"] == learner]
+        rs: list[dict[str, Any]] = [r for r in rows if r["learner"] == learner]
         lines.append(
-            f"| {learner} | {len(rs)} | {_median([r['to_80'] for r in rs])} | {_median([r['to_95'] for r in rs])} "  # type: ignore[misc]
-            f"| {statistics.mean(float(r['final']) for r in rs):.3f} | {statistics.mean(float(r['last']) for r in rs):.3f} "  # type: ignore[arg-type]
-            f"| {statistics.mean(float(r['mean_k']) for r in rs):.3f} "  # type: ignore[arg-type]
-            f"| {statistics.mean(float(r['return']) for r in rs):.0f} | {statistics.mean(float(r['wall']) for r in rs):.0f} |"  # type: ignore[arg-type]
+            f"| {learner} | {len(rs)} | {_median([r['to_80'] for r in rs])} | {_median([r['to_95'] for r in rs])} "
+            f"| {interval([r['final'] for r in rs])} | {interval([r['last'] for r in rs])} "
+            f"| {interval([r['mean_k'] for r in rs])} | {interval([r['return'] for r in rs], 0)} "
+            f"| {statistics.mean(r['wall'] for r in rs):.0f} |"
         )
     lines += baselines()
     per_seed = [
@@ -146,6 +147,8 @@ def main() -> None:
         "# paper-kcov: k-coverage achievement (k = 2, n = 4) against the oracle's maximum\n\n"
         f"{args.episodes} training episodes per run, {args.seeds} seeds, {args.workers} run(s) at once on {mp.cpu_count()} cores, "
         f"one torch thread each; settings per learner in `benchmarks/paper_kcov.py`. Total {clock.wall:.0f} s. "
+        "Episodes to a threshold are medians over seeds; the other columns are means ± the half-width of "
+        "their 95% Student-t interval over seeds. "
         f"Command: `python -m benchmarks.paper_kcov --workers {args.workers}`."
     )
     columns = ("learner", "seed", "episodes to 80%", "episodes to 95%", "kept / oracle", "last / oracle", "return", "s")
