@@ -8,6 +8,7 @@ from dqtcp import config
 from dqtcp.errors import ConfigError
 from dqtcp.judge import heldout
 from dqtcp.judge.oracle import cover_matrix
+from dqtcp.judge.policies import ScanInPlacePolicy
 from dqtcp.learn.assignment import (
     FEATURES,
     AssignmentPolicy,
@@ -89,11 +90,15 @@ def test_a_plan_puts_the_uavs_on_distinct_cells_that_watch_what_they_chose():
 
 
 def test_one_network_plays_any_team_size_and_grid():
+    """Even untrained, the plan flies UAVs to cover sets: on each size it k-covers more at the end than
+    staying at the base and scanning does."""
     net = CandidateQNetwork(32)
     for sc in (KCOV, KCOV.replace(n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50)):
-        episodes = heldout.run(sc, AssignmentPolicy(net, sc), heldout.heldout_layouts(sc, 8, 0))
-        assert episodes.metrics["return"].shape == (8,)
-        assert (episodes.metrics["blocked_moves"] >= 0).all()
+        layouts = heldout.heldout_layouts(sc, 8, 0)
+        planned = heldout.run(sc, AssignmentPolicy(net, sc), layouts).metrics["k_coverage"]
+        staying = heldout.run(sc, ScanInPlacePolicy(), layouts).metrics["k_coverage"]
+        assert planned.shape == (8,)
+        assert planned.mean() >= staying.mean() + 0.1
 
 
 def test_the_assign_learner_takes_no_teacher_and_no_per_uav_settings():
