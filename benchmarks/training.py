@@ -8,7 +8,10 @@ at its cap, when a failure is reported as a failure. Runs:
 - ``dqtcp throughput``: 256 environments and 2 gradient steps of 256 per batch step, which trades
   samples for wall time;
 - ``SB3 DQN``: Stable-Baselines3's DQN on our Gymnasium environment, rewards scaled by 0.01,
-  ``train_freq=4``, ``gradient_steps=1``, capped at ``--sb3-steps`` steps.
+  ``train_freq=4``, ``gradient_steps=1``, capped at ``--sb3-steps`` steps;
+- ``SB3 DQN, RL Zoo settings``: the same with RL Zoo's tuned DQN settings for CartPole-v1 (a small
+  discrete task like ours: 2.3e-3, batch 64, 128 gradient steps every 256 steps, target update every
+  10, exploration over 16% of its 50,000 steps to 0.04, a [256, 256] MLP): SB3 at its strongest.
 
 Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3`` for the SB3 rows.
 
@@ -19,8 +22,10 @@ Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 from pathlib import Path
+from typing import Any
 
 from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
@@ -62,6 +67,27 @@ def ours(job: tuple[str, int, int]) -> dict[str, object]:
     }
 
 
+SB3: dict[str, dict[str, Any]] = {
+    "SB3 DQN": {"learning_starts": 1000, "train_freq": 4, "gradient_steps": 1, "target_update_interval": 1000},
+    "SB3 DQN, RL Zoo settings": {
+        "learning_rate": 2.3e-3,
+        "batch_size": 64,
+        "buffer_size": 100_000,
+        "learning_starts": 1000,
+        "gamma": 0.99,
+        "target_update_interval": 10,
+        "train_freq": 256,
+        "gradient_steps": 128,
+        "exploration_fraction": 0.16,
+        "exploration_final_eps": 0.04,
+        "policy_kwargs": {"net_arch": [256, 256]},
+    },
+}
+"""Stable-Baselines3's settings per runner (RL Zoo's hyperparams/dqn.yml, CartPole-v1, for the tuned one)."""
+SB3_STEPS = {"SB3 DQN, RL Zoo settings": 50_000}
+"""Runs whose schedule is set by their own step budget (RL Zoo's n_timesteps) rather than --sb3-steps."""
+
+
 def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     import gymnasium as gym
     import torch
@@ -72,7 +98,9 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     from dqtcp.judge import oracle
     from dqtcp.world.engine import optimality_score
 
-    _, seed, cap = job
+    name, seed, cap = job
+    settings = SB3[name]
+    cap = SB3_STEPS.get(name, cap)
     torch.set_num_threads(1)
     scenario = dqtcp.preset("paper-single")
     optimum = oracle.optimal_return(scenario)
@@ -99,25 +127,17 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
             self.last_score = score
             return score < 0.99
 
-    model = DQN(
-        "MlpPolicy",
-        env,
-        learning_starts=1000,
-        train_freq=4,
-        gradient_steps=1,
-        target_update_interval=1000,
-        seed=seed,
-        verbose=0,
-    )
+    model = DQN("MlpPolicy", env, seed=seed, verbose=0, **settings)
     probe_cb = Probe()
     model.learn(total_timesteps=cap, callback=probe_cb)
     wall = clock.wall
     steps = model.num_timesteps
+    learned = max(0, steps - settings["learning_starts"])
     return {
-        "runner": "SB3 DQN",
+        "runner": name,
         "seed": seed,
         "env_sps": steps / wall,
-        "grad_sps": max(0, steps - 1000) / 4 / wall,
+        "grad_sps": learned // settings["train_freq"] * settings["gradient_steps"] / wall,
         "episodes_95": marks.get(0.95, (None, None))[0],
         "episodes_99": marks.get(0.99, (None, None))[0],
         "seconds_95": marks.get(0.95, (None, None))[1],
@@ -128,7 +148,24 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
 
 
 def one_run(job: tuple[str, int, int]) -> dict[str, object]:
-    return sb3(job) if job[0] == "SB3 DQN" else ours(job)
+    return sb3(job) if job[0] in SB3 else ours(job)
+
+
+def _against_tuned(rows: list[dict[str, object]]) -> str:
+    """The bar: dqtcp's default time to 0.99 as a share of tuned SB3's, medians over seeds (a run that never
+    got there counts as slower than every other)."""
+
+    def median_seconds(runner: str) -> float:
+        times = [r["seconds_99"] for r in rows if r["runner"] == runner]
+        return statistics.median(math.inf if t is None else float(t) for t in times)  # type: ignore[arg-type]
+
+    ours_s, tuned_s = median_seconds("dqtcp default"), median_seconds("SB3 DQN, RL Zoo settings")
+    if math.isinf(ours_s) or math.isinf(tuned_s):
+        return "dqtcp default or tuned SB3 did not reach 0.99 on most seeds, so there is no ratio."
+    return (
+        f"Median seconds to 0.99 (a run that never got there counts as the slowest): dqtcp default {ours_s:.1f}, "
+        f"SB3 with RL Zoo's settings {tuned_s:.1f}, a ratio of {ours_s / tuned_s:.2f} (the target is 0.33 or less)."
+    )
 
 
 def _median(values: list[object]) -> str:
@@ -146,7 +183,7 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
-    runners = [*OURS, "SB3 DQN"]
+    runners = [*OURS, *SB3]
     jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]
     clock = Stopwatch()
     rows = run_jobs(
@@ -159,7 +196,7 @@ def main() -> None:
         "| runner | env steps/s | gradient steps/s | episodes to 0.95 | episodes to 0.99 | s to 0.95 | s to 0.99 | final score | x SB3 env steps/s |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    sb3_rows = [r for r in rows if r["runner"] == "SB3 DQN"]
+    sb3_rows = [r for r in rows if r["runner"] == "SB3 DQN"]  # the defaults: the column's unit
     sb3_sps = statistics.mean(float(r["env_sps"]) for r in sb3_rows) if sb3_rows else float("nan")  # type: ignore[arg-type]
     for runner in runners:
         rs = [r for r in rows if r["runner"] == runner]
@@ -173,8 +210,10 @@ def main() -> None:
     header = (
         "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
         f"{args.seeds} seeds per runner, {args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
-        f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps. Total {clock.wall:.0f} s. "
-        f"Command: `python -m benchmarks.training --workers {args.workers}`."
+        f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps (the RL Zoo one at its own 50,000). "
+        f"Total {clock.wall:.0f} s. "
+        f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {args.seeds}`.\n\n"
+        + _against_tuned(rows)
     )
     columns = ("runner", "seed", "env steps/s", "s to 0.99", "episodes to 0.99", "final score")
     per_run = [
