@@ -232,7 +232,8 @@ def main() -> None:
 
 
 def plot(rows: list[dict[str, object]], runners: list[str], path: Path) -> None:
-    """Two bar charts: environment steps per second, and seconds until the greedy policy scores 0.99."""
+    """Two bar charts of medians over the seeds that got there (dots: each seed; a label counts the others):
+    environment steps per second, and seconds until the greedy policy scores 0.99."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -245,9 +246,15 @@ def plot(rows: list[dict[str, object]], runners: list[str], path: Path) -> None:
     ):
         for i, runner in enumerate(runners):
             values = [float(r[key]) for r in rows if r["runner"] == runner and r[key] is not None]  # type: ignore[arg-type]
-            ax.bar(i, statistics.mean(values) if values else 0.0, color=("#136", "#38a", "#c63")[i % 3])
+            missed = sum(1 for r in rows if r["runner"] == runner and r[key] is None)
+            colour = ("#c63", "#e95")[i % 2] if runner in SB3 else ("#136", "#38a")[i % 2]
+            ax.bar(i, statistics.median(values) if values else 0.0, color=colour)
             ax.plot([i] * len(values), values, "k.", ms=5)
-        ax.set_xticks(range(len(runners)), runners, fontsize=8)
+            if missed:
+                ax.annotate(
+                    f"{missed} never", (i, 0), xytext=(0, 4), textcoords="offset points", ha="center", fontsize=7
+                )
+        ax.set_xticks(range(len(runners)), [r.replace(", ", "\n") for r in runners], fontsize=8)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_yscale("log")
