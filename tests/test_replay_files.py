@@ -76,6 +76,19 @@ def test_a_resumed_store_keeps_the_chunks_of_the_checkpoint_it_resumed(tmp_path)
     assert sum(a != b for a, b in zip(again.save([buffer])[0]["chunks"], saved[0]["chunks"])) == 1
 
 
+def test_other_chunk_sizes_never_overwrite_the_chunks_the_checkpoint_on_disk_names(tmp_path, monkeypatch):
+    buffer = ReplayBuffer(capacity=4 * 50, width=4, obs_shape=3)
+    fill(buffer, 20, np.random.default_rng(6))
+    files = ReplayFiles(tmp_path)
+    old = files.save([buffer])
+    files.committed(old)
+    monkeypatch.setattr(replay_files, "CHUNK_BYTES", replay_files.CHUNK_BYTES * 3 // 5)  # another dqtcp's chunks
+    new = ReplayFiles(tmp_path, saved=old).save([buffer])  # resumed, and killed before its checkpoint landed
+    assert new[0]["chunks"] != old[0]["chunks"]
+    assert same(ReplayFiles(tmp_path).load(old[0]), buffer.state_dict())
+    assert same(ReplayFiles(tmp_path).load(new[0]), buffer.state_dict())
+
+
 def test_the_decision_replay_is_saved_in_chunks_too(tmp_path):
     rng = np.random.default_rng(3)
     replay = DecisionReplay(capacity=60, candidates=7)

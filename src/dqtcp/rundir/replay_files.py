@@ -7,8 +7,10 @@ fields are cut into chunks of whole rows (about CHUNK_BYTES each), each chunk a 
 the run's ``replay/`` folder, and the checkpoint holds per buffer only its counters and the names of
 its chunks (a manifest).
 
-A chunk file is never rewritten: a changed chunk gets a new name (its buffer's row count at that moment),
-and a file is deleted only once the checkpoint on disk no longer names it. So a crash at any moment
+A chunk file is never rewritten with other rows: its name holds the chunk, the count of rows ever added
+to its buffer when it was written and the rows per chunk, so a changed chunk gets a new name, and a name
+written again (a run resumed after a crash) gets the same rows. A file is deleted only once the checkpoint
+on disk no longer names it. So a crash at any moment
 leaves the last checkpoint and every chunk it names whole, and a resumed run is still exact.
 """
 
@@ -31,7 +33,7 @@ from dqtcp.rundir.runs import REPLAY_FOLDER, atomic_write
 
 CHUNK_BYTES = 1 << 20
 """Target size of one chunk: a checkpoint rewrites a few of them, and a buffer has few enough files."""
-_CHUNK_NAME = re.compile(r"b\d+-\d{6}-\d+\.pt")
+_CHUNK_NAME = re.compile(r"b\d+-\d{6}-\d+-\d+\.pt")
 
 
 class Ring(Protocol):
@@ -114,7 +116,7 @@ class ReplayFiles:
             if c < len(kept) and c not in changed:  # type: ignore[operator]
                 names.append(kept[c])
                 continue
-            name = f"{key}-{c:06d}-{counters['added']}.pt"
+            name = f"{key}-{c:06d}-{counters['added']}-{per_chunk}.pt"  # one name, one content
             part = slice(c * per_chunk, min((c + 1) * per_chunk, counters["filled"]))
             atomic_write(self.folder / name, _serialised({k: a[part] for k, a in arrays.items()}))
             names.append(name)
