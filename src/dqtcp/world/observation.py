@@ -18,7 +18,8 @@ time left                  1      (max_steps - t) / max_steps, in [0, 1]
 With ``scenario.observe_nearest = K > 0`` the other UAVs and the targets are only the K nearest of each
 (fewer where there are fewer), nearest first by squared distance, ties by index: the parts keep their
 features, so a set network reads them alike, and the vector has 2 + 2 min(K, n - 1) + 4 min(K, m) (+ 3)
-+ 1 entries. For teams of hundreds this keeps cost and memory at n K per environment instead of n².
++ 1 entries. For teams of hundreds this keeps the observation at n K per environment instead of n²
+(finding the nearest still takes time in n²).
 
 With ``scenario.observation = "grid"`` each UAV sees instead GRID_CHANNELS planes of W x H cells, all
 in [0, 1]: its own cell, the other UAVs, the targets, each target's coverage degree / n, the cells its

@@ -81,8 +81,8 @@ class Scenario:
     observe_nearest: int = setting(
         0,
         "vector observation of large teams: 0 shows every other UAV and every target in index order; K > 0 "
-        "shows only the K nearest other UAVs and the K nearest targets, nearest first, so its size and cost "
-        "grow as n K rather than n (n + m)",
+        "shows only the K nearest other UAVs and the K nearest targets, nearest first, so its size grows as "
+        "n K rather than n (n + m) (ranking them still takes time in n^2)",
     )
     holdout: float = setting(
         0.05,
