@@ -77,6 +77,7 @@ def main() -> None:
         result = imports_only() if not args.child else child(*map(int, args.child))
         print(json.dumps(result))
         return
+    load = os.getloadavg()[0]
     base = run([])
     rows = [f"| imports only | | | {base['peak_mb']:.0f} | |"]
     for n, nearest in CASES:
@@ -92,7 +93,8 @@ def main() -> None:
             "",
             f"B = {args.batch} environments, m = {args.targets} targets, k = 2, random layouts, {args.steps} steps "
             "of random actions, each followed by every UAV's observation; one process per row, one thread. "
-            "Peak memory is the process's peak resident set (imports included). "
+            "Peak memory is the process's peak resident set (imports included) and does not depend on load; "
+            f"CPU times do (load average {load:.1f} on 2 cores when it started). "
             "Command: `python -m benchmarks.large_teams`.",
             "",
             "| case | observation size | grid | peak memory (MB) | CPU ms per step + observation |",
