@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.rundir.replay_files import added_before
+from dqtcp.rundir.replay_files import added_before, whole_state
 from dqtcp.world.scenario import Scenario
 
 FEATURES = 17
@@ -68,7 +68,7 @@ class DecisionReplay:
         return {"cursor": self.cursor, "filled": self.filled, "added": self.added, "chains": self.chains}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS}, **self.counters()}
+        return whole_state(self)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled, cursor = int(state["filled"]), int(state["cursor"])

@@ -16,7 +16,7 @@ import torch
 from numpy.typing import NDArray
 
 from dqtcp.learn.memory import rows_for
-from dqtcp.rundir.replay_files import added_before
+from dqtcp.rundir.replay_files import added_before, whole_state
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +105,7 @@ class ReplayBuffer:
 
     def state_dict(self) -> dict[str, Any]:
         """The stored rows (only the filled ones) and the counters, for an exact resume."""
-        return {"fields": {name: getattr(self, name)[: self.filled].copy() for name in self.FIELDS}, **self.counters()}
+        return whole_state(self)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` saved into a buffer of the same shape."""

@@ -46,6 +46,13 @@ class Ring(Protocol):
         ...
 
 
+def whole_state(ring: Ring) -> dict[str, Any]:
+    """A ring's state with its filled rows copied in (``fields``), as ``load_state_dict`` takes it and as
+    checkpoints of version 2 held it."""
+    counters = ring.counters()
+    return {"fields": {name: getattr(ring, name)[: counters["filled"]].copy() for name in ring.FIELDS}, **counters}
+
+
 def added_before(filled: int, cursor: int, rows: int) -> int:
     """A count of rows ever added consistent with ``filled`` and ``cursor``, for a buffer saved before
     buffers counted them (every row then counts as changed at the next checkpoint)."""
