@@ -66,7 +66,7 @@ def test_per_uav_parameters_really_differ():
         )
     )
     learner = make_learner(cfg, 0)
-    lrs = [a.optimizer.param_groups[0]["lr"] for a in learner.agents]
+    lrs = [a.optimizer.lr for a in learner.agents]
     assert lrs == [0.001, 0.001, 0.01, 0.001]
     obs = np.zeros((64, 4, 29), dtype=np.float32)
     _, eps = learner.act(obs, episode=10, rng=np.random.default_rng(0))
@@ -152,15 +152,15 @@ def test_the_learning_rate_falls_linearly_to_lr_end_and_stays_put_by_default():
             optimizers = [a.optimizer for a in trained.agents]
         else:
             optimizers = [trained.agent.optimizer if learner == "shared" else trained.optimizer]
-        assert all(g["lr"] == pytest.approx(1e-4) for o in optimizers for g in o.param_groups), learner
+        assert all(o.lr == pytest.approx(1e-4) for o in optimizers), learner
     halfway = config.build(overrides=["agent.lr=0.001", "agent.lr_end=0.0001", "agent.lr_decay_episodes=100"]).agent
     assert learning_rate(halfway, 50) == pytest.approx(0.00055)
     assert learning_rate(config.build(overrides=["agent.lr=0.001"]).agent, 10**6) == 0.001
 
 
-def test_acting_builds_no_optimiser_only_learning_does():
+def test_acting_makes_no_optimiser_state_only_learning_does():
     """The learning rate is set where it is used: exploring (as a rollout worker or an evaluation does)
-    leaves every learner without an optimiser, and the first gradient step builds it."""
+    leaves every optimiser without moments, and the first gradient step makes them."""
     from dqtcp.learn.train import new_learner
     from dqtcp.world import engine
     from dqtcp.world.observation import observe
@@ -171,7 +171,7 @@ def test_acting_builds_no_optimiser_only_learning_does():
         cfg = config.build(preset="paper-kcov", overrides=overrides)
         trained = new_learner(cfg)
         owners = trained.agents if learner == "independent" else [trained.agent] if learner == "shared" else [trained]
-        adams = [a._adam for a in owners]
+        adams = [a.optimizer for a in owners]
         world = engine.World(cfg.scenario, batch=2, seed=0)
         rng = np.random.default_rng(0)
         done = False
@@ -181,9 +181,9 @@ def test_acting_builds_no_optimiser_only_learning_does():
             step = world.step(actions)
             trained.store(obs, actions, step, observe(world))
             done = bool(step.done.any())
-        assert all(a._built is None for a in adams), learner
+        assert all(not a.state for a in adams), learner
         assert trained.update(rng, episode=10**6) is not None
-        assert all(g["lr"] == pytest.approx(1e-4) for a in adams for g in a.optimizer.param_groups), learner
+        assert all(a.state and a.lr == pytest.approx(1e-4) for a in adams), learner
 
 
 def _team_features(sc: Scenario):
@@ -356,7 +356,7 @@ def test_every_network_the_config_names_is_built_by_the_registry():
         network_for(config.AgentConfig(network="team"), obs_size(sc), 6, None)
 
 
-def test_loading_a_learner_to_act_builds_no_optimiser_and_resumes_the_same(tmp_path):
+def test_a_loaded_learner_acts_without_touching_its_optimiser_and_saves_the_same(tmp_path):
     from dqtcp.learn.train import load_learner
 
     for learner in ("independent", "vdn"):
@@ -366,11 +366,8 @@ def test_loading_a_learner_to_act_builds_no_optimiser_and_resumes_the_same(tmp_p
         )
         trained = train(cfg, out=out, progress=False)
         _, loaded = load_learner(out)
-        adams = [a._adam for a in loaded.agents] if learner == "independent" else [loaded._adam]
-        assert all(a._built is None for a in adams)  # acting and evaluating need no optimiser
         run_episodes(cfg.scenario, loaded.policy(), 2)
-        assert all(a._built is None for a in adams)
-        saved, again = trained.learner.state_dict(), loaded.state_dict()  # the pending state round-trips
+        saved, again = trained.learner.state_dict(), loaded.state_dict()  # acting left the moments as saved
         first = saved["agents"][0]["optimizer"] if learner == "independent" else saved["optimizer"]
         second = again["agents"][0]["optimizer"] if learner == "independent" else again["optimizer"]
         assert first["state"].keys() == second["state"].keys() and first["state"]

@@ -120,3 +120,25 @@ def test_the_memory_estimate_is_what_the_learner_allocates(learner):
     check_memory(cfg, available=10 * memory_needed(cfg))
     with pytest.raises(ConfigError, match=r"train.buffer_size.*GiB of memory"):
         check_memory(cfg, available=memory_needed(cfg))
+
+
+def test_one_step_samples_are_the_windows_of_one_bit_for_bit():
+    """n = 1 skips the n-step window; its batches must be the window's, so seeded runs do not move."""
+    rng = np.random.default_rng(3)
+    buf = ReplayBuffer(capacity=64, width=5, obs_shape=(2, 3), action_shape=(2,))
+    for _ in range(23):  # past the ring's end, with episodes ending and truncated at random
+        ends = rng.random(5) < 0.3
+        buf.add(
+            rng.random((5, 2, 3), dtype=np.float32),
+            rng.integers(0, 6, (5, 2)),
+            rng.normal(size=5).astype(np.float32),
+            rng.random((5, 2, 3), dtype=np.float32),
+            ends,
+            ends & (rng.random(5) < 0.5),
+            rng.integers(-1, 6, (5, 2)),
+        )
+    start, col = rng.integers(0, buf.rows, 300), rng.integers(0, 5, 300)
+    fast, window = buf._one_step(start % buf.rows, col, 0.97), buf._window(start, col, 1, 0.97)
+    for name in ("obs", "actions", "returns", "next_obs", "discount", "advice"):
+        a, b = getattr(fast, name), getattr(window, name)
+        assert a.dtype == b.dtype and torch.equal(a, b), name

@@ -33,16 +33,14 @@ from dqtcp.judge.oracle import cover_matrix
 from dqtcp.judge.policies import CACHED_LAYOUTS, PlacementPolicy, grid_distances
 from dqtcp.learn.decisions import FEATURES, DecisionReplay, candidate_cap
 from dqtcp.learn.dqn import (
-    LazyAdam,
     chosen,
-    gradient_step,
     learning_rate,
     linear_epsilon,
     next_values,
-    set_learning_rate,
     sync_targets,
     td_loss,
 )
+from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.world import engine
 from dqtcp.world.observation import decode
 from dqtcp.world.scenario import Scenario
@@ -294,7 +292,7 @@ class AssignmentLearner:
             self.online = CandidateQNetwork(ac.hidden[0])
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self._adam = LazyAdam(self.online.parameters(), ac.lr)
+        self.optimizer = Adam(self.online.parameters(), ac.lr)
         self.cap = cap
         self.replay = DecisionReplay(tc.buffer_size, cap)
         b = tc.num_envs
@@ -361,8 +359,7 @@ class AssignmentLearner:
         ac, tc = self.config.agent, self.config.train
         if len(self.replay) < max(tc.learning_starts, ac.batch_size):
             return None
-        optimizer = self._adam.optimizer
-        set_learning_rate(optimizer, learning_rate(ac, episode))
+        self.optimizer.lr = learning_rate(ac, episode)
         total = 0.0
         for _ in range(tc.updates_per_step):
             rows, following = self.replay.sample(ac.batch_size, rng)
@@ -372,7 +369,7 @@ class AssignmentLearner:
             value = next_values(self.online, self.target, x_next, ac.double)
             target = target + torch.where(last, 0.0, value)
             q = chosen(self.online(x), torch.from_numpy(self.replay.actions[rows]))
-            total += gradient_step(optimizer, td_loss(q, target, ac.loss), self.online.parameters(), ac.grad_clip)
+            total += gradient_step(self.optimizer, td_loss(q, target, ac.loss), ac.grad_clip)
             self.updates += 1
             sync_targets([self.online], [self.target], ac, self.updates)
         return [total / max(1, tc.updates_per_step)] * self.n
@@ -387,7 +384,7 @@ class AssignmentLearner:
         return {
             "online": self.online.state_dict(),
             "target": self.target.state_dict(),
-            "optimizer": self._adam.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
             "episodes": {
                 "planned": self.planned.copy(),
@@ -401,7 +398,7 @@ class AssignmentLearner:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
-        self._adam.load_state_dict(state["optimizer"])
+        self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
         for name, value in state["episodes"].items():
             have = getattr(self, name)

@@ -9,8 +9,7 @@ sums over the team's. The networks live in :mod:`dqtcp.learn.networks`, replay i
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -19,17 +18,8 @@ from torch import nn
 
 from dqtcp.config import AgentConfig
 from dqtcp.learn.networks import TargetFeatures, network_for
+from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.learn.replay import NO_ADVICE, Batch
-
-
-def adam(params: Iterable[nn.Parameter], lr: float) -> torch.optim.Optimizer:
-    """Adam, fused into one kernel where this torch has it on the CPU (about a quarter faster for
-    small networks, and as deterministic); the plain loop elsewhere."""
-    params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError, ValueError):
-        return torch.optim.Adam(params, lr=lr)
 
 
 def _linear(start: float, end: float, episode: float, over: int) -> float:
@@ -48,43 +38,6 @@ def learning_rate(config: AgentConfig, episode: float) -> float:
     if config.lr_end <= 0:
         return config.lr
     return _linear(config.lr, config.lr_end, episode, config.lr_decay_episodes)
-
-
-class LazyAdam:
-    """Adam, built the first time it is needed: loading a run to act or evaluate never builds one (the
-    first fused Adam imports ``torch._dynamo``, seconds of a short command). A saved state loaded before
-    then waits and is applied when it is built."""
-
-    def __init__(self, params: Iterable[nn.Parameter], lr: float) -> None:
-        self._params = list(params)
-        self._lr = lr
-        self._built: torch.optim.Optimizer | None = None
-        self._pending: dict[str, Any] | None = None
-
-    @property
-    def optimizer(self) -> torch.optim.Optimizer:
-        if self._built is None:
-            self._built = adam(self._params, self._lr)
-            if self._pending is not None:
-                self._built.load_state_dict(self._pending)
-                self._pending = None
-        return self._built
-
-    def state_dict(self) -> dict[str, Any]:
-        if self._built is None and self._pending is not None:
-            return self._pending
-        return self.optimizer.state_dict()
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        if self._built is None:
-            self._pending = state
-        else:
-            self._built.load_state_dict(state)
-
-
-def set_learning_rate(optimizer: torch.optim.Optimizer, lr: float) -> None:
-    for group in optimizer.param_groups:
-        group["lr"] = lr
 
 
 def epsilon_greedy(
@@ -140,18 +93,6 @@ def td_loss(q: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
     return nn.functional.smooth_l1_loss(q, target) if kind == "huber" else nn.functional.mse_loss(q, target)
 
 
-def gradient_step(
-    optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: Iterable[nn.Parameter], grad_clip: float
-) -> float:
-    """Backpropagate ``loss``, clip the gradient's norm when ``grad_clip`` > 0, step; return the loss."""
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip > 0:
-        nn.utils.clip_grad_norm_(params, grad_clip)
-    optimizer.step()
-    return float(loss.item())
-
-
 def demonstration_loss(q_all: torch.Tensor, advice: torch.Tensor | None, config: AgentConfig) -> torch.Tensor:
     """DQfD's large-margin loss (Hester et al. 2018) on the transitions a teacher labelled (``advice``,
     (B,), NO_ADVICE elsewhere): the teacher's action must be worth ``demo_margin`` more than any other,
@@ -197,12 +138,8 @@ class DQNAgent:
             self.online = network_for(config, obs_shape, n_actions, targets)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
-        self._adam = LazyAdam(self.online.parameters(), config.lr)
+        self.optimizer = Adam(self.online.parameters(), config.lr)
         self.updates = 0
-
-    @property
-    def optimizer(self) -> torch.optim.Optimizer:
-        return self._adam.optimizer
 
     @torch.no_grad()
     def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -222,7 +159,7 @@ class DQNAgent:
         target = batch.returns * self.reward_scale + batch.discount * bootstrap
         q_all = self.online(batch.obs)
         loss = td_loss(chosen(q_all, batch.actions), target, cfg.loss) + demonstration_loss(q_all, batch.advice, cfg)
-        value = gradient_step(self.optimizer, loss, self.online.parameters(), cfg.grad_clip)
+        value = gradient_step(self.optimizer, loss, cfg.grad_clip)
         self.updates += 1
         sync_targets([self.online], [self.target], cfg, self.updates)
         return value
@@ -232,7 +169,7 @@ class DQNAgent:
         return {
             "online": self.online.state_dict(),
             "target": self.target.state_dict(),
-            "optimizer": self._adam.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
         }
 
@@ -240,5 +177,5 @@ class DQNAgent:
         """Restore what :meth:`state_dict` saved."""
         self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
         self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
-        self._adam.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+        self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
         self.updates = int(state["updates"])  # type: ignore[call-overload]

@@ -26,21 +26,19 @@ from dqtcp.judge.policies import GreedyPolicy, Policy, index_shape, with_index
 from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.dqn import (
     DQNAgent,
-    LazyAdam,
     chosen,
     demonstration_loss,
     epsilon_greedy,
     epsilon_ladder,
-    gradient_step,
     learning_rate,
     linear_epsilon,
     next_values,
-    set_learning_rate,
     sync_targets,
     td_loss,
 )
 from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.networks import TargetFeatures, network_for
+from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.learn.replay import Batch, ReplayBuffer
 from dqtcp.learn.symmetry import Symmetries
 from dqtcp.rundir.replay_files import Ring
@@ -184,7 +182,7 @@ class IndependentLearner:
         if not _ready(self.buffers[0], self.config, self.agents[0].config):
             return None
         for agent in self.agents:
-            set_learning_rate(agent.optimizer, learning_rate(agent.config, episode))
+            agent.optimizer.lr = learning_rate(agent.config, episode)
         losses = np.zeros(len(self.agents))
         for _ in range(self.config.train.updates_per_step):
             for i, (agent, buffer) in enumerate(zip(self.agents, self.buffers)):
@@ -256,7 +254,7 @@ class SharedLearner:
         cfg = self.agent.config
         if not _ready(self.buffer, self.config, cfg):
             return None
-        set_learning_rate(self.agent.optimizer, learning_rate(cfg, episode))
+        self.agent.optimizer.lr = learning_rate(cfg, episode)
         steps = self.config.train.updates_per_step
         loss = sum(self.agent.update(_sample(self.buffer, cfg, self.symmetries, rng)) for _ in range(steps))
         return [loss / max(1, steps)] * self.n
@@ -307,16 +305,11 @@ class VDNLearner:
             net.requires_grad_(False)
         self.nets = list(zip(self.online, self.target))
         self.params = [p for net in self.online for p in net.parameters()]
-        self._adam = LazyAdam(self.params, ac.lr)
+        self.optimizer = Adam(self.params, ac.lr)
         (spec,) = replay_layout(config)
         self.buffer = ReplayBuffer(*spec)
         self.symmetries = _symmetries(ac, sc)
         self.updates = 0
-
-    @property
-    def optimizer(self) -> torch.optim.Optimizer:
-        """The team's one optimiser, built at the first gradient step (evaluation never builds it)."""
-        return self._adam.optimizer
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
@@ -344,7 +337,7 @@ class VDNLearner:
         ac = self.config.agent
         if not _ready(self.buffer, self.config, ac):
             return None
-        set_learning_rate(self._adam.optimizer, learning_rate(ac, episode))
+        self.optimizer.lr = learning_rate(ac, episode)
         total = 0.0
         for _ in range(self.config.train.updates_per_step):
             batch = _sample(self.buffer, ac, self.symmetries, rng)
@@ -356,7 +349,7 @@ class VDNLearner:
             loss = td_loss(q_total, target, ac.loss)  # type: ignore[arg-type]
             for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
                 loss = loss + demonstration_loss(q, None if batch.advice is None else batch.advice[:, i], ac)
-            total += gradient_step(self._adam.optimizer, loss, self.params, ac.grad_clip)
+            total += gradient_step(self.optimizer, loss, ac.grad_clip)
             self.updates += 1
             sync_targets(self.online, self.target, ac, self.updates)
         return [total / max(1, self.config.train.updates_per_step)] * self.n
@@ -371,7 +364,7 @@ class VDNLearner:
         return {
             "online": [net.state_dict() for net in self.online],
             "target": [net.state_dict() for net in self.target],
-            "optimizer": self._adam.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
         }
 
@@ -381,7 +374,7 @@ class VDNLearner:
                 raise ValueError(f"checkpoint holds {len(state[key])} networks, the config {len(nets)}")
             for net, s in zip(nets, state[key]):
                 net.load_state_dict(s)
-        self._adam.load_state_dict(state["optimizer"])
+        self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
 
 

@@ -189,18 +189,29 @@ class TeamQNetwork(nn.Module):
         return self.head(torch.cat(parts, dim=-1))
 
 
-def _encoder(width: int, out: int) -> nn.Sequential:
+class Layers(nn.Sequential):
+    """Linear and ReLU layers, called straight through: the same numbers and checkpoint keys as
+    ``nn.Sequential``, without ``nn.Module``'s per-call machinery for every layer (hooks nothing here
+    sets), a tenth of a small network's gradient step."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self._modules.values():
+            x = torch.relu(x) if isinstance(layer, nn.ReLU) else nn.functional.linear(x, layer.weight, layer.bias)
+        return x
+
+
+def _encoder(width: int, out: int) -> Layers:
     """The shared per-element encoder of the set networks: two ReLU layers."""
-    return nn.Sequential(nn.Linear(width, out), nn.ReLU(), nn.Linear(out, out), nn.ReLU())
+    return Layers(nn.Linear(width, out), nn.ReLU(), nn.Linear(out, out), nn.ReLU())
 
 
-def _mlp(width: int, n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:
+def _mlp(width: int, n_actions: int, hidden: tuple[int, ...]) -> Layers:
     layers: list[nn.Module] = []
     for h in hidden:
         layers += [nn.Linear(width, h), nn.ReLU()]
         width = h
     layers.append(nn.Linear(width, n_actions))
-    return nn.Sequential(*layers)
+    return Layers(*layers)
 
 
 def _cnn(shape: tuple[int, int, int], n_actions: int, hidden: tuple[int, ...]) -> nn.Sequential:

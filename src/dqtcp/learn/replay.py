@@ -138,8 +138,15 @@ class ReplayBuffer:
         oldest = (self.cursor - self.filled) % self.rows
         logical = rng.integers(0, usable, size=size)
         col = rng.integers(0, self.width, size=size)
+        if n_step == 1:
+            return self._one_step((oldest + logical) % self.rows, col, gamma)
+        return self._window(oldest + logical, col, n_step, gamma)
+
+    def _window(self, start: NDArray[np.int64], col: NDArray[np.int64], n_step: int, gamma: float) -> Batch:
+        """Transitions from rows ``start`` (mod the ring) of columns ``col``, each with its n-step return."""
+        size = len(start)
         offsets = np.arange(n_step)
-        rows = (oldest + logical[:, None] + offsets[None, :]) % self.rows  # (S, n)
+        rows = (start[:, None] + offsets[None, :]) % self.rows  # (S, n)
         rewards = self.rewards[rows, col[:, None]]
         ends = self.ends[rows, col[:, None]]
         # Step j counts while no earlier step of the window ended the episode.
@@ -157,4 +164,16 @@ class ReplayBuffer:
             next_obs=torch.from_numpy(self.next_obs[last, col]),
             discount=torch.from_numpy(discount.astype(np.float32)),
             advice=torch.from_numpy(self.advice[rows[:, 0], col]) if self._advised else None,
+        )
+
+    def _one_step(self, rows: NDArray[np.int64], col: NDArray[np.int64], gamma: float) -> Batch:
+        """The n = 1 case of :meth:`sample`, without the window: the same numbers, in a third of the time."""
+        discount = np.where(self.no_bootstrap[rows, col], np.float32(0.0), np.float32(gamma))
+        return Batch(
+            obs=torch.from_numpy(self.obs[rows, col]),
+            actions=torch.from_numpy(self.actions[rows, col]),
+            returns=torch.from_numpy(self.rewards[rows, col]),
+            next_obs=torch.from_numpy(self.next_obs[rows, col]),
+            discount=torch.from_numpy(discount),
+            advice=torch.from_numpy(self.advice[rows, col]) if self._advised else None,
         )
