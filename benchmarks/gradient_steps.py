@@ -154,7 +154,12 @@ def command(overrides: list[str]) -> float:
         out = Path(tmp) / "run"
         dqtcp = Path(sys.executable).with_name("dqtcp")
         args = [str(dqtcp), "train", "--preset", "paper-single", "--out", str(out), "--quiet"]
-        subprocess.run([*args, *[f"--set={o}" for o in overrides]], check=True, env={**os.environ, "MPLBACKEND": "Agg"})
+        subprocess.run(
+            [*args, *[f"--set={o}" for o in overrides]],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            env={**os.environ, "MPLBACKEND": "Agg"},
+        )
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         state = checkpoints.read(out / checkpoints.NAME, "checkpoint")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -164,7 +169,7 @@ def command(overrides: list[str]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds; the table shows medians")
-    parser.add_argument("--steps", type=int, default=1500, help="gradient steps per timed loop")
+    parser.add_argument("--steps", type=int, default=1000, help="gradient steps per timed loop")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rates: dict[tuple[str, str], list[float]] = {}

@@ -1,8 +1,10 @@
 """Training throughput and time to quality on paper-single: dqtcp's trainer against Stable-Baselines3 DQN.
 
 Every run uses one torch thread and the same seeds, and is evaluated greedily on the preset's layout
-as it trains. A run stops once its greedy policy scores >= 0.99 (the optimality score of docs/semantics.md), or
-at its cap, when a failure is reported as a failure. Runs:
+as it trains, every 20 episodes (SB3 every 600 steps, the same). A run stops once its greedy policy scores >= 0.99 (the optimality score of docs/semantics.md), or
+at its cap, when a failure is reported as a failure. Seconds count from the call that builds the
+learner (``train()``, SB3's ``DQN(...)``) to the evaluation that saw the score, setup included on
+both sides. Runs:
 
 - ``dqtcp default``: the trainer's defaults (8 environments, 4 gradient steps per batch step);
 - ``dqtcp throughput``: 256 environments and 2 gradient steps of 256 per batch step, which trades
@@ -17,6 +19,7 @@ Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3
 
     python -m benchmarks.training --workers 2
     python -m benchmarks.training --seeds 1 --sb3-steps 20000
+    python -m benchmarks.training --runners "dqtcp default" "SB3 DQN, RL Zoo settings"
 """
 
 from __future__ import annotations
@@ -30,8 +33,10 @@ from typing import Any
 from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 REPORT = RESULTS / "training.md"
+EVAL_EPISODES = 20
+"""Episodes between greedy evaluations, for dqtcp's default and both SB3 runs alike."""
 OURS = {
-    "dqtcp default": ["train.episodes=3000", "train.eval_every=20"],
+    "dqtcp default": ["train.episodes=3000", f"train.eval_every={EVAL_EPISODES}"],
     "dqtcp throughput": [
         "train.num_envs=256",
         "train.updates_per_step=2",
@@ -49,19 +54,28 @@ def ours(job: tuple[str, int, int]) -> dict[str, object]:
 
     name, seed, _ = job
     cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])
-    result = train(cfg, progress=False, stop=lambda r: r.final.get("optimality", 0.0) >= 0.99)
+    marks: dict[float, tuple[float, float]] = {}
+    clock = Stopwatch()  # from the call, as SB3's runs count from building the model
+
+    def stop(result: Any) -> bool:
+        score = result.final.get("optimality", 0.0)
+        for level in (0.95, 0.99):
+            if score >= level and level not in marks:
+                marks[level] = (result.episodes, clock.wall)
+        return score >= 0.99
+
+    result = train(cfg, progress=False, stop=stop)
     steps = result.episodes * cfg.scenario.max_steps
     updates = sum(getattr(a, "updates", 0) for a in getattr(result.learner, "agents", []))
-    hit95, hit99 = result.first_reaching("optimality", 0.95), result.first_reaching("optimality", 0.99)
     return {
         "runner": name,
         "seed": seed,
         "env_sps": steps / result.wall_time,
         "grad_sps": updates / result.wall_time,
-        "episodes_95": hit95 and hit95["episode"],
-        "episodes_99": hit99 and hit99["episode"],
-        "seconds_95": hit95 and hit95["wall_time"],
-        "seconds_99": hit99 and hit99["wall_time"],
+        "episodes_95": marks.get(0.95, (None, None))[0],
+        "episodes_99": marks.get(0.99, (None, None))[0],
+        "seconds_95": marks.get(0.95, (None, None))[1],
+        "seconds_99": marks.get(0.99, (None, None))[1],
         "final": result.final["optimality"],
         "wall": result.wall_time,
     }
@@ -111,7 +125,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
 
     class Probe(BaseCallback):
         def _on_step(self) -> bool:
-            if self.num_timesteps % 2000:
+            if self.num_timesteps % (EVAL_EPISODES * scenario.max_steps):
                 return True
             obs, _ = probe.reset(seed=0)
             total, done = 0.0, False
@@ -182,8 +196,9 @@ def main() -> None:
     p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPORT)
+    p.add_argument("--runners", nargs="+", choices=[*OURS, *SB3], default=[*OURS, *SB3], metavar="RUNNER")
     args = p.parse_args()
-    runners = [*OURS, *SB3]
+    runners = args.runners
     jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]
     clock = Stopwatch()
     rows = run_jobs(

@@ -44,14 +44,16 @@ def run_optimum(folder: Path) -> float | None:
 
 
 def run_k_max(folder: Path) -> float | None:
-    """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random)."""
-    config = load_config(folder)
-    if config.scenario.layout != "random":
-        return oracle.best_placement(config.scenario, objective="k_coverage").k_fraction
+    """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random):
+    its final evaluation's, or the oracle's while a fixed-layout run has no summary yet."""
     summary = Path(folder) / "summary.json"
     if summary.is_file():
         value = json.loads(summary.read_text()).get("final", {}).get("k_coverage_max")
-        return float(value) if value is not None else None
+        if value is not None:
+            return float(value)
+    config = load_config(folder)
+    if config.scenario.layout != "random":
+        return oracle.best_placement(config.scenario, objective="k_coverage").k_fraction
     return None
 
 
