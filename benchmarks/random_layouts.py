@@ -42,9 +42,10 @@ WHAT = {
 LAYOUTS, LAYOUT_SEED = 1000, 2026
 
 
-def train_for(job: tuple[str, float, str, int]) -> dict[str, Any]:
-    """Train one config until its episodes or the wall-clock budget run out; score it on held-out layouts."""
-    name, minutes, out, seed = job
+def train_for(job: tuple[str, float, int, str, int]) -> dict[str, Any]:
+    """Train one config until its episodes or the wall-clock budget run out (an episode budget, when
+    given, replaces both); score it on held-out layouts."""
+    name, minutes, episodes, out, seed = job
     import torch
 
     from dqtcp import config
@@ -53,9 +54,11 @@ def train_for(job: tuple[str, float, str, int]) -> dict[str, Any]:
     from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
-    cfg = config.load(RUNS[name], overrides=[f"train.seed={seed}"])
+    budget = [f"train.episodes={episodes}", "train.minutes=0"] if episodes else []
+    cfg = config.load(RUNS[name], overrides=[f"train.seed={seed}", *budget])
     clock = Stopwatch()
-    result = train(cfg, out=Path(out) / f"{name}-{seed}", progress=False, stop=lambda r: clock.wall > 60 * minutes)
+    stop = None if episodes else lambda r: clock.wall > 60 * minutes
+    result = train(cfg, out=Path(out) / f"{name}-{seed}", progress=False, stop=stop)
     layouts = heldout.heldout_layouts(cfg.scenario, LAYOUTS, LAYOUT_SEED)
     row: dict[str, Any] = {
         "name": name,
@@ -82,13 +85,19 @@ def main() -> None:
     parser.add_argument(
         "--minutes", type=float, default=14.0, help="training budget per run (checked at each evaluation)"
     )
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=0,
+        help="train exactly this many episodes instead (the same run on any machine, however loaded)",
+    )
     parser.add_argument("--only", nargs="+", choices=list(RUNS), default=list(RUNS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
     args = parser.parse_args()
 
-    jobs = [(name, args.minutes, str(args.out), seed) for name in args.only for seed in args.seeds]
+    jobs = [(name, args.minutes, args.episodes, str(args.out), seed) for name in args.only for seed in args.seeds]
     rows: list[dict[str, Any]] = run_jobs(
         train_for,
         jobs,
@@ -123,8 +132,9 @@ def main() -> None:
             )
     header = (
         "# Random layouts: scored on held-out layouts\n\n"
-        f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this "
-        f"2-core machine (one torch thread, two runs at a time), then plays one greedy episode on each of {LAYOUTS} "
+        f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this 2-core machine "
+        "(one torch thread, two runs at a time), or for a set number of episodes where the training column "
+        "says so (`--episodes`: the same run however loaded the machine is), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
         "against each layout's exact optimum. A row with several seeds gives the mean over seeds of each "
         "statistic, ± the half-width of its 95% Student-t interval. Configs in `examples/`. Written by "

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -321,8 +322,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         ]
         if given:
             raise DqtcpError(f"--resume takes every setting from the run folder; drop {', '.join(given)}")
-        args.run_folder = args.resume
-        return _report(resume(args.resume, progress=not args.quiet), args.resume)
+        with _interrupt_names(args.resume):
+            return _report(resume(args.resume, progress=not args.quiet), args.resume)
     extra = []
     if args.seed is not None:
         extra.append(f"train.seed={args.seed}")
@@ -337,8 +338,22 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not args.force:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
         replace_run_folder(out)
-    args.run_folder = out
-    return _report(train(cfg, out=out, progress=not args.quiet), out)
+    with _interrupt_names(out):
+        return _report(train(cfg, out=out, progress=not args.quiet), out)
+
+
+@contextlib.contextmanager
+def _interrupt_names(folder: Path) -> Iterator[None]:
+    """A Ctrl-C that training's own handling did not catch (a second one, or one while the folder is set
+    up) ends as TrainingInterrupted, naming the checkpoint to resume from when there is one."""
+    from dqtcp.rundir import checkpoints
+
+    try:
+        yield
+    except KeyboardInterrupt:
+        kept = (Path(folder) / checkpoints.NAME).is_file()
+        where = f"; the last checkpoint is kept: dqtcp train --resume {folder}" if kept else ""
+        raise TrainingInterrupted(f"interrupted{where}") from None
 
 
 def _report(result: TrainResult, out: Path) -> int:
@@ -731,13 +746,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DqtcpError as exc:
         _say(f"dqtcp: error: {exc}")
         return 2
-    except KeyboardInterrupt:  # a second Ctrl-C, or one outside training's own handling
+    except KeyboardInterrupt:  # outside training, which names its checkpoint itself
         _exiting()
-        from dqtcp.rundir import checkpoints
-
-        folder = getattr(args, "run_folder", None)
-        kept = folder is not None and (Path(folder) / checkpoints.NAME).is_file()
-        _say("dqtcp: interrupted" + (f"; the last checkpoint is kept: dqtcp train --resume {folder}" if kept else ""))
+        _say("dqtcp: interrupted")
         return 130
     except OSError as exc:
         where = f": {exc.filename}" if exc.filename else ""

@@ -213,6 +213,17 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
         return trainer.run(progress)
 
 
+@dataclasses.dataclass(frozen=True)
+class RunFolder:
+    """The run folder a trainer writes, as its only writer: where it is, the lock that makes it the
+    only one, its logs and its replay chunks."""
+
+    path: Path
+    lock: WriterLock
+    writer: RunWriter
+    replay: ReplayFiles
+
+
 class Trainer:
     """One training run: the batch of worlds, the learner, the random streams and the loop's state
     (:class:`LoopState`).
@@ -249,10 +260,7 @@ class Trainer:
             losses=[math.nan] * config.max_uavs,
         )
         self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
-        self.out: Path | None = None
-        self.replay_files: ReplayFiles | None = None
-        self.writer: RunWriter | None = None
-        self.lock: WriterLock | None = None
+        self.folder: RunFolder | None = None
         if out is not None:
             self.attach(Path(out), None)
 
@@ -266,18 +274,17 @@ class Trainer:
         """Write the run folder ``out`` (a resumed run appends from the checkpoint's file lengths and
         keeps its replay chunks), as its only writer: a RunError, and nothing changed, while another
         process holds it."""
-        self.lock = (lock or WriterLock(out)).acquire()
-        self.out = out
-        self.writer = RunWriter(out, self.config, resume_from=files)
-        self.replay_files = replay_files or ReplayFiles(out)
+        held = (lock or WriterLock(out)).acquire()
+        writer = RunWriter(out, self.config, resume_from=files)
+        self.folder = RunFolder(out, held, writer, replay_files or ReplayFiles(out))
 
     def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
         """Train to ``train.episodes`` (or until ``stop``), checkpointing on the way; then finish the folder."""
         try:
             return self._run(progress, stop)
         finally:
-            if self.lock is not None:
-                self.lock.release()
+            if self.folder is not None:
+                self.folder.lock.release()
 
     def _run(self, progress: bool, stop: Callable[[TrainResult], bool] | None) -> TrainResult:
         tc, learner, world, result = self.config.train, self.learner, self.world, self.result
@@ -328,11 +335,11 @@ class Trainer:
                     self.loop.elapsed = time.perf_counter() - start
                     self._checkpoint()
                     if interrupted:
-                        where = f"; go on with: dqtcp train --resume {self.out}" if self.out is not None else ""
+                        where = f"; go on with: dqtcp train --resume {self.folder.path}" if self.folder else ""
                         raise TrainingInterrupted(f"interrupted at episode {result.episodes}{where}")
         except BaseException:
-            if self.writer is not None:
-                self.writer.close()
+            if self.folder is not None:
+                self.folder.writer.close()
             raise
         finally:
             interrupted.restore()
@@ -341,13 +348,14 @@ class Trainer:
         if self.loop.best is not None:
             self._restore_best(start)
         result.wall_time = time.perf_counter() - start
-        if self.writer is not None and self.out is not None and self.replay_files is not None:
-            self.writer.finish(result.evaluations, result.wall_time, self.loop.visits)
-            plot_runs([self.out], self.out)
+        if self.folder is not None:
+            out = self.folder.path
+            self.folder.writer.finish(result.evaluations, result.wall_time, self.loop.visits)
+            plot_runs([out], out)
             checkpoints.save(
-                self.out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
+                out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )
-            self.replay_files.committed(None)
+            self.folder.replay.committed(None)
         return result
 
     def _new_task(self, values: dict[str, int] | None = None) -> engine.World:
@@ -389,18 +397,19 @@ class Trainer:
             self.result.episodes += 1
             row = {name: float(values[env]) for name, values in finished.items()}
             self.loop.recent = [*self.loop.recent, row["return"]][-100:]
-            if self.writer is not None:
+            if self.folder is not None:
                 uavs = {name: values[env].tolist() for name, values in per_uav.items()}
                 task = self.world.scenario if self.task is not None else None
-                self.writer.episode(self.result.episodes, row, uavs, epsilons, self.loop.losses, task)
+                self.folder.writer.episode(self.result.episodes, row, uavs, epsilons, self.loop.losses, task)
 
     def _check_finite(self, losses: list[float]) -> None:
         bad = next(((i, v) for i, v in enumerate(losses) if not math.isfinite(v)), None)
         if bad is None:
             return
+        out = self.folder.path if self.folder is not None else None
         kept = (
-            f"; the last good checkpoint in {str(self.out)!r} is kept (dqtcp train --resume {self.out})"
-            if self.out is not None and (self.out / checkpoints.NAME).exists()
+            f"; the last good checkpoint in {str(out)!r} is kept (dqtcp train --resume {out})"
+            if out is not None and (out / checkpoints.NAME).exists()
             else ""
         )
         raise TrainingDiverged(
@@ -414,8 +423,8 @@ class Trainer:
         report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
         result.evaluations.append(report)
-        if self.writer is not None:
-            self.writer.evaluation(report)
+        if self.folder is not None:
+            self.folder.writer.evaluation(report)
         if tc.keep_best and (self.loop.best is None or _merit(self.config, report) >= self.loop.best[0]):
             self.loop.best = (_merit(self.config, report), copy.deepcopy(self.learner.state_dict()))
 
@@ -427,27 +436,30 @@ class Trainer:
         kept = next(e["episode"] for e in reversed(result.evaluations) if _merit(self.config, e) == self.loop.best[0])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
         result.evaluations.append(report)
-        if self.writer is not None:
-            self.writer.evaluation(report)
+        if self.folder is not None:
+            self.folder.writer.evaluation(report)
 
     def _checkpoint(self) -> None:
-        if self.writer is None or self.out is None or self.replay_files is None:
+        if self.folder is None:
             return
+        folder = self.folder
         state = self.learner.state_dict()
         if not checkpoints.finite(state):
             kept = (
-                f"the last good checkpoint in {str(self.out)!r} is kept"
-                if (self.out / checkpoints.NAME).exists()
+                f"the last good checkpoint in {str(folder.path)!r} is kept"
+                if (folder.path / checkpoints.NAME).exists()
                 else "no checkpoint had been written yet"
             )
             raise TrainingDiverged(
                 f"training diverged by episode {self.result.episodes}: the networks hold NaN or infinite weights; {kept}"
             )
         training = self.training_state()
-        replay = self.replay_files.save(self.learner.replays()) if self.config.train.checkpoint_replay else None
-        training.update(replay=replay, files=self.writer.sync(self.result.episodes))
-        checkpoints.save(self.out / checkpoints.NAME, self.config.to_toml(), self.config.train.learner, state, training)
-        self.replay_files.committed(replay)
+        replay = folder.replay.save(self.learner.replays()) if self.config.train.checkpoint_replay else None
+        training.update(replay=replay, files=folder.writer.sync(self.result.episodes))
+        checkpoints.save(
+            folder.path / checkpoints.NAME, self.config.to_toml(), self.config.train.learner, state, training
+        )
+        folder.replay.committed(replay)
 
     def training_state(self) -> dict[str, Any]:
         """Everything but the learner's weights and the replay that the run needs to go on exactly."""
