@@ -196,7 +196,12 @@ class Layers(nn.Sequential):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         for layer in self._modules.values():
-            x = torch.relu(x) if isinstance(layer, nn.ReLU) else nn.functional.linear(x, layer.weight, layer.bias)
+            if isinstance(layer, nn.Linear):
+                x = nn.functional.linear(x, layer.weight, layer.bias)
+            elif isinstance(layer, nn.ReLU):
+                x = torch.relu(x)
+            else:
+                x = layer(x)
         return x
 
 

@@ -39,7 +39,11 @@ class Adam:
     @torch.no_grad()
     def step(self) -> None:
         """One Adam step on every parameter that has a gradient."""
-        params, grads, avgs, squares, steps = [], [], [], [], []
+        params: list[torch.Tensor] = []
+        grads: list[torch.Tensor] = []
+        avgs: list[torch.Tensor] = []
+        squares: list[torch.Tensor] = []
+        steps: list[torch.Tensor] = []
         for i, p in enumerate(self.params):
             if p.grad is None:
                 continue
