@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,7 @@ from benchmarks.common import RESULTS
 from dqtcp import config
 from dqtcp.config import RunConfig
 from dqtcp.learn.dqn import DQNAgent
+from dqtcp.learn.learners import IndependentLearner
 from dqtcp.learn.train import new_learner, train
 from dqtcp.rundir import checkpoints
 from dqtcp.world import engine
@@ -60,18 +61,19 @@ NETWORKS: dict[str, tuple[Path | None, list[str], list[str]]] = {
 """Each network: its config file, overrides for every measure, and the extra ones of the train() run."""
 
 
-def _config(name: str, extra: list[str] = ()) -> RunConfig:  # type: ignore[assignment]
+def _config(name: str, extra: Sequence[str] = ()) -> RunConfig:
     path, common, _ = NETWORKS[name]
     return config.load(path, preset=None if path else "paper-single", overrides=[*common, *extra])
 
 
-def _filled(cfg: RunConfig):  # type: ignore[no-untyped-def]
+def _filled(cfg: RunConfig) -> IndependentLearner:
     """A learner whose replay holds what random play stores until learning starts."""
     learner = new_learner(cfg)
+    assert isinstance(learner, IndependentLearner), "the bare loop stands for one DQN agent"
     world = engine.World(cfg.scenario, batch=cfg.train.num_envs, seed=0)
     rng = np.random.default_rng(0)
     obs = observe(world)
-    while len(learner.replays()[0]) < max(cfg.train.learning_starts, cfg.agent.batch_size) * 2:
+    while len(learner.buffers[0]) < max(cfg.train.learning_starts, cfg.agent.batch_size) * 2:
         actions = rng.integers(0, engine.N_ACTIONS, size=(cfg.train.num_envs, cfg.scenario.n_uavs))
         step = world.step(actions)
         next_obs = observe(world)
@@ -87,7 +89,7 @@ def bare(cfg: RunConfig, steps: int) -> float:
     """Gradient steps per CPU-second of the hand-written loop."""
     learner = _filled(cfg)
     agent: DQNAgent = learner.agents[0]
-    buffer = learner.replays()[0]
+    buffer = learner.buffers[0]
     ac = cfg.agent
     n = buffer.filled * buffer.width
     obs = torch.from_numpy(buffer.obs[: buffer.filled].reshape(n, -1).copy())
@@ -130,7 +132,7 @@ def learner_update(cfg: RunConfig, steps: int) -> float:
     return _rate(lambda t: learner.update(rng, episode=0), calls) * per_call
 
 
-def _rate(one: Callable[[int], None], count: int) -> float:
+def _rate(one: Callable[[int], object], count: int) -> float:
     for t in range(min(20, count)):  # warm: the first steps allocate the optimiser's moments
         one(t)
     cpu = time.process_time()
@@ -143,6 +145,7 @@ def whole_run(cfg: RunConfig) -> float:
     """Gradient steps per CPU-second of train() in this process."""
     cpu = time.process_time()
     result = train(cfg, progress=False)
+    assert isinstance(result.learner, IndependentLearner)
     updates = sum(a.updates for a in result.learner.agents)
     return updates / (time.process_time() - cpu)
 
