@@ -371,3 +371,8 @@ def test_a_loaded_learner_acts_without_touching_its_optimiser_and_saves_the_same
         first = saved["agents"][0]["optimizer"] if learner == "independent" else saved["optimizer"]
         second = again["agents"][0]["optimizer"] if learner == "independent" else again["optimizer"]
         assert first["state"].keys() == second["state"].keys() and first["state"]
+        assert all(
+            torch.equal(first["state"][i][name], second["state"][i][name])
+            for i in first["state"]
+            for name in ("step", "exp_avg", "exp_avg_sq")
+        )

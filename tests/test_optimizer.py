@@ -44,16 +44,15 @@ def test_steps_are_torchs_fused_adam_with_clipping_bit_for_bit_and_checkpoints_s
 
 
 def test_a_state_for_other_parameters_is_refused_by_name():
-    saved = Adam(_net().parameters(), lr=1e-3)
     net = _net()
+    trained = Adam(net.parameters(), lr=1e-3)
     net(torch.ones(1, 7)).sum().backward()
-    saved.params = list(net.parameters())
-    saved.step()
+    trained.step()
     other = torch.nn.Sequential(torch.nn.Linear(7, 8), torch.nn.ReLU(), torch.nn.Linear(8, 6))
     with pytest.raises(ValueError, match="exp_avg of parameter 0 has shape"):
-        Adam(other.parameters(), lr=1e-3).load_state_dict(saved.state_dict())
+        Adam(other.parameters(), lr=1e-3).load_state_dict(trained.state_dict())
     with pytest.raises(ValueError, match="parameter groups of sizes"):
-        Adam(list(other.parameters())[:2], lr=1e-3).load_state_dict(saved.state_dict())
+        Adam(list(other.parameters())[:2], lr=1e-3).load_state_dict(trained.state_dict())
 
 
 def test_training_never_imports_torch_dynamo():

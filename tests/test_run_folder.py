@@ -186,3 +186,26 @@ def test_readers_of_a_live_run_take_its_whole_rows_only(run_dir, tmp_path, capsy
     metrics.write_text(whole + whole.splitlines()[-1][: len(whole.splitlines()[-1]) // 2])
     assert len(read_csv(metrics)["episode"]) == rows
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "plots")]) == 0
+
+
+def test_the_plots_oracle_lines_are_the_runs_own_or_the_oracles_before_it_has_a_summary(run_dir, monkeypatch):
+    """The oracle lines of a run's plots come from its summary (no second solve at the end of every
+    run) and, while a fixed-layout run has none yet, from the oracle: the same values."""
+    import json
+
+    from dqtcp.judge import oracle
+    from dqtcp.rundir.plots import run_k_max, run_optimum
+    from dqtcp.rundir.runs import load_config
+
+    final = json.loads((run_dir / "summary.json").read_text())["final"]
+    scenario = load_config(run_dir).scenario
+    assert final["optimum"] == oracle.optimal_return(scenario)
+    with monkeypatch.context() as patch:
+        for name in ("optimal_return", "best_placement"):
+            patch.setattr(oracle, name, lambda *a, **k: pytest.fail("solved again"))
+        assert run_optimum(run_dir) == final["optimum"]
+        assert run_k_max(run_dir) == final["k_coverage_max"]
+    (run_dir / "summary.json").unlink()
+    assert run_optimum(run_dir) == final["optimum"]
+    assert run_k_max(run_dir) == pytest.approx(oracle.best_placement(scenario, objective="k_coverage").k_fraction)
+    assert run_k_max(run_dir) == pytest.approx(final["k_coverage_max"])

@@ -29,32 +29,35 @@ def moving_average(values: NDArray[np.float64], window: int) -> NDArray[np.float
     return (csum[idx] - csum[lo]) / (idx - lo)
 
 
+def _final(folder: Path, key: str) -> float | None:
+    """``key`` of the run's final evaluation, from its summary; None before the run has one."""
+    summary = Path(folder) / "summary.json"
+    if not summary.is_file():
+        return None
+    value = json.loads(summary.read_text()).get("final", {}).get(key)
+    return float(value) if value is not None else None
+
+
 def run_optimum(folder: Path) -> float | None:
-    """The oracle's optimal return for a run's layout (its mean over evaluations for random layouts)."""
+    """The oracle's optimal return for a run's layout (its mean over evaluations for random layouts):
+    its final evaluation's, or the oracle's while a fixed-layout run has no summary yet."""
     config = load_config(folder)
     if config.scenario.n_uavs != 1:
         return None
-    if config.scenario.layout != "random":
-        return oracle.optimal_return(config.scenario)
-    summary = Path(folder) / "summary.json"
-    if summary.is_file():
-        value = json.loads(summary.read_text()).get("final", {}).get("optimum")
-        return float(value) if value is not None else None
-    return None
+    saved = _final(folder, "optimum")
+    if saved is not None or config.scenario.layout == "random":
+        return saved
+    return oracle.optimal_return(config.scenario)
 
 
 def run_k_max(folder: Path) -> float | None:
     """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random):
     its final evaluation's, or the oracle's while a fixed-layout run has no summary yet."""
-    summary = Path(folder) / "summary.json"
-    if summary.is_file():
-        value = json.loads(summary.read_text()).get("final", {}).get("k_coverage_max")
-        if value is not None:
-            return float(value)
-    config = load_config(folder)
-    if config.scenario.layout != "random":
-        return oracle.best_placement(config.scenario, objective="k_coverage").k_fraction
-    return None
+    saved = _final(folder, "k_coverage_max")
+    if saved is not None:
+        return saved
+    scenario = load_config(folder).scenario
+    return None if scenario.layout == "random" else oracle.best_placement(scenario, objective="k_coverage").k_fraction
 
 
 REACH_SECONDS = 10.0
