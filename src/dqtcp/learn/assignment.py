@@ -40,6 +40,7 @@ from dqtcp.learn.dqn import (
     sync_targets,
     td_loss,
 )
+from dqtcp.learn.networks import Layers
 from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.world import engine
 from dqtcp.world.observation import decode
@@ -231,9 +232,9 @@ class CandidateQNetwork(nn.Module):
 
     def __init__(self, hidden: int = 128, heads: int = 4) -> None:
         super().__init__()
-        self.embed = nn.Sequential(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, hidden))
+        self.embed = Layers(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, hidden))
         self.mix = nn.TransformerEncoderLayer(hidden, heads, 2 * hidden, dropout=0.0, batch_first=True)
-        self.head = nn.Sequential(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+        self.head = Layers(nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         valid = x[..., 0] > 0.5
