@@ -54,14 +54,14 @@ def ours(job: tuple[str, int, int]) -> dict[str, object]:
 
     name, seed, _ = job
     cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])
-    marks: dict[float, tuple[float, float]] = {}
+    marks: dict[float, tuple[float, float, float]] = {}
     clock = Stopwatch()  # from the call, as SB3's runs count from building the model
 
     def stop(result: Any) -> bool:
         score = result.final.get("optimality", 0.0)
         for level in (0.95, 0.99):
             if score >= level and level not in marks:
-                marks[level] = (result.episodes, clock.wall)
+                marks[level] = (result.episodes, clock.wall, clock.cpu)
         return score >= 0.99
 
     result = train(cfg, progress=False, stop=stop)
@@ -72,10 +72,7 @@ def ours(job: tuple[str, int, int]) -> dict[str, object]:
         "seed": seed,
         "env_sps": steps / result.wall_time,
         "grad_sps": updates / result.wall_time,
-        "episodes_95": marks.get(0.95, (None, None))[0],
-        "episodes_99": marks.get(0.99, (None, None))[0],
-        "seconds_95": marks.get(0.95, (None, None))[1],
-        "seconds_99": marks.get(0.99, (None, None))[1],
+        **_marks(marks),
         "final": result.final["optimality"],
         "wall": result.wall_time,
     }
@@ -120,7 +117,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     optimum = oracle.optimal_return(scenario)
     env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v0", scenario=scenario), lambda r: 0.01 * r)
     probe = gym.make("dqtcp/TargetCoverage-v0", scenario=scenario)
-    marks: dict[float, tuple[float, float]] = {}
+    marks: dict[float, tuple[float, float, float]] = {}
     clock = Stopwatch()
 
     class Probe(BaseCallback):
@@ -137,7 +134,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
             score = float(optimality_score(total, optimum, scenario))
             for level in (0.95, 0.99):
                 if score >= level and level not in marks:
-                    marks[level] = (self.num_timesteps / scenario.max_steps, clock.wall)
+                    marks[level] = (self.num_timesteps / scenario.max_steps, clock.wall, clock.cpu)
             self.last_score = score
             return score < 0.99
 
@@ -152,13 +149,19 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
         "seed": seed,
         "env_sps": steps / wall,
         "grad_sps": learned // settings["train_freq"] * settings["gradient_steps"] / wall,
-        "episodes_95": marks.get(0.95, (None, None))[0],
-        "episodes_99": marks.get(0.99, (None, None))[0],
-        "seconds_95": marks.get(0.95, (None, None))[1],
-        "seconds_99": marks.get(0.99, (None, None))[1],
+        **_marks(marks),
         "final": getattr(probe_cb, "last_score", float("nan")),
         "wall": wall,
     }
+
+
+def _marks(marks: dict[float, tuple[float, float, float]]) -> dict[str, float | None]:
+    """Episodes, wall seconds and CPU seconds at which a run first reached 0.95 and 0.99 (None: never)."""
+    row: dict[str, float | None] = {}
+    for level, tag in ((0.95, "95"), (0.99, "99")):
+        episodes, wall, cpu = marks.get(level, (None, None, None))
+        row |= {f"episodes_{tag}": episodes, f"seconds_{tag}": wall, f"cpu_{tag}": cpu}
+    return row
 
 
 def one_run(job: tuple[str, int, int]) -> dict[str, object]:
@@ -208,8 +211,8 @@ def main() -> None:
         lambda r: f"{r['runner']} seed {r['seed']}: {r['env_sps']:,.0f} env steps/s, 0.99 after {r['seconds_99']} s",
     )
     lines = [
-        "| runner | env steps/s | gradient steps/s | episodes to 0.95 | episodes to 0.99 | s to 0.95 | s to 0.99 | final score | x SB3 env steps/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| runner | env steps/s | gradient steps/s | episodes to 0.95 | episodes to 0.99 | s to 0.95 | s to 0.99 | CPU-s to 0.99 | final score | x SB3 env steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     sb3_rows = [r for r in rows if r["runner"] == "SB3 DQN"]  # the defaults: the column's unit
     sb3_sps = statistics.mean(float(r["env_sps"]) for r in sb3_rows) if sb3_rows else float("nan")  # type: ignore[arg-type]
@@ -220,6 +223,7 @@ def main() -> None:
             f"| {runner} | {sps:,.0f} | {statistics.mean(float(r['grad_sps']) for r in rs):,.0f} "  # type: ignore[arg-type]
             f"| {_median([r['episodes_95'] for r in rs])} | {_median([r['episodes_99'] for r in rs])} "
             f"| {_median([r['seconds_95'] for r in rs])} | {_median([r['seconds_99'] for r in rs])} "
+            f"| {_median([r['cpu_99'] for r in rs])} "
             f"| {statistics.mean(float(r['final']) for r in rs):.3f} | {sps / sb3_sps:.1f}x |"  # type: ignore[arg-type]
         )
     header = (
@@ -230,13 +234,14 @@ def main() -> None:
         f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {args.seeds}`.\n\n"
         + _against_tuned(rows)
     )
-    columns = ("runner", "seed", "env steps/s", "s to 0.99", "episodes to 0.99", "final score")
+    columns = ("runner", "seed", "env steps/s", "s to 0.99", "CPU-s to 0.99", "episodes to 0.99", "final score")
     per_run = [
         (
             r["runner"],
             r["seed"],
             f"{float(r['env_sps']):,.0f}",
             "never" if r["seconds_99"] is None else f"{float(r['seconds_99']):.1f}",
+            "never" if r["cpu_99"] is None else f"{float(r['cpu_99']):.1f}",
             r["episodes_99"] or "never",
             f"{float(r['final']):.3f}",
         )  # type: ignore[arg-type]
