@@ -251,6 +251,22 @@ def test_greedy_placement_goes_around_a_uav_parked_in_its_way():
     assert world.uav_pos[0].tolist() == [[4, 7], [4, 4]]
 
 
+def test_greedy_placement_passes_a_uav_flying_head_on_at_it():
+    from dqtcp.world import engine
+    from dqtcp.world.observation import observe
+
+    # Both UAVs fly along x = 0, towards each other: each one's next cell is the other's. Waiting for
+    # the other would last for ever; the later UAV steps aside, then both go on (4 + 1 + 1 steps at most).
+    sc = Scenario(width=9, height=9, n_uavs=2, k=2, layout="explicit", targets=((8, 8),), n_targets=1, base=(4, 4))
+    world = engine.World(sc, batch=1)
+    world.uav_pos[0] = [(0, 4), (0, 5)]
+    policy = PlacementPolicy(sc)
+    policy._goals[world.target_pos[0].tobytes()] = np.array([(0, 8), (0, 1)])
+    for _ in range(8):
+        world.step(policy.act(observe(world)))
+    assert world.uav_pos[0].tolist() == [[0, 8], [0, 1]]
+
+
 def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_held_out_layouts():
     from dqtcp.judge import heldout
 

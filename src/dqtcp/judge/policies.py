@@ -203,6 +203,12 @@ class PlacementPolicy:
             free = [a for a in options if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held]
             if not free and not homing[b, i]:
                 free = self._around(own[b, i], goals[b, i], own[b], goals[b], held, b)
+            if not free and options and self._head_on(own[b], delta[b], i, options[0]):
+                free = [
+                    a
+                    for a in self._aside(own[b, i], options)
+                    if (b, *(own[b, i] + engine.MOVES[a]).tolist()) not in held
+                ]
             actions[b, i] = free[0] if free else engine.STAY
             if free:  # claimed: a later UAV will not move into it too (both moves would be blocked)
                 held.add((b, *(own[b, i] + engine.MOVES[free[0]]).tolist()))
@@ -243,6 +249,13 @@ class PlacementPolicy:
         free = [c for c in self.scenario.charger_cells if c not in taken] or list(self.scenario.charger_cells)
         best = min(free, key=lambda c: self._distance(np.array(c))[cell[0], cell[1]])
         return np.array(best, dtype=np.int64), int(self._distance(np.array(best))[cell[0], cell[1]])
+
+    @staticmethod
+    def _head_on(own: NDArray[np.int64], delta: NDArray[np.int64], i: int, ahead: int) -> bool:
+        """Whether UAV ``i``'s next cell holds an earlier UAV that is heading into ``i``'s cell: each would
+        wait for the other for ever, so the later one steps aside."""
+        cell = own[i] + engine.MOVES[ahead]
+        return any((own[j] == cell).all() and int((delta[j] * (own[i] - own[j])).sum()) > 0 for j in range(i))
 
     def _aside(self, cell: NDArray[np.int64], options: list[int]) -> list[int]:
         """Moves across the first of ``options`` that stay in the grid and out of no-fly cells."""
