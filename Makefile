@@ -60,7 +60,7 @@ $(BENCHMARL_VENV)/.installed: pyproject.toml
 benchmarl: $(BENCHMARL_VENV)/.installed
 
 test-benchmarl: $(BENCHMARL_VENV)/.installed
-	MPLBACKEND=Agg $(BENCHMARL_VENV)/bin/pytest -q -p no:cacheprovider tests/test_benchmarl.py
+	MPLBACKEND=Agg $(BENCHMARL_VENV)/bin/pytest -q -p no:cacheprovider tests/test_benchmarl.py tests/test_torchrl.py
 
 clean:
 	rm -rf $(VENV) $(BENCHMARL_VENV) runs .pytest_cache .mypy_cache .ruff_cache

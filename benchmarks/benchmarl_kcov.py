@@ -1,13 +1,17 @@
 """BenchMARL's MAPPO, IQL and QMIX on random-layout paper-kcov, judged like dqtcp's own learners.
 
-Each algorithm trains with BenchMARL's default settings (its YAML configs, MLP models, one torch
-thread) on the scenario of ``examples/random-kcov-teacher.toml`` (random layouts, team credit, the
-k-coverage objective) for the same wall-clock budget as ``benchmarks.random_kcov``, two at a time on
-this 2-core machine. Its greedy policy then plays one episode on each of the same 1000 held-out
-layouts (seed 2026), scored against each layout's oracle. Needs the ``benchmarl`` extra in an
-environment of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md``.
+Each algorithm trains (MLP models, one torch thread) on the scenario of
+``examples/random-kcov-teacher.toml`` (random layouts, team credit, the k-coverage objective) for the
+same wall-clock budget as ``benchmarks.random_kcov``, two at a time on this 2-core machine, stepping the
+engine's batch as one vectorised TorchRL env (``dqtcp.experiments.benchmarl_task``). Its greedy policy
+then plays one episode on each of the same 1000 held-out layouts (seed 2026), scored against each
+layout's oracle. ``--settings`` picks BenchMARL's YAML defaults (tuned for VMAS: lr 5e-5, 10 worlds per
+batch) or ``lr5e-4``: the learning rate MAPPO's authors use on discrete tasks (Yu et al. 2022, MPE and
+SMAC) and 100 worlds per batch, which collects faster. Needs the ``benchmarl`` extra in an environment
+of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md``.
 
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 3 x 25 min, two at a time
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --algorithms mappo iql --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --minutes 1 --layouts 50
 """
 
@@ -27,6 +31,16 @@ from benchmarks.common import RESULTS, Stopwatch, run_jobs
 from dqtcp.world.metrics import mean_interval
 
 ALGORITHMS = ("mappo", "iql", "qmix")
+SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "defaults": ("defaults", {}),
+    "lr5e-4": (
+        "lr 5e-4, 100 worlds per batch",
+        {"lr": 5e-4, "on_policy_n_envs_per_worker": 100, "off_policy_n_envs_per_worker": 100},
+    ),
+}
+"""Experiment settings over BenchMARL's YAML, by name: (the table's label, the fields changed)."""
+OLD_LABEL = "defaults, one PettingZoo env at a time"
+"""Runs saved before the task stepped the engine's batch (no ``settings`` in their line)."""
 SAVED = RESULTS / "benchmarl_kcov.jsonl"
 """Every finished run, one JSON line each; the table takes the latest per algorithm and seed."""
 
@@ -47,7 +61,7 @@ class Budget(Callback):  # type: ignore[misc]
             raise OutOfTime
 
 
-def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
+def train_one(job: tuple[str, str, float, int, int]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
@@ -58,7 +72,7 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
     from dqtcp.judge.heldout import heldout_layouts, run, scores
 
-    algorithm, minutes, layouts, seed = job
+    algorithm, settings, minutes, layouts, seed = job
     task = DqtcpTask.of("paper-kcov", layout="random", credit="team", objective="k_coverage")
     clock = Stopwatch()
 
@@ -66,6 +80,8 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
     config.checkpoint_at_end, config.save_folder = False, os.environ.get("TMPDIR", "/tmp")
     config.max_n_frames = 10**9
+    for key, value in SETTINGS[settings][1].items():
+        setattr(config, key, value)
     algorithms = {"mappo": MappoConfig, "iql": IqlConfig, "qmix": QmixConfig}
     experiment = Experiment(
         task=task,
@@ -84,6 +100,7 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     _, ratio = scores(episodes)
     row = {
         "algorithm": algorithm,
+        "settings": settings,
         "seed": seed,
         **trained,
         "episodes": trained["frames"] // sc.max_steps,
@@ -95,6 +112,10 @@ def train_one(job: tuple[str, float, int, int]) -> dict[str, Any]:
     with SAVED.open("a", encoding="utf-8") as fh:  # kept at once: a later run adds to the table, not over it
         fh.write(json.dumps(row) + "\n")
     return row
+
+
+def _label(row: dict[str, Any]) -> str:
+    return SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
 
 
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
@@ -110,28 +131,29 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
+    p.add_argument("--settings", choices=list(SETTINGS), default="defaults")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
     p.add_argument("--layouts", type=int, default=1000)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--report", action="store_true", help="only rebuild the table from the saved runs")
     args = p.parse_args()
-    jobs = [(a, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
+    jobs = [(a, args.settings, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
     if not args.report:
         run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
-    latest = {(r["algorithm"], r["seed"]): r for r in map(json.loads, SAVED.read_text().splitlines())}
-    rows = sorted(latest.values(), key=lambda r: (ALGORITHMS.index(r["algorithm"]), r["seed"]))
-    algorithms = [a for a in ALGORITHMS if any(r["algorithm"] == a for r in rows)]
+    latest = {(r["algorithm"], _label(r), r["seed"]): r for r in map(json.loads, SAVED.read_text().splitlines())}
+    rows = sorted(latest.values(), key=lambda r: (ALGORITHMS.index(r["algorithm"]), _label(r), r["seed"]))
+    kinds = list(dict.fromkeys((r["algorithm"], _label(r)) for r in rows))
     lines = [
         "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
         "|---|---|---|---|---|---|---|",
     ]
-    for algorithm in algorithms:
-        mine = [r for r in rows if r["algorithm"] == algorithm]
+    for algorithm, label in kinds:
+        mine = [r for r in rows if r["algorithm"] == algorithm and _label(r) == label]
         cells = _scores(mine)
         episodes = int(np.mean([r["episodes"] for r in mine]))
         wall, cpu = np.mean([r["wall"] for r in mine]) / 60, np.mean([r["cpu"] for r in mine]) / 60
         lines.append(
-            f"| BenchMARL {algorithm.upper()} (defaults) | {len(mine)} | {' | '.join(cells)} | {episodes:,} | {wall:.1f} ({cpu:.1f}) |"
+            f"| BenchMARL {algorithm.upper()} ({label}) | {len(mine)} | {' | '.join(cells)} | {episodes:,} | {wall:.1f} ({cpu:.1f}) |"
         )
     saved = RESULTS / "random_kcov.json"
     if saved.is_file():  # dqtcp's own rows and the baselines, from the same layouts (benchmarks.random_kcov)
@@ -153,7 +175,8 @@ def main() -> None:
     layouts = sorted({r.get("layouts", args.layouts) for r in rows})
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
-        f"BenchMARL's default {', '.join(a.upper() for a in algorithms)} (its YAML settings, MLP models, one torch thread), each for "
+        f"BenchMARL's {', '.join(dict.fromkeys(a.upper() for a, _ in kinds))} (MLP models, one torch thread; the settings in each row: "
+        "BenchMARL's YAML defaults, or those with a learning rate of 5e-4 and 100 worlds per batch), each for "
         "a wall-clock budget (its minutes, and CPU minutes, are in the table) two at a time on this 2-core "
         f"machine (load average {load:.1f} when the table was written), then one greedy episode on each of "
         f"{', '.join(map(str, layouts))} held-out layouts (seed 2026), scored against each layout's oracle: the "

@@ -24,7 +24,8 @@ def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_
 
     torch.set_num_threads(1)
     task = DqtcpTask.of("paper-kcov", layout="random")
-    env = task.get_env_fun(1, False, 0, "cpu")()
+    env = task.get_env_fun(6, False, 0, "cpu")()
+    assert env.batch_size == (6,)  # the engine's batch, so BenchMARL steps all its worlds in one call
     assert task.group_map(env) == {"uav": [f"uav_{i}" for i in range(4)]}
     assert task.observation_spec(env)["uav", "observation"].shape == (4, obs_size(task.scenario))
     config = ExperimentConfig.get_from_yaml()

@@ -1,10 +1,11 @@
 """dqtcp's scenarios as a BenchMARL task, and BenchMARL's trained policies judged like dqtcp's own.
 
-BenchMARL (MAPPO, IPPO, QMIX, VDN, IQL and the rest) trains on TorchRL environments; this task wraps
-dqtcp's PettingZoo environment in TorchRL's ``PettingZooWrapper`` (one group, ``uav``, of n agents;
-discrete actions; the info's episode metrics left out, so every step's info has one shape). It needs
-the ``benchmarl`` extra, which pins torchrl 0.11, so it lives in an environment of its own (``make
-benchmarl``): the ``torchrl`` extra pins 0.15.
+BenchMARL (MAPPO, IPPO, QMIX, VDN, IQL and the rest) trains on TorchRL environments. This task gives it
+:class:`~dqtcp.envs.torchrl_env.TargetCoverageTorchEnv`, the engine's batch as one vectorised TorchRL
+env (one group, ``uav``, of n agents; discrete actions), so BenchMARL steps its
+``*_n_envs_per_worker`` worlds in one call, as it does VMAS, instead of one PettingZoo env at a time.
+It needs the ``benchmarl`` extra, which pins torchrl 0.11, so it lives in an environment of its own
+(``make benchmarl``): the ``torchrl`` extra pins 0.15.
 
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
@@ -26,14 +27,11 @@ import numpy as np
 import torch
 from benchmarl.environments.common import TaskClass
 from numpy.typing import NDArray
-from torchrl.envs import EnvBase, PettingZooWrapper
+from torchrl.envs import EnvBase
 
 from dqtcp.envs.gym_env import resolve_scenario
-from dqtcp.envs.pettingzoo_env import parallel_env
+from dqtcp.envs.torchrl_env import GROUP, TargetCoverageTorchEnv
 from dqtcp.world.scenario import Scenario
-
-GROUP = "uav"
-"""TorchRL groups the agents uav_0 ... uav_{n-1} under their common prefix."""
 
 
 class DqtcpTask(TaskClass):
@@ -53,9 +51,7 @@ class DqtcpTask(TaskClass):
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
     ) -> Callable[[], EnvBase]:
         scenario = copy.deepcopy(self.scenario)
-        return lambda: PettingZooWrapper(
-            parallel_env(scenario, metrics_info=False), categorical_actions=True, device=device, seed=seed
-        )
+        return lambda: TargetCoverageTorchEnv(scenario, num_envs=num_envs, seed=seed, device=device)
 
     def supports_continuous_actions(self) -> bool:
         return False
@@ -74,12 +70,7 @@ class DqtcpTask(TaskClass):
         return group_map
 
     def observation_spec(self, env: EnvBase) -> Any:
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "observation":
-                    del spec[group][key]
-        return spec
+        return env.full_observation_spec_unbatched.clone()
 
     def info_spec(self, env: EnvBase) -> Any:
         return None
@@ -91,7 +82,7 @@ class DqtcpTask(TaskClass):
         return None
 
     def action_spec(self, env: EnvBase) -> Any:
-        return env.full_action_spec
+        return env.full_action_spec_unbatched
 
     @staticmethod
     def env_name() -> str:
