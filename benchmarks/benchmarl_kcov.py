@@ -158,7 +158,7 @@ def main() -> None:
     saved = RESULTS / "random_kcov.json"
     if saved.is_file():  # dqtcp's own rows and the baselines, from the same layouts (benchmarks.random_kcov)
         data = json.loads(saved.read_text())
-        for config in ("random-kcov", "random-kcov-teacher"):
+        for config in ("random-kcov", "random-kcov-teacher", "random-kcov-assign"):
             runs = [r for r in data["runs"] if r["config"] == config]
             for which in ("kept", "last"):
                 cells = _scores([r[which] for r in runs])
