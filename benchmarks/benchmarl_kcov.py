@@ -61,7 +61,7 @@ class Budget(Callback):  # type: ignore[misc]
             raise OutOfTime
 
 
-def train_one(job: tuple[str, str, float, int, int]) -> dict[str, Any]:
+def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
@@ -71,9 +71,10 @@ def train_one(job: tuple[str, str, float, int, int]) -> dict[str, Any]:
 
     from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
     from dqtcp.judge.heldout import heldout_layouts, run, scores
+    from dqtcp.world.layouts import fixed_layout
 
-    algorithm, settings, minutes, layouts, seed = job
-    task = DqtcpTask.of("paper-kcov", layout="random", credit="team", objective="k_coverage")
+    algorithm, settings, layout, minutes, layouts, seed = job
+    task = DqtcpTask.of("paper-kcov", credit="team", objective="k_coverage", **_layout(layout))
     clock = Stopwatch()
 
     config = ExperimentConfig.get_from_yaml()
@@ -96,15 +97,17 @@ def train_one(job: tuple[str, str, float, int, int]) -> dict[str, Any]:
         experiment.run()
     trained = {"wall": clock.wall, "cpu": clock.cpu, "frames": int(experiment.total_frames)}
     sc = task.scenario
-    episodes = run(sc, BenchmarlPolicy(experiment), heldout_layouts(sc, layouts, 2026))
+    played = fixed_layout(sc)[None] if layout == "fixed" else heldout_layouts(sc, layouts, 2026)
+    episodes = run(sc, BenchmarlPolicy(experiment), played)
     _, ratio = scores(episodes)
     row = {
         "algorithm": algorithm,
         "settings": settings,
+        "layout": layout,
         "seed": seed,
         **trained,
         "episodes": trained["frames"] // sc.max_steps,
-        "layouts": layouts,
+        "layouts": len(played),
         "ratio": float(ratio.mean()),
         "full": float((ratio >= 0.99).mean()),
         "return": float(episodes.metrics["return"].mean()),
@@ -112,6 +115,11 @@ def train_one(job: tuple[str, str, float, int, int]) -> dict[str, Any]:
     with SAVED.open("a", encoding="utf-8") as fh:  # kept at once: a later run adds to the table, not over it
         fh.write(json.dumps(row) + "\n")
     return row
+
+
+def _layout(layout: str) -> dict[str, str]:
+    """The task's layout override: random layouts, or paper-kcov's own (the preset's, unchanged)."""
+    return {"layout": "random"} if layout == "random" else {}
 
 
 def _label(row: dict[str, Any]) -> str:
@@ -127,34 +135,78 @@ def _scores(rows: list[dict[str, Any]]) -> list[str]:
     return cells
 
 
+HEADER = (
+    "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
+    "|---|---|---|---|---|---|---|",
+)
+
+
+def _benchmarl_rows(rows: list[dict[str, Any]]) -> list[str]:
+    """The table's header and a line per algorithm and settings: means over seeds."""
+    lines = list(HEADER)
+    for algorithm, label in dict.fromkeys((r["algorithm"], _label(r)) for r in rows):
+        mine = [r for r in rows if r["algorithm"] == algorithm and _label(r) == label]
+        episodes = int(np.mean([r["episodes"] for r in mine]))
+        wall, cpu = np.mean([r["wall"] for r in mine]) / 60, np.mean([r["cpu"] for r in mine]) / 60
+        lines.append(
+            f"| BenchMARL {algorithm.upper()} ({label}) | {len(mine)} | {' | '.join(_scores(mine))} | {episodes:,} "
+            f"| {wall:.1f} ({cpu:.1f}) |"
+        )
+    return lines
+
+
+def _fixed_section(rows: list[dict[str, Any]]) -> str:
+    """The runs on paper-kcov's own layout, beside the greedy placement baseline on it."""
+    if not rows:
+        return ""
+    from dqtcp.config import RECIPE_NOTES
+    from dqtcp.experiments.benchmarl_task import DqtcpTask
+    from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.judge.policies import PlacementPolicy
+
+    sc = DqtcpTask.of("paper-kcov", credit="team", objective="k_coverage", **_layout("fixed")).scenario
+    greedy = run_episodes(sc, PlacementPolicy(sc, "k_coverage"), 1)
+    ratio = greedy.k_coverage_ratio
+    assert ratio is not None
+    lines = [
+        *_benchmarl_rows(rows),
+        f"| greedy placement, k-coverage objective | - | {ratio[0]:.3f} | {float(ratio[0] >= 0.99):.3f} "
+        f"| {greedy.metrics['return'][0]:.0f} | - | - |",
+    ]
+    return (
+        "\n\n## On paper-kcov's own layout\n\n"
+        "The same, trained and played (one greedy episode) on the preset's fixed layout. dqtcp's paper-kcov "
+        f"recipe reaches {RECIPE_NOTES['paper-kcov']} ("
+        "`dqtcp presets`, `benchmarks/results/paper_kcov.md`).\n\n" + "\n".join(lines)
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
     p.add_argument("--settings", choices=list(SETTINGS), default="defaults")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
-    p.add_argument("--layouts", type=int, default=1000)
+    p.add_argument(
+        "--layout",
+        choices=("random", "fixed"),
+        default="random",
+        help="train on random layouts and play held-out ones, or train and play on paper-kcov's own layout",
+    )
+    p.add_argument("--layouts", type=int, default=1000, help="held-out layouts played (with --layout random)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--report", action="store_true", help="only rebuild the table from the saved runs")
     args = p.parse_args()
-    jobs = [(a, args.settings, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
+    jobs = [(a, args.settings, args.layout, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
     if not args.report:
         run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
-    latest = {(r["algorithm"], _label(r), r["seed"]): r for r in map(json.loads, SAVED.read_text().splitlines())}
+    saved_runs = [json.loads(line) for line in SAVED.read_text().splitlines()]
+    latest = {(r["algorithm"], _label(r), r.get("layout", "random"), r["seed"]): r for r in saved_runs}
     rows = sorted(latest.values(), key=lambda r: (ALGORITHMS.index(r["algorithm"]), _label(r), r["seed"]))
+    fixed = [r for r in rows if r.get("layout") == "fixed"]
+    rows = [r for r in rows if r.get("layout", "random") == "random"]
     kinds = list(dict.fromkeys((r["algorithm"], _label(r)) for r in rows))
-    lines = [
-        "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for algorithm, label in kinds:
-        mine = [r for r in rows if r["algorithm"] == algorithm and _label(r) == label]
-        cells = _scores(mine)
-        episodes = int(np.mean([r["episodes"] for r in mine]))
-        wall, cpu = np.mean([r["wall"] for r in mine]) / 60, np.mean([r["cpu"] for r in mine]) / 60
-        lines.append(
-            f"| BenchMARL {algorithm.upper()} ({label}) | {len(mine)} | {' | '.join(cells)} | {episodes:,} | {wall:.1f} ({cpu:.1f}) |"
-        )
+    lines = _benchmarl_rows(rows)
     saved = RESULTS / "random_kcov.json"
     if saved.is_file():  # dqtcp's own rows and the baselines, from the same layouts (benchmarks.random_kcov)
         data = json.loads(saved.read_text())
@@ -184,8 +236,9 @@ def main() -> None:
         "copied below. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; "
         "`--report` rebuilds the table from `benchmarl_kcov.jsonl`).\n\n"
         + "\n".join(lines)
+        + _fixed_section(fixed)
         + "\n\n## Per run\n\n```json\n"
-        + json.dumps(rows, indent=1)
+        + json.dumps(rows + fixed, indent=1)
         + "\n```\n"
     )
     (RESULTS / "benchmarl_kcov.md").write_text(text)
