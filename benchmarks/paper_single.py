@@ -21,6 +21,7 @@ from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
 
 VARIANTS: dict[str, list[str]] = {
     "default": [],
+    "target copies every 200 steps": ["agent.target_update=200"],
     "n_step=3": ["agent.n_step=3"],
     "epsilon ladder (spread 4)": ["agent.epsilon_spread=4"],
     "no Double DQN": ["agent.double=false"],

@@ -462,7 +462,7 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 
 RECIPES: dict[str, dict[str, dict[str, Any]]] = {
-    "paper-single": {},
+    "paper-single": {"agent": {"target_update": 10}},
     "paper-kcov": {
         "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "epsilon_decay_episodes": 150, "demo_margin": 0.3},
         "train": {
