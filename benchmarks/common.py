@@ -66,3 +66,32 @@ def interval(values: Sequence[float], digits: int = 3) -> str:
 
     mean, half = mean_interval(values)
     return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+Rate = tuple[float, float]
+"""Steps per wall second and per CPU second."""
+
+
+def best_rates(
+    sizes: Sequence[int], repeats: int, timers: Callable[[int], tuple[Callable[[], Rate], Callable[[], Rate]]]
+) -> list[tuple[int, Rate, Rate]]:
+    """For each batch size, the best of ``repeats`` rates of two implementations (``timers(size)`` gives a
+    timing call for each), timed in turn so that a load on the machine hits both alike."""
+    rows = []
+    for size in sizes:
+        ours, theirs = timers(size)
+        runs = [(ours(), theirs()) for _ in range(repeats)]
+        rows.append((size, max(r[0] for r in runs), max(r[1] for r in runs)))
+        print(size, rows[-1][1:], flush=True)
+    return rows
+
+
+def rates_table(unit: str, ours: str, theirs: str, rows: Sequence[tuple[int, Rate, Rate]]) -> str:
+    """A Markdown table of two implementations' rates per batch size, with the speed-up in wall time."""
+    lines = [
+        f"| {unit} | {ours} steps/s | per CPU-s | {theirs} steps/s | per CPU-s | speed-up |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n, (bw, bc), (sw, sc) in rows:
+        lines.append(f"| {n:,} | {bw:,.0f} | {bc:,.0f} | {sw:,.0f} | {sc:,.0f} | {bw / sw:.0f}x |")
+    return "\n".join(lines)

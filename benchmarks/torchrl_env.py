@@ -10,9 +10,10 @@ from __future__ import annotations
 import argparse
 import os
 import warnings
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from benchmarks.common import RESULTS, Stopwatch
+from benchmarks.common import RESULTS, Rate, Stopwatch, best_rates, rates_table
 
 if TYPE_CHECKING:
     from torchrl.envs import EnvBase
@@ -41,31 +42,19 @@ def main() -> None:
     torch.set_num_threads(1)
     warnings.simplefilter("ignore")  # TorchRL's note that it was tested with another PettingZoo
     single = PettingZooWrapper(dqtcp.parallel_env("paper-kcov", metrics_info=False), use_mask=False, seed=0)
-    rows = []
-    for n in args.sizes:
+
+    def timers(n: int) -> tuple[Callable[[], Rate], Callable[[], Rate]]:
         batched = TargetCoverageTorchEnv("paper-kcov", num_envs=n, seed=0)
-        steps = max(60, 200_000 // n // 10)
-        results: dict[str, list[tuple[float, float]]] = {"batched": [], "wrapper": []}
-        for _ in range(args.repeats):  # interleaved, so a load on the machine hits both alike
-            results["batched"].append(rate(batched, steps))
-            results["wrapper"].append(rate(single, 300))
-        best = {k: max(v) for k, v in results.items()}
-        rows.append((n, best["batched"], best["wrapper"]))
-        print(n, best, flush=True)
+        return lambda: rate(batched, max(60, 200_000 // n // 10)), lambda: rate(single, 300)
+
+    rows = best_rates(args.sizes, args.repeats, timers)
     load = os.getloadavg()[0]
-    lines = [
-        "| worlds | TargetCoverageTorchEnv team steps/s | per CPU-s | PettingZooWrapper (one world) team steps/s | per CPU-s | speed-up |",
-        "|---|---|---|---|---|---|",
-    ]
-    for n, (bw, bc), (sw, sc) in rows:
-        lines.append(f"| {n:,} | {bw:,.0f} | {bc:,.0f} | {sw:,.0f} | {sc:,.0f} | {bw / sw:.0f}x |")
+    table = rates_table("worlds", "TargetCoverageTorchEnv team", "PettingZooWrapper (one world) team", rows)
     text = (
         "# TorchRL: the batched env against the PettingZoo wrapper\n\n"
         "paper-kcov (4 UAVs), random actions through `env.rollout(..., break_when_any_done=False)` (finished "
         f"worlds reset as they end), best of {args.repeats} interleaved repeats, one process, one torch thread "
-        f"(load average {load:.1f} on 2 cores). Written by `python -m benchmarks.torchrl_env`.\n\n"
-        + "\n".join(lines)
-        + "\n"
+        f"(load average {load:.1f} on 2 cores). Written by `python -m benchmarks.torchrl_env`.\n\n" + table + "\n"
     )
     (RESULTS / "torchrl_env.md").write_text(text)
     print(text)

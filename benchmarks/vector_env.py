@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from benchmarks.common import RESULTS, Stopwatch
+from benchmarks.common import RESULTS, Rate, Stopwatch, best_rates, rates_table
 
 ENV = "dqtcp/TargetCoverage-v0"
 
@@ -36,30 +37,21 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    rows = []
-    for n in args.sizes:
+
+    def timers(n: int) -> tuple[Callable[[], Rate], Callable[[], Rate]]:
         batched = gym.make_vec(ENV, num_envs=n, vectorization_mode="vector_entry_point")
         looped = SyncVectorEnv([lambda: gym.make(ENV) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
         steps = max(20, 200_000 // n // 10)
-        results: dict[str, list[tuple[float, float]]] = {"batched": [], "sync": []}
-        for _ in range(args.repeats):  # interleaved, so a load on the machine hits both alike
-            results["batched"].append(rate(batched, steps, rng))
-            results["sync"].append(rate(looped, max(4, steps // 20), rng))
-        best = {k: max(v) for k, v in results.items()}
-        rows.append((n, best["batched"], best["sync"]))
-        print(n, best, flush=True)
+        return lambda: rate(batched, steps, rng), lambda: rate(looped, max(4, steps // 20), rng)
+
+    rows = best_rates(args.sizes, args.repeats, timers)
     load = os.getloadavg()[0]
-    lines = [
-        "| envs | make_vec (vector_entry_point) steps/s | per CPU-s | SyncVectorEnv steps/s | per CPU-s | speed-up |",
-        "|---|---|---|---|---|---|",
-    ]
-    for n, (bw, bc), (sw, sc) in rows:
-        lines.append(f"| {n:,} | {bw:,.0f} | {bc:,.0f} | {sw:,.0f} | {sc:,.0f} | {bw / sw:.0f}x |")
+    table = rates_table("envs", "make_vec (vector_entry_point)", "SyncVectorEnv", rows)
     text = (
         "# Gymnasium vector env: batched engine against SyncVectorEnv\n\n"
         "paper-single, random actions, SAME_STEP autoreset for both, best of "
         f"{args.repeats} interleaved repeats, one process (load average {load:.1f} on 2 cores). "
-        "Written by `python -m benchmarks.vector_env`.\n\n" + "\n".join(lines) + "\n"
+        "Written by `python -m benchmarks.vector_env`.\n\n" + table + "\n"
     )
     (RESULTS / "vector_env.md").write_text(text)
     print(text)
