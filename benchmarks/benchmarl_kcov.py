@@ -1,17 +1,19 @@
-"""BenchMARL's MAPPO, IQL and QMIX on random-layout paper-kcov, judged like dqtcp's own learners.
+"""BenchMARL's MAPPO, IPPO, IQL, VDN and QMIX on paper-kcov, judged like dqtcp's own learners.
 
 Each algorithm trains (MLP models, one torch thread) on the scenario of
 ``examples/random-kcov-teacher.toml`` (random layouts, team credit, the k-coverage objective) for the
 same wall-clock budget as ``benchmarks.random_kcov``, two at a time on this 2-core machine, stepping the
 engine's batch as one vectorised TorchRL env (``dqtcp.experiments.benchmarl_task``). Its greedy policy
 then plays one episode on each of the same 1000 held-out layouts (seed 2026), scored against each
-layout's oracle. ``--settings`` picks BenchMARL's YAML defaults (tuned for VMAS: lr 5e-5, 10 worlds per
+layout's oracle; with ``--layout fixed`` it trains and plays on paper-kcov's own layout instead.
+``--settings`` picks BenchMARL's YAML defaults (tuned for VMAS: lr 5e-5, 10 worlds per
 batch) or ``lr5e-4``: the learning rate MAPPO's authors use on discrete tasks (Yu et al. 2022, MPE and
 SMAC) and 100 worlds per batch, which collects faster. Needs the ``benchmarl`` extra in an environment
 of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md``.
 
-    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 3 x 25 min, two at a time
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 5 x 25 min, two at a time
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --algorithms mappo iql --settings lr5e-4
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --layout fixed --minutes 5 --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --minutes 1 --layouts 50
 """
 
@@ -30,7 +32,7 @@ from benchmarl.experiment import Callback
 from benchmarks.common import RESULTS, Stopwatch, run_jobs
 from dqtcp.world.metrics import mean_interval
 
-ALGORITHMS = ("mappo", "iql", "qmix")
+ALGORITHMS = ("mappo", "ippo", "iql", "vdn", "qmix")
 SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "defaults": ("defaults", {}),
     "lr5e-4": (
@@ -65,7 +67,7 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    from benchmarl.algorithms import IqlConfig, MappoConfig, QmixConfig
+    from benchmarl.algorithms import IppoConfig, IqlConfig, MappoConfig, QmixConfig, VdnConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
 
@@ -83,7 +85,7 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
     config.max_n_frames = 10**9
     for key, value in SETTINGS[settings][1].items():
         setattr(config, key, value)
-    algorithms = {"mappo": MappoConfig, "iql": IqlConfig, "qmix": QmixConfig}
+    algorithms = {"mappo": MappoConfig, "ippo": IppoConfig, "iql": IqlConfig, "vdn": VdnConfig, "qmix": QmixConfig}
     experiment = Experiment(
         task=task,
         algorithm_config=algorithms[algorithm].get_from_yaml(),
