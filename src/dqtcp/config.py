@@ -499,7 +499,7 @@ are learning choices (credit, objective) that change no reported number; environ
 preset name (Gymnasium, PettingZoo) keep the preset's plain scenario."""
 
 RECIPE_NOTES: dict[str, str] = {
-    "paper-single": "the optimum (660) on 10 of 10 seeds, in about 300 episodes (7 s of one core)",
+    "paper-single": "the optimum (660) on 10 of 10 seeds, in about 150 episodes (4 s of one core)",
     "paper-kcov": "every target 2-covered at the end with the last weights on 10 of 10 seeds (return 2270, "
     "the greedy teacher's), 300 episodes in about 15 s",
     "energy-single": "0.40 k-coverage at the end, return 422-482, 0.94-0.95 of the exact optimum (813), no UAV lost; "
