@@ -9,7 +9,7 @@ layout's oracle; with ``--layout fixed`` it trains and plays on paper-kcov's own
 ``--settings`` picks BenchMARL's YAML defaults (tuned for VMAS: lr 5e-5, 10 worlds per
 batch) or ``lr5e-4``: the learning rate MAPPO's authors use on discrete tasks (Yu et al. 2022, MPE and
 SMAC) and 100 worlds per batch, which collects faster. Needs the ``benchmarl`` extra in an environment
-of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md``.
+of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md`` (and ``benchmarl_kcov_fixed.md``).
 
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 5 x 25 min, two at a time
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --algorithms mappo iql --settings lr5e-4
@@ -36,11 +36,18 @@ ALGORITHMS = ("mappo", "ippo", "iql", "vdn", "qmix")
 SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "defaults": ("defaults", {}),
     "lr5e-4": (
-        "lr 5e-4, 100 worlds per batch",
-        {"lr": 5e-4, "on_policy_n_envs_per_worker": 100, "off_policy_n_envs_per_worker": 100},
+        "lr 5e-4, 100 worlds per batch, epsilon over 150k frames",
+        {
+            "lr": 5e-4,
+            "on_policy_n_envs_per_worker": 100,
+            "off_policy_n_envs_per_worker": 100,
+            "exploration_anneal_frames": 150_000,
+        },
     ),
 }
 """Experiment settings over BenchMARL's YAML, by name: (the table's label, the fields changed)."""
+EPSILON_GREEDY = ("iql", "vdn", "qmix")
+"""The algorithms that explore by epsilon-greedy, annealed over ``exploration_anneal_frames``."""
 OLD_LABEL = "defaults, one PettingZoo env at a time"
 """Runs saved before the task stepped the engine's batch (no ``settings`` in their line)."""
 SAVED = RESULTS / "benchmarl_kcov.jsonl"
@@ -82,7 +89,9 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
     config = ExperimentConfig.get_from_yaml()
     config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
     config.checkpoint_at_end, config.save_folder = False, os.environ.get("TMPDIR", "/tmp")
-    config.max_n_frames = 10**9
+    if config.exploration_anneal_frames is None:  # a third of the YAML's frame budget, not of the 10**9 below
+        config.exploration_anneal_frames = config.get_exploration_anneal_frames(on_policy=False)
+    config.max_n_frames = 10**9  # the budget is the wall clock (Budget)
     for key, value in SETTINGS[settings][1].items():
         setattr(config, key, value)
     algorithms = {"mappo": MappoConfig, "ippo": IppoConfig, "iql": IqlConfig, "vdn": VdnConfig, "qmix": QmixConfig}
@@ -106,6 +115,7 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
         "algorithm": algorithm,
         "settings": settings,
         "layout": layout,
+        "anneal_frames": config.exploration_anneal_frames,
         "seed": seed,
         **trained,
         "episodes": trained["frames"] // sc.max_steps,
@@ -125,7 +135,10 @@ def _layout(layout: str) -> dict[str, str]:
 
 
 def _label(row: dict[str, Any]) -> str:
-    return SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
+    label = SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
+    if row["algorithm"] in EPSILON_GREEDY and "anneal_frames" not in row:
+        label += "; epsilon never annealed"  # runs saved before the anneal was set: 10**9 / 3 frames
+    return label.replace(", epsilon over 150k frames", "") if "anneal_frames" not in row else label
 
 
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
@@ -158,9 +171,7 @@ def _benchmarl_rows(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _fixed_section(rows: list[dict[str, Any]]) -> str:
-    """The runs on paper-kcov's own layout, beside the greedy placement baseline on it."""
-    if not rows:
-        return ""
+    """The report of the runs on paper-kcov's own layout, beside the greedy placement baseline on it."""
     from dqtcp.config import RECIPE_NOTES
     from dqtcp.experiments.benchmarl_task import DqtcpTask
     from dqtcp.judge.evaluate import run_episodes
@@ -176,8 +187,11 @@ def _fixed_section(rows: list[dict[str, Any]]) -> str:
         f"| {greedy.metrics['return'][0]:.0f} | - | - |",
     ]
     return (
-        "\n\n## On paper-kcov's own layout\n\n"
-        "The same, trained and played (one greedy episode) on the preset's fixed layout. dqtcp's paper-kcov "
+        "# BenchMARL on paper-kcov's own layout\n\n"
+        "BenchMARL's algorithms (the settings in each row; one torch thread, two runs at a time), each for a "
+        "wall-clock budget, trained and then played (one greedy episode) on paper-kcov's own layout with team "
+        "credit and the k-coverage objective; k-coverage / oracle is the k-coverage at the episode's end over "
+        "the layout's maximum. Written by `python -m benchmarks.benchmarl_kcov --layout fixed`. dqtcp's paper-kcov "
         f"recipe reaches {RECIPE_NOTES['paper-kcov']} ("
         "`dqtcp presets`, `benchmarks/results/paper_kcov.md`).\n\n" + "\n".join(lines)
     )
@@ -238,12 +252,13 @@ def main() -> None:
         "copied below. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; "
         "`--report` rebuilds the table from `benchmarl_kcov.jsonl`).\n\n"
         + "\n".join(lines)
-        + _fixed_section(fixed)
         + "\n\n## Per run\n\n```json\n"
         + json.dumps(rows + fixed, indent=1)
         + "\n```\n"
     )
     (RESULTS / "benchmarl_kcov.md").write_text(text)
+    if fixed:
+        (RESULTS / "benchmarl_kcov_fixed.md").write_text(_fixed_section(fixed) + "\n")
     print(text)
 
 
