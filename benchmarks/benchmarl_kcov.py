@@ -138,7 +138,8 @@ def _label(row: dict[str, Any]) -> str:
     label = SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
     if row["algorithm"] in EPSILON_GREEDY and "anneal_frames" not in row:
         label += "; epsilon never annealed"  # runs saved before the anneal was set: 10**9 / 3 frames
-    return label.replace(", epsilon over 150k frames", "") if "anneal_frames" not in row else label
+    explores = row["algorithm"] in EPSILON_GREEDY and "anneal_frames" in row
+    return label if explores else label.replace(", epsilon over 150k frames", "")
 
 
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
