@@ -36,7 +36,7 @@ ALGORITHMS = ("mappo", "ippo", "iql", "vdn", "qmix")
 SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "defaults": ("defaults", {}),
     "lr5e-4": (
-        "lr 5e-4, 100 worlds per batch, epsilon over 150k frames",
+        "lr 5e-4, 100 worlds per batch",
         {
             "lr": 5e-4,
             "on_policy_n_envs_per_worker": 100,
@@ -135,11 +135,13 @@ def _layout(layout: str) -> dict[str, str]:
 
 
 def _label(row: dict[str, Any]) -> str:
+    """A run's settings as the table names them, with its epsilon schedule for the epsilon-greedy ones."""
     label = SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
-    if row["algorithm"] in EPSILON_GREEDY and "anneal_frames" not in row:
-        label += "; epsilon never annealed"  # runs saved before the anneal was set: 10**9 / 3 frames
-    explores = row["algorithm"] in EPSILON_GREEDY and "anneal_frames" in row
-    return label if explores else label.replace(", epsilon over 150k frames", "")
+    if row["algorithm"] not in EPSILON_GREEDY:
+        return label
+    if "anneal_frames" not in row:  # saved before the anneal was set: over a third of 10**9 frames
+        return f"{label}; epsilon never annealed"
+    return f"{label}, epsilon over {row['anneal_frames']:,} frames"
 
 
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
