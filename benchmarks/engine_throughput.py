@@ -1,7 +1,7 @@
 """Engine throughput: UAV-steps per second under random actions, against the loops users would write.
 
 Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
-B = 1, 64, 1024 and 8192 environments for n = 1 and n = 4 UAVs, beside one environment at a time
+B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs, beside one environment at a time
 through our Gymnasium environment (n = 1) or our PettingZoo environment (n = 4), and beside the
 pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
@@ -21,7 +21,7 @@ import numpy as np
 
 from benchmarks.common import RESULTS, Stopwatch
 
-BATCHES = (1, 64, 1024, 8192)
+BATCHES = (1, 64, 1024, 8192, 16384)
 
 
 def rate(step: Callable[[], int], seconds: float) -> float:

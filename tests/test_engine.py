@@ -245,3 +245,108 @@ def test_float32_observations_equal_the_float64_formulas_bit_for_bit(scenario):
         np.testing.assert_array_equal(got, _observe_float64(world))
         result = world.step(rng.integers(0, 6, size=(6, scenario.n_uavs)))
         world.reset(result.done)
+
+
+def _plain_step(world: World, actions: np.ndarray) -> dict[str, np.ndarray]:
+    """One step of the batch in the plainest numpy: (B, n, n) and (B, n, m, 2) arrays and their reductions,
+    on copies of the world's arrays. The engine computes it faster; this says what it must equal."""
+    sc = world.scenario
+    pos, battery, lost = world.uav_pos.copy(), world.battery.copy(), world.lost.copy()
+    active = ~lost & (battery > 0) if sc.energy else np.ones(actions.shape, dtype=bool)
+    acts = np.where(active, actions, STAY)
+    dest = pos + engine.MOVES[acts]
+    moving = acts < SCAN
+    x, y = dest[..., 0], dest[..., 1]
+    ok = moving & (x >= 0) & (x < sc.width) & (y >= 0) & (y < sc.height)
+    if sc.no_fly_mask is not None:
+        ok &= ~sc.no_fly_mask[np.clip(x, 0, sc.width - 1), np.clip(y, 0, sc.height - 1)]
+    here = pos[..., 0] + sc.width * pos[..., 1]
+    there = np.where(ok, x + sc.width * y, -1)
+    onto_held = (there[..., :, None] == here[..., None, :]).any(-1)
+    same = (there[..., :, None] == there[..., None, :]) & ~np.eye(sc.n_uavs, dtype=bool)
+    ok &= ~onto_held & ~same.any(-1)
+    pos = np.where(ok[..., None], dest, pos)
+    sensing = (np.ones(acts.shape, dtype=bool) if sc.sensing == "always" else acts == SCAN) & active
+    on_charger = engine.charger_mask(sc)[pos[..., 0], pos[..., 1]]
+    energy = engine.action_energy(acts, on_charger, sc) * active
+    now_lost = np.zeros(acts.shape, dtype=bool)
+    if sc.energy:
+        energy = np.minimum(energy, battery)
+        battery = np.minimum(battery - energy + np.where(on_charger & ~lost, sc.recharge, 0.0), sc.battery)
+        now_lost = (battery <= 0) & ~on_charger & ~lost
+    diff = pos[..., :, None, :] - world.target_pos[..., None, :, :]
+    covers = ((diff * diff).sum(-1) <= world.radius_sq) & sensing[..., :, None]
+    degree = covers.sum(1)
+    reward = engine.target_rewards(degree, sc).sum(-1)
+    own_cost = sc.energy_cost * energy - sc.penalty_lost * now_lost
+    paid = reward + sc.k_bonus * (degree >= sc.k).sum(-1)
+    if sc.credit == "difference":
+        without = degree[:, None, :] - covers
+        paid_without = engine.target_rewards(without, sc).sum(-1) + sc.k_bonus * (without >= sc.k).sum(-1)
+        agent_rewards = paid[:, None] - paid_without - own_cost
+    else:
+        agent_rewards = np.repeat((paid - own_cost.sum(-1))[:, None], sc.n_uavs, axis=1)
+    return {
+        "uav_pos": pos,
+        "reward": reward - own_cost.sum(-1),
+        "agent_rewards": agent_rewards,
+        "degree": degree,
+        "sensing": sensing,
+        "blocked": moving & ~ok,
+        "energy": energy,
+        "lost": now_lost,
+        "battery": battery,
+        "last_kcov": (degree >= sc.k).sum(-1) / sc.n_targets,
+        "last_cov1": (degree >= 1).sum(-1) / sc.n_targets,
+        "ep_blocked": world.ep_blocked + (moving & ~ok).sum(-1),
+    }
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        Scenario(layout="random"),
+        Scenario(n_uavs=4, k=2, layout="random", credit="difference", objective="k_coverage"),
+        Scenario(n_uavs=6, k=3, layout="random", sensing="always", reward_k=0.3, reward_partial=0.1),
+        Scenario(n_uavs=20, k=2, n_targets=12, width=9, height=9, layout="random", credit="difference"),
+        Scenario(
+            n_uavs=3,
+            k=2,
+            battery=12.0,
+            chargers=((0, 0),),
+            energy_cost=0.7,
+            penalty_lost=-5.0,
+            layout="random",
+            no_fly_rects=((4, 4, 6, 6),),
+            credit="difference",
+        ),
+    ],
+    ids=["single", "kcov-difference", "always-fractional", "twenty-uavs", "battery-no-fly"],
+)
+@pytest.mark.parametrize("batch", [1, 300], ids=["one-world", "many-worlds"])  # both sides of engine.SLICES_FROM
+def test_step_equals_the_plain_formulas_bit_for_bit(scenario, batch):
+    world = World(scenario, batch=batch, seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(2 * scenario.max_steps):
+        actions = rng.integers(0, 6, size=(batch, scenario.n_uavs))
+        expected = _plain_step(world, actions)
+        result = world.step(actions)
+        for name, want in expected.items():
+            got = getattr(result, name) if hasattr(result, name) else getattr(world, name)
+            assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), name
+        world.reset(result.done)
+
+
+@pytest.mark.parametrize("largest", [4096, 2**15, 2**17, 10**6], ids=["grid", "int16", "int17", "million"])
+def test_sensed_equals_the_plain_formula_for_any_cells(largest):
+    rng = np.random.default_rng(2)
+    pos, targets = rng.integers(0, largest, size=(700, 4, 2)), rng.integers(0, largest, size=(700, 5, 2))
+    sensing = rng.random((700, 4)) < 0.7
+    radius_sq = (largest // 3) ** 2
+    diff = pos[:, :, None, :] - targets[:, None, :, :]
+    want = ((diff * diff).sum(-1) <= radius_sq) & sensing[:, :, None]
+    covers, degree = engine.sensed(pos, sensing, targets, radius_sq)
+    assert 0 < want.sum() < want.size
+    np.testing.assert_array_equal(covers, want)
+    np.testing.assert_array_equal(degree, want.sum(1))
+    assert degree.dtype == np.int64 and degree.flags.c_contiguous

@@ -107,7 +107,7 @@ def _transitions(
     reward = np.empty((layouts, size))
     full = np.empty((layouts, size), dtype=bool)
     for i in range(layouts):
-        degree = engine.coverage(moves.new_pos, moves.sensing, targets[i][None], r2).sum(1)
+        degree = engine.sensed(moves.new_pos, moves.sensing, targets[i][None], r2)[1]
         reward[i] = engine.target_rewards(degree, scenario).sum(-1) - energy_cost
         full[i] = (degree >= scenario.k).all(-1)
     shape = (layouts, *moves.nxt.shape)
@@ -222,7 +222,7 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
     moves = _moves(scenario)
     n_cells, n_act = moves.nxt.shape
     r2 = engine.radius_sq_cells(scenario.radius)
-    degree = engine.coverage(moves.new_pos, moves.sensing, layouts[0][None], r2).sum(1)
+    degree = engine.sensed(moves.new_pos, moves.sensing, layouts[0][None], r2)[1]
     coverage_reward = engine.target_rewards(degree, scenario).sum(-1).reshape(n_cells, n_act)
     idle = float(engine.target_rewards(np.zeros((1, scenario.n_targets), dtype=np.int64), scenario).sum())
     capacity = round(scenario.battery * q)

@@ -30,6 +30,15 @@ MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0], [0, 0]], dtype=np.in
 PAIRWISE_UP_TO = 16
 """Up to this many UAVs, conflicts are found by comparing every pair (fastest for small n)."""
 
+SLICES_FROM = 4096
+"""From this many entries on, the step works in slices along short axes (a UAV's two coordinates, the
+n UAVs, the m targets) instead of reducing over them: numpy's loops over a short axis cost several
+times more per element than whole slices, while below this the fewer calls of one reduction are
+cheaper. Both ways give the same numbers (tests/test_engine.py checks them against the plain formulas)."""
+
+SHORT_AXIS = 16
+"""The longest axis :func:`count` sums slice by slice."""
+
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -53,36 +62,91 @@ def move(
     """
     dest = pos + MOVES[actions]
     moving = actions < SCAN
-    inside = (dest[..., 0] >= 0) & (dest[..., 0] < width) & (dest[..., 1] >= 0) & (dest[..., 1] < height)
+    x, y = dest[..., 0], dest[..., 1]
+    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
     if no_fly is not None:
-        inside &= ~no_fly[np.clip(dest[..., 0], 0, width - 1), np.clip(dest[..., 1], 0, height - 1)]
+        inside &= ~no_fly[np.clip(x, 0, width - 1), np.clip(y, 0, height - 1)]
     ok = moving & inside
     n = pos.shape[-2]
     if n > 1:
         here = pos[..., 0] + width * pos[..., 1]
-        there = np.where(ok, dest[..., 0] + width * dest[..., 1], -1)
-        if n <= PAIRWISE_UP_TO:
-            onto_held = (there[..., :, None] == here[..., None, :]).any(-1)
+        there = np.where(ok, x + width * y, -1)
+        if n <= PAIRWISE_UP_TO and ok.size * n < SLICES_FROM:
             same = there[..., :, None] == there[..., None, :]
             same &= ~np.eye(n, dtype=bool)
-            contested = same.any(-1)
+            clash = (there[..., :, None] == here[..., None, :]).any(-1) | same.any(-1)
+        elif n <= PAIRWISE_UP_TO:
+            # Many environments: UAV-first (n, ...) planes, so each of the n compares runs along the batch.
+            here_first, there_first = _first(here).copy(), _first(there).copy()
+            clash_first = np.zeros(there_first.shape, dtype=bool)
+            for o in range(n):
+                clash_first |= there_first == here_first[o]
+                same = there_first == there_first[o]
+                same[o] = False
+                clash_first |= same
+            clash = _last(clash_first)
         else:
             # Many UAVs: sort-based membership, O(n log n) per environment instead of n^2 pairs.
             offset = (np.arange(here.shape[0]) * (width * height))[:, None]
             moving_to = np.where(ok, there + offset, -1)
-            onto_held = np.isin(moving_to, here + offset)
             targets, counts = np.unique(moving_to[ok], return_counts=True)
-            contested = np.isin(moving_to, targets[counts > 1])
-        ok &= ~onto_held & ~contested
-    new_pos = np.where(ok[..., None], dest, pos)
+            clash = np.isin(moving_to, here + offset) | np.isin(moving_to, targets[counts > 1])
+        ok &= ~clash  # onto a cell held now, or onto another move's destination
+    new_pos = pos + MOVES[np.where(ok, actions, SCAN)]  # a blocked or still UAV keeps its cell
     return new_pos, moving & ~ok
 
 
+def _first(a: NDArray[Any]) -> NDArray[Any]:
+    """A view of ``a`` with its last axis first."""
+    return a.transpose(a.ndim - 1, *range(a.ndim - 1))
+
+
+def _last(a: NDArray[Any]) -> NDArray[Any]:
+    """A view of ``a`` with its first axis last (undoes :func:`_first`)."""
+    return a.transpose(*range(1, a.ndim), 0)
+
+
 def coverage(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> BoolArray:
-    """covers[b, i, j]: UAV i senses and target j lies within its radius (shape (B, n, m))."""
-    diff = pos[..., :, None, :] - targets[..., None, :, :]
-    d2 = (diff * diff).sum(-1)
-    return (d2 <= radius_sq) & sensing[..., :, None]
+    """covers[..., i, j]: UAV i senses and target j lies within its radius (shape (..., n, m))."""
+    return sensed(pos, sensing, targets, radius_sq)[0]
+
+
+def sensed(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> tuple[BoolArray, IntArray]:
+    """Which UAV covers which target, (..., n, m), and each target's coverage degree, (..., m).
+
+    Large batches are worked UAV-first, as (n, m, ...) planes whose every operation runs along the
+    batch; their covers come back as a transposed view of those planes."""
+    n, m = pos.shape[-2], targets.shape[-2]
+    if pos.size * m < SLICES_FROM:
+        diff = pos[..., :, None, :] - targets[..., None, :, :]
+        covers = ((diff * diff).sum(-1) <= radius_sq) & sensing[..., :, None]
+        return covers, covers.sum(-2)
+    # Cells in [0, 2 ** 15) keep every squared distance within int32: half the memory to stream through.
+    small = min(int(pos.min()), int(targets.min())) >= 0 and max(int(pos.max()), int(targets.max())) < 2**15
+    exact = np.int32 if small else np.int64
+    squared: NDArray[Any] = np.zeros((n, m, *np.broadcast_shapes(pos.shape[:-2], targets.shape[:-2])), dtype=exact)
+    for axis in (0, 1):
+        uavs: NDArray[Any] = _first(pos[..., axis]).astype(exact, order="C")  # (n, ...), contiguous along the batch
+        cells: NDArray[Any] = _first(targets[..., axis]).astype(exact, order="C")  # (m, ...)
+        offset: NDArray[Any] = uavs[:, None] - cells[None]
+        squared += np.multiply(offset, offset, out=offset)
+    planes = (squared <= radius_sq) & _first(sensing).copy()[:, None]
+    degree = planes[0].astype(np.int64)
+    for i in range(1, n):
+        degree += planes[i]
+    return _last(_last(planes)), np.ascontiguousarray(_last(degree))
+
+
+def count(mask: BoolArray, axis: int) -> IntArray:
+    """How many entries of ``mask`` are true along ``axis`` (1 or -1 of a 2- or 3-d mask), as int64."""
+    length = mask.shape[axis]
+    if mask.size < SLICES_FROM or not 2 <= length <= SHORT_AXIS:
+        return mask.sum(axis)
+    lead: tuple[Any, ...] = (slice(None),) * (axis % mask.ndim)
+    total = mask[(*lead, 0)].astype(np.int64)
+    for i in range(1, length):
+        total += mask[(*lead, i)]
+    return total
 
 
 def target_rewards(degree: IntArray, scenario: Scenario) -> FloatArray:
@@ -257,43 +321,55 @@ class World:
         """Advance every environment by one step; ``actions`` has shape (B, n) (or (B,) when n = 1)."""
         sc = self.scenario
         checked = self.check_actions(actions)
-        active = ~self.lost & (self.battery > 0) if sc.energy else np.ones(checked.shape, dtype=bool)
-        acts: IntArray = np.where(active, checked, STAY)  # an empty battery holds its UAV where it is
+        # Without a battery every UAV is active; the masks it would need are skipped, not applied as no-ops.
+        active = ~self.lost & (self.battery > 0) if sc.energy else None
+        acts: IntArray = checked
+        if active is not None:
+            acts = np.where(active, checked, STAY)  # an empty battery holds its UAV where it is
         self.uav_pos, blocked = move(self.uav_pos, acts, sc.width, sc.height, sc.no_fly_mask)
-        sensing = sensing_mask(acts, sc) & active
+        sensing = sensing_mask(acts, sc)
         on_charger = self._chargers[self.uav_pos[..., 0], self.uav_pos[..., 1]]
-        energy = action_energy(acts, on_charger, sc) * active
+        energy = action_energy(acts, on_charger, sc)
         lost = np.zeros(acts.shape, dtype=bool)
-        if sc.energy:
-            energy = np.minimum(energy, self.battery)
+        if active is not None:
+            sensing &= active
+            energy = np.minimum(energy * active, self.battery)
             gain = np.where(on_charger & ~self.lost, sc.recharge, 0.0)
             self.battery = np.minimum(self.battery - energy + gain, sc.battery)
             lost = (self.battery <= 0) & ~on_charger & ~self.lost
             self.lost |= lost
-        covers = coverage(self.uav_pos, sensing, self.target_pos, self.radius_sq)
-        degree = covers.sum(1)
+        covers, degree = sensed(self.uav_pos, sensing, self.target_pos, self.radius_sq)
+        k_covered = degree >= sc.k
         reward = target_rewards(degree, sc).sum(-1)
-        own_cost = sc.energy_cost * energy - sc.penalty_lost * lost
-        paid = reward + sc.k_bonus * (degree >= sc.k).sum(-1)  # what a UAV's own reward pays for
+        paid = reward + sc.k_bonus * count(k_covered, -1)  # what a UAV's own reward pays for
+        # Energy costs and losses enter the rewards only where the scenario prices them (x - 0.0 is x).
+        own_cost = sc.energy_cost * energy - sc.penalty_lost * lost if sc.energy_cost or sc.penalty_lost else None
         if sc.credit == "difference":
             without = degree[:, None, :] - covers
-            paid_without = target_rewards(without, sc).sum(-1) + sc.k_bonus * (without >= sc.k).sum(-1)
-            agent_rewards = paid[:, None] - paid_without - own_cost
+            paid_without = target_rewards(without, sc).sum(-1) + sc.k_bonus * count(without >= sc.k, -1)
+            agent_rewards = paid[:, None] - paid_without
+            if own_cost is not None:
+                agent_rewards -= own_cost
         else:
-            agent_rewards = np.repeat((paid - own_cost.sum(-1))[:, None], sc.n_uavs, axis=1)
-        reward = reward - own_cost.sum(-1)
+            team = paid if own_cost is None else paid - own_cost.sum(-1)
+            agent_rewards = np.repeat(team[:, None], sc.n_uavs, axis=1)
+        if own_cost is not None:
+            reward = reward - own_cost.sum(-1)
         self.ep_energy += energy.sum(-1)
         self.t += 1
         self.degree = degree
-        k_covered = degree >= sc.k
-        self.last_kcov = k_covered.sum(-1) / sc.n_targets
-        self.last_cov1 = (degree >= 1).sum(-1) / sc.n_targets
+        self.last_kcov = count(k_covered, -1) / sc.n_targets
+        self.last_cov1 = count(degree >= 1, -1) / sc.n_targets
         self.ep_return += reward
         self.ep_kcov_sum += self.last_kcov
-        self.ep_blocked += blocked.sum(-1)
+        self.ep_blocked += count(blocked, -1)
         self.ep_agent_return += agent_rewards
         self.ep_agent_blocked += blocked
-        terminated = k_covered.all(-1) if sc.terminate_on_full_coverage else np.zeros(self.batch, dtype=bool)
+        terminated = (
+            np.logical_and.reduce(k_covered, axis=-1)
+            if sc.terminate_on_full_coverage
+            else np.zeros(self.batch, dtype=bool)
+        )
         truncated = (self.t >= sc.max_steps) & ~terminated
         return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated, energy, lost)
 
