@@ -4,20 +4,24 @@ The team network (``agent.network = "team"``) and the assign learner's cover-set
 weight tied to n, m or the grid, so the weights a run learned on paper-kcov can drive 2 UAVs or 12,
 over 3 targets or 15, on 16 x 16 or 32 x 32. Each combination is played on held-out layouts against
 the greedy placement baseline (k-coverage objective), scan-in-place and random play, scored as
-end-of-episode k-coverage over the oracle's maximum. Writes ``benchmarks/results/team_sizes.md``.
+end-of-episode k-coverage over the oracle's maximum. Runs whose folder names differ only in a trailing
+``-SEED`` are seeds of one recipe: its row is the mean over them ± the half-width of the 95% interval.
+Writes ``benchmarks/results/team_sizes.md``.
 
     python -m benchmarks.team_sizes runs/random-kcov/random-kcov-assign-0 runs/random-kcov/random-kcov-teacher-1
+    python -m benchmarks.team_sizes runs/ts/random-kcov-assign-{0,1,2,3,4} runs/ts/random-tasks-assign-{0,1,2,3,4}
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS
+from benchmarks.common import RESULTS, interval
 
 REPORT = RESULTS / "team_sizes.md"
 COMBINATIONS = [  # n, k, m, width = height, max_steps
@@ -48,6 +52,11 @@ def zero_shot(run: Path, scenario: Any) -> Any:
     return learner.policy()
 
 
+def recipe_of(run: Path) -> str:
+    """The recipe a run folder is a seed of: its name without a trailing ``-SEED``."""
+    return re.sub(r"-\d+$", "", run.name)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+", help="run folders of the assign learner or the team network")
@@ -62,47 +71,61 @@ def main() -> None:
 
     torch.set_num_threads(1)
     trained = config.load(args.runs[0] / "config.toml").scenario
+    recipes: dict[str, list[Path]] = {}
+    for run in args.runs:
+        recipes.setdefault(recipe_of(run), []).append(run)
     rows = []
     for n, k, m, size, steps in COMBINATIONS:
         sc = trained.replace(
             n_uavs=n, k=k, n_targets=m, width=size, height=size, max_steps=steps, base=(size // 2, size // 2)
         )
         layouts = heldout.heldout_layouts(sc, args.layouts, args.seed)
-        policies = {f"{run.name} (zero-shot)": zero_shot(run, sc) for run in args.runs}
+        policies: dict[str, list[Any]] = {name: [zero_shot(run, sc) for run in runs] for name, runs in recipes.items()}
         policies.update(
             {
-                "greedy placement": PlacementPolicy(sc, "k_coverage"),
-                "scan in place": ScanInPlacePolicy(),
-                "random": RandomPolicy(0),
+                "greedy placement": [PlacementPolicy(sc, "k_coverage")],
+                "scan in place": [ScanInPlacePolicy()],
+                "random": [RandomPolicy(0)],
             }
         )
-        for name, policy in policies.items():
+        for name, seeds in policies.items():
             clock = time.perf_counter()
-            episodes = heldout.run(sc, policy, layouts, seed=args.seed)
-            ratio = episodes.k_coverage_ratio
-            assert ratio is not None
+            ratios, full, returns = [], [], []
+            for policy in seeds:
+                episodes = heldout.run(sc, policy, layouts, seed=args.seed)
+                ratio = episodes.k_coverage_ratio
+                assert ratio is not None
+                ratios.append(float(ratio.mean()))
+                full.append(float((ratio >= 1 - 1e-9).mean()))
+                returns.append(float(episodes.metrics["return"].mean()))
+            label = f"{name} (zero-shot)" if name in recipes else name
             rows.append(
                 (
                     f"n={n} k={k} m={m} {size}x{size} T={steps}",
-                    name,
-                    f"{ratio.mean():.3f}",
-                    f"{(ratio >= 1 - 1e-9).mean():.3f}",
-                    f"{episodes.metrics['return'].mean():.0f}",
-                    f"{time.perf_counter() - clock:.0f}",
+                    label,
+                    str(len(seeds)) if name in recipes else "-",
+                    interval(ratios),
+                    interval(full),
+                    interval(returns, 0),
+                    f"{(time.perf_counter() - clock) / len(seeds):.0f}",
                 )
             )
             print(*rows[-1], flush=True)
-    names = ", ".join(f"`{run.name}` ({config.load(run / 'config.toml').train.learner})" for run in args.runs)
+    names = ", ".join(
+        f"`{name}` ({config.load(runs[0] / 'config.toml').train.learner}, {len(runs)} seed{'s' * (len(runs) > 1)})"
+        for name, runs in recipes.items()
+    )
     header = (
         "# Zero-shot team sizes\n\n"
         f"The weights of {names}, trained on {trained.n_uavs} UAVs, k = {trained.k}, {trained.n_targets} targets, "
         f"{trained.width} x {trained.height}, played unchanged on {args.layouts} held-out layouts of each "
-        f"combination (seed {args.seed}); seconds include the oracle's maximum of each layout the first time "
+        f"combination (seed {args.seed}). A recipe's row is the mean over its seeds ± the half-width of the 95% "
+        "Student-t interval; seconds are per seed and include the oracle's maximum of each layout the first time "
         "it is needed. Written by `python -m benchmarks.team_sizes RUN...`."
     )
     table = (
-        "| combination | policy | k-coverage / oracle | layouts at the maximum | return | seconds |\n"
-        "|---|---|---|---|---|---|\n"
+        "| combination | policy | seeds | k-coverage / oracle | layouts at the maximum | return | seconds |\n"
+        "|---|---|---|---|---|---|---|\n"
     )
     table += "\n".join("| " + " | ".join(r) + " |" for r in rows)
     REPORT.write_text(f"{header}\n\n{table}\n")
