@@ -111,13 +111,16 @@ def main() -> None:
                 )
             )
             print(*rows[-1], flush=True)
-    names = ", ".join(
-        f"`{name}` ({config.load(runs[0] / 'config.toml').train.learner}, {len(runs)} seed{'s' * (len(runs) > 1)})"
-        for name, runs in recipes.items()
-    )
+
+    def described(name: str, runs: list[Path]) -> str:
+        cfg = config.load(runs[0] / "config.toml")
+        over = ", over a distribution of tasks around it" if cfg.tasks.active else ""
+        return f"`{name}` ({cfg.train.learner}{over}, {len(runs)} seed{'s' * (len(runs) > 1)})"
+
+    names = ", ".join(described(name, runs) for name, runs in recipes.items())
     header = (
         "# Zero-shot team sizes\n\n"
-        f"The weights of {names}, trained on {trained.n_uavs} UAVs, k = {trained.k}, {trained.n_targets} targets, "
+        f"The weights of {names}, trained with a base scenario of {trained.n_uavs} UAVs, k = {trained.k}, {trained.n_targets} targets, "
         f"{trained.width} x {trained.height}, played unchanged on {args.layouts} held-out layouts of each "
         f"combination (seed {args.seed}). A recipe's row is the mean over its seeds ± the half-width of the 95% "
         "Student-t interval; seconds are per seed and include the oracle's maximum of each layout the first time "
