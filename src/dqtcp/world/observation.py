@@ -176,8 +176,8 @@ def _full_parts(world: World, layout: VectorLayout, scale: NDArray[np.float32], 
     """Write the own cell, every other UAV and every target of every UAV into ``out`` (B, n, D).
 
     One axis at a time: x and y as (B, n) and (B, n, m) planes, since numpy's loops over a trailing axis
-    of two cost several times more per element than whole planes (2.9x faster than (B, n, m, 2) offsets
-    at B = 16384, for n = 1 and n = 4)."""
+    of two cost several times more per element than whole planes (the observation 2.5x to 2.9x faster
+    than with (B, n, m, 2) offsets at B = 16384, for n = 1 and n = 4)."""
     sc = world.scenario
     b, n = world.batch, sc.n_uavs
     others = _others(n)
