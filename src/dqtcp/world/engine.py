@@ -131,14 +131,11 @@ def sensed(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int)
         offset: NDArray[Any] = uavs[:, None] - cells[None]
         squared += np.multiply(offset, offset, out=offset)
     planes = (squared <= radius_sq) & _first(sensing).copy()[:, None]
-    degree = planes[0].astype(np.int64)
-    for i in range(1, n):
-        degree += planes[i]
-    return _last(_last(planes)), np.ascontiguousarray(_last(degree))
+    return _last(_last(planes)), np.ascontiguousarray(_last(count(planes, 0)))
 
 
 def count(mask: BoolArray, axis: int) -> IntArray:
-    """How many entries of ``mask`` are true along ``axis`` (1 or -1 of a 2- or 3-d mask), as int64."""
+    """How many entries of ``mask`` are true along ``axis``, as int64."""
     length = mask.shape[axis]
     if mask.size < SLICES_FROM or not 2 <= length <= SHORT_AXIS:
         return mask.sum(axis)
