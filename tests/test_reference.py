@@ -44,3 +44,13 @@ def test_scaling_benchmark_runs_on_a_tiny_budget(tmp_path, monkeypatch):
     scaling.main()
     table = (tmp_path / "scaling.md").read_text()
     assert "growth order" in table and "placement oracle" in table.lower()
+
+
+def test_team_sizes_groups_run_folders_into_recipes_by_their_seed_suffix():
+    from pathlib import Path
+
+    from benchmarks.team_sizes import recipe_of
+
+    assert recipe_of(Path("runs/ts/random-kcov-assign-3")) == "random-kcov-assign"
+    assert recipe_of(Path("runs/ts/random-tasks-assign-12")) == "random-tasks-assign"
+    assert recipe_of(Path("runs/my-run")) == "my-run"  # no seed suffix: a recipe of its own
