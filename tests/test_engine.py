@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -350,3 +351,52 @@ def test_sensed_equals_the_plain_formula_for_any_cells(largest):
     np.testing.assert_array_equal(covers, want)
     np.testing.assert_array_equal(degree, want.sum(1))
     assert degree.dtype == np.int64 and degree.flags.c_contiguous
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        Scenario(),
+        Scenario(width=10, height=10, layout="random"),
+        Scenario(energy_cost=0.3, sensing="always", chargers=((10, 10), (3, 3))),
+        Scenario(credit="difference", objective="k_coverage", terminate_on_full_coverage=True, radius=9.0),
+        Scenario(no_fly_rects=((8, 8, 9, 12),), observe_nearest=2, max_steps=7),
+    ],
+    ids=["fixed", "random", "energy-cost-always", "difference-terminate", "no-fly-nearest"],
+)
+def test_a_world_of_one_reads_its_steps_from_a_table_with_the_same_numbers(scenario):
+    """One UAV without a battery steps from a table built by the engine's own step: every result, every
+    state array and the observation must equal those of an environment of a larger batch, which computes."""
+    assert engine.tabulates(scenario)
+    one, two = World(scenario, batch=1, seed=4), World(scenario, batch=2, seed=4)
+    two.target_pos[0] = one.target_pos[0]
+    rng = np.random.default_rng(0)
+    read = 0
+    for step in range(4 * scenario.max_steps):
+        action = int(rng.integers(0, 6))
+        got, want = one.step(np.array([action])), two.step(np.array([[action], [SCAN]]))
+        read += one.last_transition is not None
+        for field in dataclasses.fields(got):
+            a, b = getattr(got, field.name), getattr(want, field.name)[:1]
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), field.name
+        for name in World.STATE:
+            a, b = getattr(one, name), getattr(two, name)[:1]
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+        if step in (2 * scenario.max_steps + 1, 3 * scenario.max_steps + 1):  # writes from outside are read
+            where = (one.uav_pos, two.uav_pos) if step < 3 * scenario.max_steps else (one.target_pos, two.target_pos)
+            for array in where:
+                array[0, 0] = (3, 1)
+        assert observe(one).tobytes() == observe(two)[:1].tobytes()
+        if got.done[0]:
+            one.reset()
+            two.reset(np.array([True, False]))
+            two.target_pos[0] = one.target_pos[0]
+            assert observe(one).tobytes() == observe(two)[:1].tobytes()
+    assert read == 4 * scenario.max_steps
+
+
+def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
+    assert not engine.tabulates(Scenario(n_uavs=2, k=2))
+    assert not engine.tabulates(Scenario(battery=20.0))
+    assert not engine.tabulates(Scenario(width=600, height=600))  # a table too large to hold
+    assert not World(Scenario(), batch=2).transitions()

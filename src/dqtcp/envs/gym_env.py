@@ -50,6 +50,10 @@ def step_info(world: engine.World, result: engine.StepResult | None, index: int 
     return info
 
 
+_PLAIN_INTS = (int, np.int64, np.int32)
+"""Action types checked by a compare before Gymnasium's ``Discrete.contains`` (a few microseconds) is asked."""
+
+
 class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     """One UAV over a grid of static targets, rewarded for covering them (DQTCP, docs/semantics.md).
 
@@ -132,7 +136,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         return observation.observe(self._world)[0, 0], step_info(self._world, None)
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        if not self.action_space.contains(action):
+        plain = type(action) in _PLAIN_INTS and 0 <= action < engine.N_ACTIONS
+        if not plain and not self.action_space.contains(action):
             raise DqtcpError(f"action {action!r} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})")
         if self._last is not None and bool(self._last.done[0]):
             raise DqtcpError("step() called on a finished episode; call reset() first")

@@ -254,6 +254,10 @@ class World:
         self.lost = np.zeros((batch, n), dtype=bool)
         self.ep_energy = np.zeros(batch)
         self._chargers = charger_mask(scenario)
+        self._tabulates = batch == 1 and tabulates(scenario)
+        self._table: Transitions | None = None
+        self._scratch: World | None = None
+        self._last_key: int | None = None
         self.reset()
 
     STATE = (
@@ -290,12 +294,14 @@ class World:
                 raise ValueError(f"world state {name!r} has shape {value.shape}, this world {current.shape}")
             setattr(self, name, value.astype(current.dtype, copy=True))
         self.rng.bit_generator.state = state["rng"]
+        self._last_key = None
 
     def reset(self, mask: BoolArray | None = None) -> None:
         """Start new episodes in the environments where ``mask`` is true (all when None)."""
         idx = np.arange(self.batch) if mask is None else np.flatnonzero(mask)
         if idx.size == 0:
             return
+        self._last_key = None
         self.uav_pos[idx] = self._start
         if self._layout is None:
             self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size, self.pool)
@@ -318,6 +324,11 @@ class World:
         """Advance every environment by one step; ``actions`` has shape (B, n) (or (B,) when n = 1)."""
         sc = self.scenario
         checked = self.check_actions(actions)
+        self._last_key = None
+        if self._tabulates:
+            table = self.transitions()
+            if table is not None:
+                return self._step_from(table, int(checked[0, 0]))
         # Without a battery every UAV is active; the masks it would need are skipped, not applied as no-ops.
         active = ~self.lost & (self.battery > 0) if sc.energy else None
         acts: IntArray = checked
@@ -370,6 +381,57 @@ class World:
         truncated = (self.t >= sc.max_steps) & ~terminated
         return StepResult(reward, agent_rewards, degree, sensing, blocked, terminated, truncated, energy, lost)
 
+    def transitions(self) -> Transitions | None:
+        """The table of every step from this layout (a batch of one UAV without a battery), built on
+        first use and again when the layout changes; None where the world does not tabulate."""
+        if not self._tabulates:
+            return None
+        layout = self.target_pos.tobytes()
+        if self._table is None or self._table.layout != layout:
+            if self._scratch is None:
+                entries = self.scenario.width * self.scenario.height * N_ACTIONS
+                self._scratch = World(self.scenario, batch=entries, seed=0)
+            self._table = Transitions.of(self._scratch, self.target_pos[0])
+        return self._table
+
+    @property
+    def last_transition(self) -> tuple[Transitions, int] | None:
+        """The table and entry the last step was read from, if it was (until the next reset or step)."""
+        if self._last_key is None or self._table is None:
+            return None
+        return self._table, self._last_key
+
+    def _step_from(self, table: Transitions, action: int) -> StepResult:
+        """One step of a batch of one, read from the table of the engine's own step: the same numbers,
+        bit for bit, as :meth:`step` computes (tests/test_engine.py checks it), in a dozen numpy calls
+        instead of some ninety, the running sums updated element by element."""
+        key = (int(self.uav_pos[0, 0, 0]) + self.scenario.width * int(self.uav_pos[0, 0, 1])) * N_ACTIONS + action
+        at = slice(key, key + 1)
+        reward, agent_reward, energy, kcov, cov1, blocked, terminated = table.rows[key]
+        floats, flags = table.floats[at].copy(), table.flags[at].copy()
+        self.uav_pos = table.uav_pos[at].copy()
+        self.degree = table.degree[at].copy()
+        self.t[0] += 1
+        self.last_kcov[0], self.last_cov1[0] = kcov, cov1
+        self.ep_return[0] += reward
+        self.ep_kcov_sum[0] += kcov
+        self.ep_blocked[0] += blocked
+        self.ep_agent_return[0, 0] += agent_reward
+        self.ep_agent_blocked[0, 0] += blocked
+        self.ep_energy[0] += energy
+        self._last_key = key
+        return StepResult(
+            reward=floats[:, 0],
+            agent_rewards=floats[:, 1:2],
+            degree=self.degree,
+            sensing=flags[:, 0:1],
+            blocked=flags[:, 1:2],
+            terminated=flags[:, 2],
+            truncated=np.array([not terminated and int(self.t[0]) >= self.scenario.max_steps]),
+            energy=floats[:, 2:3],
+            lost=flags[:, 3:4],
+        )
+
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
         """Actions as an int array of shape (B, n), or a DqtcpError naming what is wrong."""
         try:
@@ -383,9 +445,11 @@ class World:
             arr = arr[:, None]
         if arr.shape != (self.batch, n):
             raise DqtcpError(f"actions must have shape ({self.batch}, {n}), got {arr.shape}")
-        if not np.issubdtype(arr.dtype, np.integer):
+        if arr.dtype.kind not in "iu":
             raise DqtcpError(f"actions must be integers in [0, {N_ACTIONS - 1}], got dtype {arr.dtype}")
         arr = arr.astype(np.int64)
+        if arr.size == 1 and 0 <= int(arr[0, 0]) < N_ACTIONS:
+            return arr
         if arr.size and (arr.min() < 0 or arr.max() >= N_ACTIONS):
             bad = arr[(arr < 0) | (arr >= N_ACTIONS)].ravel()[0]
             raise DqtcpError(f"action {bad} is outside the action space [0, {N_ACTIONS - 1}] ({', '.join(ACTIONS)})")
@@ -412,6 +476,84 @@ class World:
         """Each UAV's share of the running episode, shape (B, n): its return under the credit scheme
         (the team return with team credit) and its blocked moves."""
         return {"return": self.ep_agent_return.copy(), "blocked_moves": self.ep_agent_blocked.astype(np.float64)}
+
+
+TABLE_ENTRIES = 1 << 20
+"""The most (cell, action, target) entries a table of steps holds (20 x 20 cells, 5 targets: 12,000)."""
+
+TABLE_PAYS_BELOW = 100
+"""With random layouts a table is built anew for every episode. Building one costs about as much as
+(cells x actions) / TABLE_PAYS_BELOW steps computed one at a time, so it pays where (cells x actions)
+/ steps per episode stays below this (benchmarks/results/engine.md)."""
+
+
+def tabulates(scenario: Scenario) -> bool:
+    """Whether a batch of one reads its steps from a table of the engine's own step (:class:`Transitions`).
+
+    One UAV without a battery: a step is then a function of the cell and the action on a given layout,
+    so a table over every (cell, action) holds every step the UAV can take. One environment at a time
+    makes some 90 numpy calls a step, each a few microseconds on arrays of one; a table read makes a dozen."""
+    cells = scenario.width * scenario.height
+    if scenario.n_uavs != 1 or scenario.energy or cells * N_ACTIONS * max(scenario.n_targets, 1) > TABLE_ENTRIES:
+        return False
+    return scenario.layout != "random" or cells * N_ACTIONS <= TABLE_PAYS_BELOW * scenario.max_steps
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Transitions:
+    """Every step one UAV can take on one layout, from :meth:`World.step` run once over every (cell,
+    action) pair: entry (x + W y) * N_ACTIONS + action holds the state after that step and its result.
+    It reads like a World after the step (``uav_pos``, ``target_pos``, ``degree``), so the
+    observation can tabulate from it too."""
+
+    scenario: Scenario
+    layout: bytes
+    """The target cells (1, m, 2) it was built for, as bytes."""
+    uav_pos: IntArray
+    target_pos: IntArray
+    degree: IntArray
+    t: IntArray
+    battery: FloatArray
+    radius_sq: int
+    floats: FloatArray
+    """(E, 3) the step's team reward, the UAV's own reward and its energy."""
+    flags: BoolArray
+    """(E, 4) whether it sensed, was blocked, ended the episode by full coverage, and was lost."""
+    rows: list[tuple[float, float, float, float, float, bool, bool]]
+    """Per entry as Python numbers: team reward, own reward, energy, k-coverage, 1-coverage, blocked, terminated."""
+
+    @property
+    def batch(self) -> int:
+        return len(self.uav_pos)
+
+    @classmethod
+    def of(cls, scratch: World, targets: IntArray) -> Transitions:
+        """Step ``scratch`` (a world of W H N_ACTIONS environments of the same scenario) from every cell
+        with every action on ``targets`` (m, 2)."""
+        sc = scratch.scenario
+        cells = np.arange(sc.width * sc.height)
+        scratch.uav_pos[:, 0, 0] = np.repeat(cells % sc.width, N_ACTIONS)
+        scratch.uav_pos[:, 0, 1] = np.repeat(cells // sc.width, N_ACTIONS)
+        scratch.target_pos[:] = targets
+        scratch.t[:] = 0
+        done = scratch.step(np.tile(np.arange(N_ACTIONS), len(cells))[:, None])
+        assert done.energy is not None and done.lost is not None
+        floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
+        flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
+        columns = (*floats.T, scratch.last_kcov, scratch.last_cov1, flags[:, 1], flags[:, 2])
+        return cls(
+            sc,
+            targets[None].astype(np.int64).tobytes(),
+            scratch.uav_pos.copy(),
+            np.broadcast_to(targets, scratch.target_pos.shape),
+            done.degree,
+            scratch.t.copy(),
+            np.zeros_like(scratch.battery),
+            scratch.radius_sq,
+            floats,
+            flags,
+            list(zip(*(column.tolist() for column in columns), strict=True)),
+        )
 
 
 def optimality_score(

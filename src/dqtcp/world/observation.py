@@ -37,11 +37,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import weakref
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.world.engine import World
+from dqtcp.world.engine import Transitions, World
 from dqtcp.world.scenario import Scenario
 
 TARGET_FEATURES = 4
@@ -139,15 +141,80 @@ def obs_bounds(scenario: Scenario) -> tuple[NDArray[np.float32], NDArray[np.floa
     return low, np.ones(layout.size, dtype=np.float32)
 
 
+class State(Protocol):
+    """What a vector observation is made of: a :class:`World`, or a table of steps read like one."""
+
+    @property
+    def scenario(self) -> Scenario: ...
+    @property
+    def batch(self) -> int: ...
+    @property
+    def uav_pos(self) -> NDArray[np.int64]: ...
+    @property
+    def target_pos(self) -> NDArray[np.int64]: ...
+    @property
+    def degree(self) -> NDArray[np.int64]: ...
+    @property
+    def t(self) -> NDArray[np.int64]: ...
+    @property
+    def battery(self) -> NDArray[np.float64]: ...
+    @property
+    def radius_sq(self) -> int: ...
+
+
 def observe(world: World) -> NDArray[np.float32]:
     """Observations of every UAV in every environment, shape (B, n, *obs_shape).
 
     Built in float32 from int32 cell offsets: every quotient is of small integers, and float32 division
     of those rounds exactly as float64 division followed by rounding to float32 does (53 >= 2 * 24 + 2
     bits), so this is bit for bit what the plain float64 formulas give (1.6x to 1.9x faster at B = 16384).
+    A world of one that read its last step from a table (:meth:`World.transitions`) is observed from a
+    table of the observations after each of those steps, built once per table by this same function.
     """
     if world.scenario.observation == "grid":
         return observe_grid(world)
+    last = world.last_transition
+    if last is not None:
+        table, key = last
+        if (
+            world.uav_pos.tobytes() == table.uav_pos[key].tobytes()
+            and world.degree.tobytes() == table.degree[key].tobytes()
+            and world.target_pos.tobytes() == table.layout
+        ):
+            after = _TABLES.get(table)
+            if after is None:
+                after = _TABLES[table] = _After.of(table)
+            return after.at(key, int(world.t[0]))
+    return vector_observation(world)
+
+
+@dataclasses.dataclass(frozen=True)
+class _After:
+    """The observations after every step of a table of steps, and the time left at each step."""
+
+    scenario: Scenario
+    obs: NDArray[np.float32]
+    time: int
+    left: NDArray[np.float32]
+
+    @classmethod
+    def of(cls, table: Transitions) -> _After:
+        sc = table.scenario
+        return cls(sc, vector_observation(table), VectorLayout.of(sc).time, time_left(sc, np.arange(sc.max_steps + 1)))
+
+    def at(self, key: int, t: int) -> NDArray[np.float32]:
+        """The observation after entry ``key`` at step ``t``."""
+        out = self.obs[key : key + 1].copy()
+        out[0, 0, self.time] = self.left[t] if t < len(self.left) else time_left(self.scenario, np.array([t]))[0]
+        return out
+
+
+_TABLES: weakref.WeakKeyDictionary[Transitions, _After] = weakref.WeakKeyDictionary()
+"""What a world of one observes after each step of its table of steps, built once per table."""
+
+
+def vector_observation(world: State) -> NDArray[np.float32]:
+    """The vector observations (B, n, D) of every UAV of ``world``, computed (the table above)."""
     sc = world.scenario
     b, n = world.batch, sc.n_uavs
     layout = VectorLayout.of(sc)
@@ -161,9 +228,13 @@ def observe(world: World) -> NDArray[np.float32]:
     if layout.battery is not None and layout.charger is not None:
         out[..., layout.battery] = world.battery / sc.battery
         out[..., layout.charger] = nearest_charger(world) / scale.astype(np.float64)
-    left = (sc.max_steps - world.t).astype(np.float32) / np.float32(sc.max_steps)
-    out[..., layout.time] = left[:, None]
+    out[..., layout.time] = time_left(sc, world.t)[:, None]
     return out
+
+
+def time_left(scenario: Scenario, t: NDArray[np.int64]) -> NDArray[np.float32]:
+    """(max_steps - t) / max_steps, the last feature, in float32."""
+    return (scenario.max_steps - t).astype(np.float32) / np.float32(scenario.max_steps)
 
 
 @functools.cache
@@ -172,7 +243,7 @@ def _others(n: int) -> NDArray[np.intp]:
     return np.array([[o for o in range(n) if o != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
 
 
-def _full_parts(world: World, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+def _full_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
     """Write the own cell, every other UAV and every target of every UAV into ``out`` (B, n, D).
 
     One axis at a time: x and y as (B, n) and (B, n, m) planes, since numpy's loops over a trailing axis
@@ -201,7 +272,7 @@ NEAREST_BLOCK = 1 << 22
 blocks of environments, so its scratch arrays stay at about 100 MB however large the team."""
 
 
-def _nearest_parts(world: World, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+def _nearest_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
     """Write the K nearest other UAVs and targets of every UAV into ``out`` (B, n, D)."""
     sc = world.scenario
     b, n, m = world.batch, sc.n_uavs, sc.n_targets
@@ -257,7 +328,7 @@ def _nearest(offsets: NDArray[np.int32], k: int, skip_diagonal: bool = False) ->
     return np.argsort(ranked, axis=-1)
 
 
-def nearest_charger(world: World) -> NDArray[np.int64]:
+def nearest_charger(world: State) -> NDArray[np.int64]:
     """Offset (B, n, 2) from each UAV to its nearest charging cell (Manhattan distance, first on ties)."""
     chargers = np.array(world.scenario.charger_cells, dtype=np.int64)  # (c, 2)
     diff = chargers[None, None, :, :] - world.uav_pos[:, :, None, :]  # (B, n, c, 2)
