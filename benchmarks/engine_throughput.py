@@ -2,8 +2,9 @@
 
 Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
 B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs, beside one environment at a time
-through our Gymnasium environment (n = 1) or our PettingZoo environment (n = 4), and beside the
-pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
+through our Gymnasium environment (n = 1, on the fixed layout and on random layouts, reading its steps
+from tables and, interleaved with that, computing them) or our PettingZoo environment (n = 4), and
+beside the pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
     python -m benchmarks.engine_throughput            # about half a minute
@@ -16,6 +17,7 @@ import argparse
 import platform
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,12 +56,20 @@ def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> float:
     return rate(step, seconds)
 
 
-def gym_rate(seconds: float) -> float:
+def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
+    """One step of our Gymnasium env (made as users make it) under random actions; ``tables = False``
+    makes it compute every step, as a world of one did before it read them from tables."""
     import gymnasium as gym
 
     import dqtcp  # noqa: F401
+    from dqtcp.world import engine
 
-    env = gym.make("dqtcp/TargetCoverage-v0")
+    entries = engine.TABLE_ENTRIES
+    engine.TABLE_ENTRIES = entries if tables else 0
+    try:
+        env = gym.make("dqtcp/TargetCoverage-v0", **overrides)
+    finally:
+        engine.TABLE_ENTRIES = entries
     env.reset(seed=0)
     env.action_space.seed(0)
 
@@ -69,7 +79,28 @@ def gym_rate(seconds: float) -> float:
             env.reset()
         return 1
 
-    return rate(step, seconds)
+    return step
+
+
+GYM_ROWS: dict[str, dict[str, Any]] = {
+    "one environment at a time (Gymnasium), n = 1": {},
+    "one environment at a time (Gymnasium, steps computed), n = 1": {"tables": False},
+    "one environment at a time (Gymnasium, random layouts), n = 1": {"layout": "random"},
+    "one environment at a time (Gymnasium, random layouts, steps computed), n = 1": {
+        "layout": "random",
+        "tables": False,
+    },
+}
+
+
+def gym_rates(seconds: float, rounds: int = 3) -> dict[str, float]:
+    """The best of ``rounds`` interleaved measurements of each of GYM_ROWS."""
+    steps = {name: gym_env(**kwargs) for name, kwargs in GYM_ROWS.items()}
+    best = dict.fromkeys(steps, 0.0)
+    for _ in range(rounds):
+        for name, step in steps.items():
+            best[name] = max(best[name], rate(step, seconds))
+    return best
 
 
 def pettingzoo_rate(seconds: float) -> float:
@@ -117,9 +148,10 @@ def main() -> None:
     args = p.parse_args()
     rows: dict[str, dict[int, float]] = {}
     for n in (1, 4):
-        rows[f"one environment at a time ({'Gymnasium' if n == 1 else 'PettingZoo'}), n = {n}"] = {
-            1: gym_rate(args.seconds) if n == 1 else pettingzoo_rate(args.seconds)
-        }
+        if n == 1:
+            rows.update({name: {1: value} for name, value in gym_rates(args.seconds).items()})
+        else:
+            rows[f"one environment at a time (PettingZoo), n = {n}"] = {1: pettingzoo_rate(args.seconds)}
         rows[f"pure-Python reference, n = {n}"] = {1: reference_rate(n, args.seconds)}
         rows[f"engine step, n = {n}"] = {b: engine_rate(n, b, args.seconds, with_obs=False) for b in BATCHES}
         rows[f"engine step + observations, n = {n}"] = {
