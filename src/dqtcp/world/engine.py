@@ -482,9 +482,9 @@ TABLE_ENTRIES = 1 << 20
 """The most (cell, action, target) entries a table of steps holds (20 x 20 cells, 5 targets: 12,000)."""
 
 TABLE_PAYS_BELOW = 100
-"""With random layouts a table is built anew for every episode. Building one costs about as much as
-(cells x actions) / TABLE_PAYS_BELOW steps computed one at a time, so it pays where (cells x actions)
-/ steps per episode stays below this (benchmarks/results/engine.md)."""
+"""With random layouts a table is built anew for every episode. One environment at a time it paid while
+(cells x actions) / steps per episode stayed below about 180 here: 1.5x to 2x faster at 80 (20 x 20,
+30 steps), even at 180, 1.4x slower at 320. Tables are built up to this ratio."""
 
 
 def tabulates(scenario: Scenario) -> bool:
