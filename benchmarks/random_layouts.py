@@ -12,6 +12,7 @@ layouts, scored against that layout's oracle (paper-kcov's team has its own benc
     python -m benchmarks.random_layouts                     # about 50 minutes, two runs at a time
     python -m benchmarks.random_layouts --minutes 3 --only relational
     python -m benchmarks.random_layouts --only relational --seeds 0 1 2 3 4
+    python -m benchmarks.random_layouts --only relational-5min --seeds 0 1 2 3 4 --workers 1
 
 Runs already in ``random_layouts.json`` for other networks or seeds are kept, so the table grows; a
 network's row is its mean over seeds with a 95% interval.
@@ -29,12 +30,14 @@ from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_repo
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
     "relational": EXAMPLES / "random-single.toml",
+    "relational-5min": EXAMPLES / "random-single-5min.toml",
     "set": EXAMPLES / "random-single-set.toml",
     "mlp": EXAMPLES / "random-single-mlp.toml",
     "grid": EXAMPLES / "random-single-grid.toml",
 }
 WHAT = {
     "relational": "paper-single, vector, relational set network, offset embeddings, mirrored replay",
+    "relational-5min": "the same in 5 minutes on both cores (64 worlds, epsilon over 6000 episodes)",
     "set": "paper-single, vector, set network",
     "mlp": "paper-single, vector, MLP",
     "grid": "paper-single, grid, CNN",

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from dqtcp import config
@@ -134,3 +136,21 @@ def test_a_preset_trains_with_its_recipe_unless_a_file_or_set_says_otherwise(tmp
     assert config.build(preset="paper-single").train == config.TrainConfig()  # its recipe is the defaults
     for name in PRESETS:
         config.build(preset=name)
+
+
+def test_every_shipped_example_loads_and_its_commands_name_itself():
+    """A user copies an example and runs the commands in its header: the file must validate and say so."""
+    from importlib import resources
+
+    from dqtcp.experiments import sweep
+
+    folder = resources.files("dqtcp").joinpath("examples")
+    names = sorted(p.name for p in folder.iterdir() if p.name.endswith(".toml"))
+    assert "random-single-5min.toml" in names
+    for name in names:
+        path = Path(str(folder.joinpath(name)))
+        if "[grid]" in path.read_text():
+            assert sweep.load(path).trials, name
+        else:
+            assert config.load(path).train.episodes > 0, name
+        assert f"examples/{name}" in path.read_text(), f"{name}'s header does not show how to run it"
