@@ -70,8 +70,11 @@ def test_same_seed_gives_the_same_whole_episodes():
 def test_bad_action_and_bad_scenario_get_clear_errors():
     env = gym.make("dqtcp/TargetCoverage-v0").unwrapped
     env.reset(seed=0)
-    with pytest.raises(DqtcpError, match="outside the action space"):
-        env.step(6)
+    for bad in (6, -1, np.int64(6), np.int32(-1), 2.0, "4", np.array([4])):
+        with pytest.raises(DqtcpError, match="outside the action space"):
+            env.step(bad)
+    for good in (4, np.int64(4), np.int32(0), np.array(5), np.uint8(3)):
+        env.step(good)
     with pytest.raises(ConfigError, match="parallel_env"):
         gym.make("dqtcp/TargetCoverage-v0", scenario="paper-kcov")
     with pytest.raises(ConfigError, match="raduis"):

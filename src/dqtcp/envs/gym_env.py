@@ -51,7 +51,14 @@ def step_info(world: engine.World, result: engine.StepResult | None, index: int 
 
 
 _PLAIN_INTS = (int, np.int64, np.int32)
-"""Action types checked by a compare before Gymnasium's ``Discrete.contains`` (a few microseconds) is asked."""
+
+
+def is_action(space: spaces.Space[Any], action: Any) -> bool:
+    """Whether ``action`` lies in ``space``: for a plain integer and a ``Discrete`` space a compare, else
+    Gymnasium's ``contains`` (a few microseconds, a good share of a step from tables)."""
+    if type(action) in _PLAIN_INTS and isinstance(space, spaces.Discrete):
+        return bool(space.start <= action < space.start + space.n)
+    return space.contains(action)
 
 
 class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
@@ -136,8 +143,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         return observation.observe(self._world)[0, 0], step_info(self._world, None)
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        plain = type(action) in _PLAIN_INTS and 0 <= action < engine.N_ACTIONS
-        if not plain and not self.action_space.contains(action):
+        if not is_action(self.action_space, action):
             raise DqtcpError(f"action {action!r} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})")
         if self._last is not None and (self._last.terminated[0] or self._last.truncated[0]):
             raise DqtcpError("step() called on a finished episode; call reset() first")

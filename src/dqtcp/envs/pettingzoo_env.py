@@ -10,7 +10,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from dqtcp.envs.gym_env import resolve_scenario, step_info
+from dqtcp.envs.gym_env import is_action, resolve_scenario, step_info
 from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.errors import DqtcpError
 from dqtcp.world import engine, observation
@@ -105,7 +105,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         if unknown:
             raise DqtcpError(f"unknown agent {unknown[0]!r}; agents are {', '.join(self.agents)}")
         for agent in self.agents:
-            if not self._act_space.contains(actions[agent]):
+            if not is_action(self._act_space, actions[agent]):
                 raise DqtcpError(
                     f"action {actions[agent]!r} of {agent} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})"
                 )
@@ -122,7 +122,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         if not self.metrics_info:
             info.pop("metrics", None)
         infos = {a: info for a in agents}
-        if result.done[0]:
+        if result.terminated[0] or result.truncated[0]:
             self.agents = []
         return observations, rewards, terminated, truncated, infos
 
