@@ -3,7 +3,7 @@
 Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
 B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs, beside one environment at a time
 through our Gymnasium environment (n = 1, on the fixed layout and on random layouts, reading its steps
-from tables and, interleaved with that, computing them) or our PettingZoo environment (n = 4), and
+from tables and, interleaved with that, computing them) or our PettingZoo environment (n = 1 and 4), and
 beside the pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
@@ -24,6 +24,8 @@ import numpy as np
 from benchmarks.common import RESULTS, Stopwatch
 
 BATCHES = (1, 64, 1024, 8192, 16384)
+ACTIONS_DRAWN = 4096
+"""One environment at a time plays actions drawn beforehand, so its rate is the env's, not the generator's."""
 
 
 def rate(step: Callable[[], int], seconds: float) -> float:
@@ -71,10 +73,13 @@ def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
     finally:
         engine.TABLE_ENTRIES = entries
     env.reset(seed=0)
-    env.action_space.seed(0)
+    actions = np.random.default_rng(0).integers(0, 6, size=ACTIONS_DRAWN).tolist()
+    i = 0
 
     def step() -> int:
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        nonlocal i
+        _, _, term, trunc, _ = env.step(actions[i % ACTIONS_DRAWN])
+        i += 1
         if term or trunc:
             env.reset()
         return 1
@@ -103,18 +108,23 @@ def gym_rates(seconds: float, rounds: int = 3) -> dict[str, float]:
     return best
 
 
-def pettingzoo_rate(seconds: float) -> float:
+def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> float:
     import dqtcp
 
-    env = dqtcp.parallel_env("paper-kcov")
+    env = dqtcp.parallel_env(scenario)
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
+    n = env.max_num_agents
+    joint = np.random.default_rng(0).integers(0, 6, size=(ACTIONS_DRAWN, n)).tolist()
+    actions = [dict(zip(env.possible_agents, row, strict=True)) for row in joint]
+    i = 0
 
     def step() -> int:
-        env.step({a: int(rng.integers(6)) for a in env.agents})
+        nonlocal i
+        env.step(actions[i % ACTIONS_DRAWN])
+        i += 1
         if not env.agents:
             env.reset()
-        return 4
+        return n
 
     return rate(step, seconds)
 
@@ -127,12 +137,12 @@ def reference_rate(n: int, seconds: float) -> float:
     sc = preset("paper-single" if n == 1 else "paper-kcov")
     world = ReferenceWorld(sc, list(sc.targets))
     rng = np.random.default_rng(0)
-    actions = rng.integers(0, 6, size=(4096, n)).tolist()
+    actions = rng.integers(0, 6, size=(ACTIONS_DRAWN, n)).tolist()
     i = 0
 
     def step() -> int:
         nonlocal i
-        _, _, _, done = world.step(actions[i % 4096])
+        _, _, _, done = world.step(actions[i % ACTIONS_DRAWN])
         i += 1
         if done:
             world.reset()
@@ -150,6 +160,7 @@ def main() -> None:
     for n in (1, 4):
         if n == 1:
             rows.update({name: {1: value} for name, value in gym_rates(args.seconds).items()})
+            rows["one environment at a time (PettingZoo), n = 1"] = {1: pettingzoo_rate(args.seconds, "paper-single")}
         else:
             rows[f"one environment at a time (PettingZoo), n = {n}"] = {1: pettingzoo_rate(args.seconds)}
         rows[f"pure-Python reference, n = {n}"] = {1: reference_rate(n, args.seconds)}
