@@ -398,5 +398,6 @@ def test_a_world_of_one_reads_its_steps_from_a_table_with_the_same_numbers(scena
 def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
     assert not engine.tabulates(Scenario(n_uavs=2, k=2))
     assert not engine.tabulates(Scenario(battery=20.0))
-    assert not engine.tabulates(Scenario(width=600, height=600))  # a table too large to hold
+    assert not engine.tabulates(Scenario(width=100, height=100, base=(50, 50)))  # a table too large to hold
+    assert engine.tabulates(Scenario(width=90, height=90, base=(45, 45)))
     assert not World(Scenario(), batch=2).transitions()

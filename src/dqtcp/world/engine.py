@@ -478,8 +478,9 @@ class World:
         return {"return": self.ep_agent_return.copy(), "blocked_moves": self.ep_agent_blocked.astype(np.float64)}
 
 
-TABLE_ENTRIES = 1 << 20
-"""The most (cell, action, target) entries a table of steps holds (20 x 20 cells, 5 targets: 12,000)."""
+TABLE_ENTRIES = 1 << 18
+"""The most (cell, action, target) entries a table of steps holds: 12,000 for 20 x 20 cells and 5
+targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
 
 TABLE_PAYS_BELOW = 100
 """With random layouts a table is built anew for every episode. One environment at a time it paid while
