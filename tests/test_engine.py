@@ -395,6 +395,16 @@ def test_a_world_of_one_reads_its_steps_from_a_table_with_the_same_numbers(scena
     assert read == 4 * scenario.max_steps
 
 
+def test_a_world_of_one_stepped_past_its_episode_end_observes_as_a_computing_world_does():
+    scenario = Scenario(max_steps=5)
+    one, two = World(scenario, batch=1, seed=0), World(scenario, batch=2, seed=0)
+    for _ in range(scenario.max_steps + 3):  # the engine itself does not refuse steps past the end
+        one.step(np.array([SCAN])), two.step(np.array([[SCAN], [SCAN]]))
+        assert one.last_transition is not None
+        assert observe(one).tobytes() == observe(two)[:1].tobytes()
+    assert observe(one)[0, 0, -1] < 0  # the time left runs below 0 as the formula says
+
+
 def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
     assert not engine.tabulates(Scenario(n_uavs=2, k=2))
     assert not engine.tabulates(Scenario(battery=20.0))

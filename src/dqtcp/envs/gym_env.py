@@ -45,7 +45,7 @@ def step_info(world: engine.World, result: engine.StepResult | None, index: int 
     if world.scenario.energy:
         info["battery"] = world.battery[index].copy()
         info["lost"] = world.lost[index].copy()
-    if result is not None and (result.terminated[index] or result.truncated[index]):
+    if result is not None and result.ended(index):
         info["metrics"] = {k: float(v[index]) for k, v in world.episode_metrics().items()}
     return info
 
@@ -145,7 +145,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         if not is_action(self.action_space, action):
             raise DqtcpError(f"action {action!r} is outside the action space Discrete(6) ({', '.join(engine.ACTIONS)})")
-        if self._last is not None and (self._last.terminated[0] or self._last.truncated[0]):
+        if self._last is not None and self._last.ended():
             raise DqtcpError("step() called on a finished episode; call reset() first")
         result = self._world.step(np.array([[int(action)]]))
         self._last = result

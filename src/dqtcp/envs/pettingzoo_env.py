@@ -122,7 +122,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         if not self.metrics_info:
             info.pop("metrics", None)
         infos = {a: info for a in agents}
-        if result.terminated[0] or result.truncated[0]:
+        if result.ended():
             self.agents = []
         return observations, rewards, terminated, truncated, infos
 

@@ -205,6 +205,11 @@ class StepResult:
         """(B,) episode over, for either reason."""
         return self.terminated | self.truncated
 
+    def ended(self, index: int = 0) -> bool:
+        """Whether environment ``index``'s episode is over: :attr:`done` for one environment, without
+        building the whole (B,) array (a step read from a table costs a few of those)."""
+        return bool(self.terminated[index] or self.truncated[index])
+
 
 METRICS = vocabulary.EPISODE
 """Per-episode metrics, in :mod:`dqtcp.world.metrics`'s words and docs/semantics.md's formulas."""
@@ -326,9 +331,7 @@ class World:
         checked = self.check_actions(actions)
         self._last_key = None
         if self._tabulates:
-            table = self.transitions()
-            if table is not None:
-                return self._step_from(table, int(checked[0, 0]))
+            return self._step_from(self._current_table(), int(checked[0, 0]))
         # Without a battery every UAV is active; the masks it would need are skipped, not applied as no-ops.
         active = ~self.lost & (self.battery > 0) if sc.energy else None
         acts: IntArray = checked
@@ -384,8 +387,9 @@ class World:
     def transitions(self) -> Transitions | None:
         """The table of every step from this layout (a batch of one UAV without a battery), built on
         first use and again when the layout changes; None where the world does not tabulate."""
-        if not self._tabulates:
-            return None
+        return self._current_table() if self._tabulates else None
+
+    def _current_table(self) -> Transitions:
         layout = self.target_pos.tobytes()
         if self._table is None or self._table.layout != layout:
             if self._scratch is None:
