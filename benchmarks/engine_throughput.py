@@ -14,10 +14,11 @@ beside the pure-Python reference implementation of the same rules (``tests/refer
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -28,17 +29,24 @@ ACTIONS_DRAWN = 4096
 """One environment at a time plays actions drawn beforehand, so its rate is the env's, not the generator's."""
 
 
-def rate(step: Callable[[], int], seconds: float) -> float:
-    """UAV-steps per second of ``step`` (which returns how many it made), over about ``seconds``."""
+class Rate(NamedTuple):
+    """UAV-steps per second of wall time and per CPU-second of this process."""
+
+    wall: float
+    cpu: float
+
+
+def rate(step: Callable[[], int], seconds: float) -> Rate:
+    """The rate of ``step`` (which returns how many UAV-steps it made), over about ``seconds``."""
     done, clock = 0, Stopwatch()
     while True:
         done += step()
         elapsed = clock.wall
         if elapsed >= seconds:
-            return done / elapsed
+            return Rate(done / elapsed, done / max(clock.cpu, 1e-9))
 
 
-def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> float:
+def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> Rate:
     from dqtcp.world.engine import World
     from dqtcp.world.observation import observe
     from dqtcp.world.scenario import preset
@@ -98,17 +106,17 @@ GYM_ROWS: dict[str, dict[str, Any]] = {
 }
 
 
-def gym_rates(seconds: float, rounds: int = 3) -> dict[str, float]:
-    """The best of ``rounds`` interleaved measurements of each of GYM_ROWS."""
+def gym_rates(seconds: float, rounds: int = 3) -> dict[str, Rate]:
+    """The best of ``rounds`` interleaved measurements of each of GYM_ROWS (by wall rate)."""
     steps = {name: gym_env(**kwargs) for name, kwargs in GYM_ROWS.items()}
-    best = dict.fromkeys(steps, 0.0)
+    best = dict.fromkeys(steps, Rate(0.0, 0.0))
     for _ in range(rounds):
         for name, step in steps.items():
             best[name] = max(best[name], rate(step, seconds))
     return best
 
 
-def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> float:
+def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> Rate:
     import dqtcp
 
     env = dqtcp.parallel_env(scenario)
@@ -129,7 +137,7 @@ def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> float:
     return rate(step, seconds)
 
 
-def reference_rate(n: int, seconds: float) -> float:
+def reference_rate(n: int, seconds: float) -> Rate:
     from tests.reference import ReferenceWorld
 
     from dqtcp.world.scenario import preset
@@ -156,35 +164,44 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     p.add_argument("--out", type=Path, default=RESULTS)
     args = p.parse_args()
-    rows: dict[str, dict[int, float]] = {}
+    load = os.getloadavg()[0]
+    measured: dict[str, dict[int, Rate]] = {}
     for n in (1, 4):
         if n == 1:
-            rows.update({name: {1: value} for name, value in gym_rates(args.seconds).items()})
-            rows["one environment at a time (PettingZoo), n = 1"] = {1: pettingzoo_rate(args.seconds, "paper-single")}
+            measured.update({name: {1: value} for name, value in gym_rates(args.seconds).items()})
+            measured["one environment at a time (PettingZoo), n = 1"] = {
+                1: pettingzoo_rate(args.seconds, "paper-single")
+            }
         else:
-            rows[f"one environment at a time (PettingZoo), n = {n}"] = {1: pettingzoo_rate(args.seconds)}
-        rows[f"pure-Python reference, n = {n}"] = {1: reference_rate(n, args.seconds)}
-        rows[f"engine step, n = {n}"] = {b: engine_rate(n, b, args.seconds, with_obs=False) for b in BATCHES}
-        rows[f"engine step + observations, n = {n}"] = {
+            measured[f"one environment at a time (PettingZoo), n = {n}"] = {1: pettingzoo_rate(args.seconds)}
+        measured[f"pure-Python reference, n = {n}"] = {1: reference_rate(n, args.seconds)}
+        measured[f"engine step, n = {n}"] = {b: engine_rate(n, b, args.seconds, with_obs=False) for b in BATCHES}
+        measured[f"engine step + observations, n = {n}"] = {
             b: engine_rate(n, b, args.seconds, with_obs=True) for b in BATCHES
         }
-        for name, values in rows.items():
+        for name, values in measured.items():
             if name.endswith(f"n = {n}"):
-                print(name, {b: f"{v:,.0f}" for b, v in values.items()}, flush=True)
+                print(name, {b: f"{v.wall:,.0f}" for b, v in values.items()}, flush=True)
+    rows = {name: {b: v.wall for b, v in values.items()} for name, values in measured.items()}
     lines = [
-        "| implementation | " + " | ".join(f"B = {b}" for b in BATCHES) + " | x one-at-a-time loop at B = 8192 |",
-        "|---|" + "---|" * (len(BATCHES) + 1),
+        "| implementation | "
+        + " | ".join(f"B = {b}" for b in BATCHES)
+        + " | B = 1 per CPU-s | x one-at-a-time loop at B = 8192 |",
+        "|---|" + "---|" * (len(BATCHES) + 2),
     ]
     for name, values in rows.items():
         n = 1 if name.endswith("n = 1") else 4
         base = next(v[1] for k, v in rows.items() if k.startswith("one environment") and k.endswith(f"n = {n}"))
         cells = [f"{values[b]:,.0f}" if b in values else "" for b in BATCHES]
+        cells.append(f"{measured[name][1].cpu:,.0f}")
         ratio = f"{values[8192] / base:,.0f}x" if 8192 in values else ""
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {ratio} |")
     header = (
         "# Engine throughput: UAV-steps per second, random actions\n\n"
         f"One process on one core ({platform.machine()}, numpy {np.__version__}); paper-single for n = 1, "
-        f"paper-kcov for n = 4; about {args.seconds:g} s per cell. "
+        f"paper-kcov for n = 4; about {args.seconds:g} s of wall time per cell, UAV-steps per second of wall time "
+        "(and, at B = 1, per CPU-second of the process, which tells load from work); "
+        f"load average {load:.1f} on {os.cpu_count()} cores at the start. "
         "Command: `python -m benchmarks.engine_throughput`.\n"
     )
     args.out.mkdir(parents=True, exist_ok=True)
