@@ -9,14 +9,20 @@ and the return over the preset's limit: the exact optimum for one UAV (the batte
 bound for a team. Each is a mean over seeds with its 95% interval. Writes
 ``benchmarks/results/energy.md`` and ``energy.png``.
 
+Every run's measurements are kept in ``benchmarks/results/energy.json``, and the report is built from
+all of them: a call measures the runs it names and keeps the others from earlier calls, so seeds can
+be added without their run folders or retraining the rest. Delete the file to start afresh.
+
     python -m benchmarks.energy --seeds 0 1 2 3 4  # about 100 minutes, two runs at a time
     python -m benchmarks.energy --seeds 0          # about 20; trained runs are reused
+    python -m benchmarks.energy --preset-seeds energy-single= energy-kcov= --reference-seeds energy-kcov=1,2
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +30,9 @@ from benchmarks.common import RESULTS, interval, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PRESETS = ("energy-single", "energy-kcov")
+SAVED = RESULTS / "energy.json"
+PLAYED = {True: ("energy learner",), False: ("no-energy learner, no batteries", "no-energy learner, with batteries")}
+"""The policies each kind of run is played as: the energy learner's run, and the no-energy learner's."""
 
 
 def no_energy(scenario: Any) -> Any:
@@ -126,7 +135,8 @@ def main() -> None:
         nargs="*",
         default=[],
         metavar="PRESET=SEEDS",
-        help="other seeds for one preset, e.g. energy-kcov=0,1,2 (default: --seeds)",
+        help="the energy learner's seeds for one preset, e.g. energy-kcov=0,1,2 or energy-kcov= for none "
+        "(default: --seeds)",
     )
     parser.add_argument(
         "--reference-seeds",
@@ -157,9 +167,8 @@ def main() -> None:
     jobs = [
         (name, energy, seed, str(args.out))
         for name in PRESETS
-        for seed in seeds[name]
         for energy in (True, False)
-        if energy or seed in reference[name]
+        for seed in (seeds if energy else reference)[name]
     ]
     runs = run_jobs(
         train_one, jobs, args.workers, lambda r: f"{Path(r['folder']).name} in {float(r['minutes']):.1f} min"
@@ -171,14 +180,16 @@ def main() -> None:
             _, learner = load_learner(Path(r["folder"]))
             policy = learner.policy()
             played = (
-                [("energy learner", measure(sc, policy))]
+                [measure(sc, policy)]
                 if r["energy"]
-                else [
-                    ("no-energy learner, no batteries", measure(no_energy(sc), policy)),
-                    ("no-energy learner, with batteries", measure(sc, BatteryBlind(policy, sc))),
-                ]
+                else [measure(no_energy(sc), policy), measure(sc, BatteryBlind(policy, sc))]
             )
-            rows += [{"preset": name, "policy": p, "seed": r["seed"], **m} for p, m in played]
+            rows += [
+                {"preset": name, "policy": p, "seed": r["seed"], **m} for p, m in zip(PLAYED[bool(r["energy"])], played)
+            ]
+    runs, rows = _with_saved(runs, rows)
+    for name in PRESETS:
+        sc = preset(name)
         rows.append({"preset": name, "policy": "greedy baseline", "seed": "", **measure(sc, PlacementPolicy(sc))})
         plain = no_energy(sc)
         rows.append(
@@ -238,14 +249,14 @@ def main() -> None:
         "One greedy episode per policy and seed (the layouts are fixed); each cell is the mean over seeds "
         "± the half-width of its 95% Student-t interval. 'No batteries' is the same preset with battery = 0, "
         "energy_cost = 0 and penalty_lost = 0; energy is counted there too, with the same per-action "
-        f"costs. Seeds: {'; '.join(f'{n} {seeds[n]}' for n in PRESETS)}. Written by "
+        f"costs. Seeds of the energy learner and of the no-energy learner: {_seeds(runs)}. Last written by "
         f"`python -m benchmarks.energy --seeds {' '.join(map(str, args.seeds))}"
         + "".join(
             f" {o} {' '.join(v)}"
             for o, v in (("--preset-seeds", args.preset_seeds), ("--reference-seeds", args.reference_seeds))
             if v
         )
-        + "`.\n\n"
+        + "`, with the runs of earlier calls read back from `energy.json`.\n\n"
         + "\n".join(f"- {b}" for b in bullets)
     )
     write_report(
@@ -259,6 +270,32 @@ def main() -> None:
         ],
     )
     _figure(summary)
+
+
+def _with_saved(
+    runs: list[dict[str, Any]], rows: list[dict[str, Any]]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """This call's runs and rows, and those of earlier calls for every run this call did not measure;
+    all of them saved back to :data:`SAVED`."""
+
+    def key(run: dict[str, Any]) -> tuple[str, bool, int]:
+        return run["name"], bool(run["energy"]), int(run["seed"])
+
+    saved = json.loads(SAVED.read_text()) if SAVED.exists() else {"runs": [], "rows": []}
+    fresh = {key(r) for r in runs}
+    kept = [r for r in saved["runs"] if key(r) not in fresh]
+    of_kept = {(r["name"], p, r["seed"]) for r in kept for p in PLAYED[bool(r["energy"])]}
+    runs = sorted([*kept, *runs], key=lambda r: (PRESETS.index(r["name"]), not r["energy"], r["seed"]))
+    rows = [*(r for r in saved["rows"] if (r["preset"], r["policy"], r["seed"]) in of_kept), *rows]
+    SAVED.write_text(json.dumps({**saved, "runs": runs, "rows": rows}, indent=1) + "\n")
+    return runs, rows
+
+
+def _seeds(runs: list[dict[str, Any]]) -> str:
+    def of(name: str, energy: bool) -> list[int]:
+        return sorted(int(r["seed"]) for r in runs if r["name"] == name and bool(r["energy"]) == energy)
+
+    return "; ".join(f"{n} {of(n, True)} and {of(n, False)}" for n in PRESETS)
 
 
 def _per_run(rows: list[dict[str, Any]], run: dict[str, Any]) -> list[str]:

@@ -54,3 +54,45 @@ def test_team_sizes_groups_run_folders_into_recipes_by_their_seed_suffix():
     assert recipe_of(Path("runs/ts/random-kcov-assign-3")) == "random-kcov-assign"
     assert recipe_of(Path("runs/ts/random-tasks-assign-12")) == "random-tasks-assign"
     assert recipe_of(Path("runs/my-run")) == "my-run"  # no seed suffix: a recipe of its own
+
+
+def test_energy_benchmark_keeps_the_runs_a_call_did_not_measure_and_replaces_those_it_did(tmp_path, monkeypatch):
+    import json
+
+    from benchmarks import energy
+
+    def run(name, is_energy, seed, minutes):
+        return {"name": name, "energy": is_energy, "seed": seed, "folder": f"f{seed}", "minutes": minutes}
+
+    def row(name, policy, seed, value):
+        return {"preset": name, "policy": policy, "seed": seed, **dict.fromkeys(energy.KEYS, value)}
+
+    monkeypatch.setattr(energy, "SAVED", tmp_path / "energy.json")
+    blind, seen = energy.PLAYED[False]
+    first = [run("energy-kcov", False, 0, 40.0), run("energy-kcov", True, 0, 41.0)]
+    energy._with_saved(
+        first,
+        [
+            row("energy-kcov", blind, 0, 0.9),
+            row("energy-kcov", seen, 0, 0.5),
+            row("energy-kcov", "energy learner", 0, 0.7),
+        ],
+    )
+    again = [run("energy-kcov", False, 0, 45.0), run("energy-kcov", False, 1, 44.0)]
+    runs, rows = energy._with_saved(
+        again,
+        [
+            row("energy-kcov", blind, 0, 0.8),
+            row("energy-kcov", seen, 0, 0.4),
+            row("energy-kcov", blind, 1, 0.95),
+            row("energy-kcov", seen, 1, 0.6),
+        ],
+    )
+    assert [(r["energy"], r["seed"], r["minutes"]) for r in runs] == [
+        (True, 0, 41.0),
+        (False, 0, 45.0),
+        (False, 1, 44.0),
+    ]
+    measured = {(r["policy"], r["seed"]): r["mean_k_coverage"] for r in rows}
+    assert measured == {("energy learner", 0): 0.7, (blind, 0): 0.8, (seen, 0): 0.4, (blind, 1): 0.95, (seen, 1): 0.6}
+    assert json.loads((tmp_path / "energy.json").read_text()) == {"runs": runs, "rows": rows}
