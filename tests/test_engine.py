@@ -179,6 +179,23 @@ def test_random_layouts_are_distinct_cells_off_the_start_cells_and_seeded():
     assert not np.array_equal(a.target_pos, b.target_pos)
 
 
+@pytest.mark.parametrize("at_once", [False, True])
+@pytest.mark.parametrize("m", [2, 3])  # sparse (m² <= 8 free cells) and dense: both ways of drawing at once
+def test_random_layouts_give_every_ordered_choice_of_distinct_cells_the_same_chance(at_once, m):
+    from scipy.stats import chisquare
+
+    from dqtcp.world.layouts import draw_targets
+
+    sc = Scenario(width=3, height=3, n_uavs=1, k=1, n_targets=m, layout="random")
+    choices = 8 * 7 * (6 if m == 3 else 1)
+    drawn = draw_targets(sc, np.random.default_rng(0), 300 * choices, at_once=at_once)
+    ids = drawn[..., 0] + 3 * drawn[..., 1]
+    (start,) = [x + 3 * y for x, y in sc.start_cells]
+    assert (np.sort(ids, axis=1)[:, 1:] != np.sort(ids, axis=1)[:, :-1]).all() and not (ids == start).any()
+    _, counts = np.unique(ids @ (9 ** np.arange(m)), return_counts=True)
+    assert counts.size == choices and chisquare(counts).pvalue > 1e-3
+
+
 def test_fixed_layout_comes_from_the_scenario_seed():
     sc = Scenario(layout="fixed", seed=5)
     assert np.array_equal(World(sc, batch=3, seed=1).target_pos[0], World(sc, batch=1, seed=2).target_pos[0])

@@ -309,7 +309,7 @@ class World:
         self._last_key = None
         self.uav_pos[idx] = self._start
         if self._layout is None:
-            self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size, self.pool)
+            self.target_pos[idx] = draw_targets(self.scenario, self.rng, idx.size, self.pool, at_once=True)
         else:
             self.target_pos[idx] = self._layout
         self.t[idx] = 0

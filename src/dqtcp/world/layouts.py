@@ -46,9 +46,17 @@ def is_heldout(layouts: IntArray, scenario: Scenario) -> BoolArray:
     return (digest & np.uint64((1 << _HOLDOUT_BITS) - 1)) < cut
 
 
-def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int, pool: Pool = "any") -> IntArray:
-    """Target cells for ``batch`` layouts: distinct cells, none on a UAV start cell, from ``pool``."""
-    out = _draw(scenario, rng, batch)
+def draw_targets(
+    scenario: Scenario, rng: np.random.Generator, batch: int, pool: Pool = "any", at_once: bool = False
+) -> IntArray:
+    """Target cells for ``batch`` layouts: distinct cells, none on a UAV start cell, from ``pool``.
+
+    ``at_once`` draws the whole batch in a few array calls (the engine's resets) instead of one layout
+    at a time. Both give every ordered choice of distinct cells the same chance, but not the same
+    layouts for a seed, so seeded fixed layouts and held-out sets keep the layout-at-a-time draw.
+    """
+    draw = _draw_at_once if at_once else _draw
+    out = draw(scenario, rng, batch)
     if pool == "any" or (pool == "train" and scenario.holdout == 0):
         return out
     if pool == "heldout" and scenario.holdout == 0:
@@ -57,7 +65,7 @@ def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int, pool:
         wrong = is_heldout(out, scenario) != (pool == "heldout")
         if not wrong.any():
             return out
-        out[wrong] = _draw(scenario, rng, int(wrong.sum()))
+        out[wrong] = draw(scenario, rng, int(wrong.sum()))
     which = "held-out" if pool == "heldout" else "training"
     raise DqtcpError(
         f"no {which} layout found in {_MAX_REDRAWS} draws: this grid has too few distinct target layouts to "
@@ -65,18 +73,42 @@ def draw_targets(scenario: Scenario, rng: np.random.Generator, batch: int, pool:
     )
 
 
-def _draw(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
-    w, m = scenario.width, scenario.n_targets
+def _free_cells(scenario: Scenario) -> IntArray:
+    """Ids (x + width * y) of the cells a target may take: all but the UAVs' start cells."""
+    w = scenario.width
     blocked = np.zeros(w * scenario.height, dtype=bool)
     for x, y in scenario.start_cells:
         blocked[x + w * y] = True
-    free = np.flatnonzero(~blocked)
-    out = np.empty((batch, m, 2), dtype=np.int64)
+    return np.flatnonzero(~blocked)
+
+
+def _cells(ids: IntArray, width: int) -> IntArray:
+    return np.stack([ids % width, ids // width], axis=-1)
+
+
+def _draw(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
+    free = _free_cells(scenario)
+    ids = np.empty((batch, scenario.n_targets), dtype=np.int64)
     for b in range(batch):
-        ids = free[rng.choice(free.size, size=m, replace=False)]
-        out[b, :, 0] = ids % w
-        out[b, :, 1] = ids // w
-    return out
+        ids[b] = free[rng.choice(free.size, size=scenario.n_targets, replace=False)]
+    return _cells(ids, scenario.width)
+
+
+def _draw_at_once(scenario: Scenario, rng: np.random.Generator, batch: int) -> IntArray:
+    """Sparse layouts (m² <= free cells, so most draws have no repeat): m cells with replacement per
+    layout, drawn again for the layouts that repeat one; that leaves every ordered choice of distinct
+    cells equally likely. Dense ones: the first m of a random order of the free cells."""
+    free, m = _free_cells(scenario), scenario.n_targets
+    if m * m > free.size:
+        picks = rng.random((batch, free.size)).argsort(axis=1)[:, :m]
+    else:
+        picks = rng.integers(0, free.size, size=(batch, m))
+        redraw = np.arange(batch)
+        while redraw.size:
+            ordered = np.sort(picks[redraw], axis=1)
+            redraw = redraw[(ordered[:, 1:] == ordered[:, :-1]).any(axis=1)]
+            picks[redraw] = rng.integers(0, free.size, size=(redraw.size, m))
+    return _cells(free[picks], scenario.width)
 
 
 def fixed_layout(scenario: Scenario) -> IntArray:
