@@ -1,10 +1,11 @@
 """Engine throughput: UAV-steps per second under random actions, against the loops users would write.
 
 Measures, on one core, the vectorised engine (a step, and a step plus every UAV's observation) at
-B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs, beside one environment at a time
-through our Gymnasium environment (n = 1, on the fixed layout and on random layouts, reading its steps
-from tables and, interleaved with that, computing them) or our PettingZoo environment (n = 1 and 4), and
-beside the pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
+B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs (for n = 1 also on random
+layouts, a new one at every reset), beside one environment at a time through our Gymnasium
+environment (n = 1, on the fixed layout and on random layouts, reading its steps from tables and,
+interleaved with that, computing them) or our PettingZoo environment (n = 1 and 4), and beside the
+pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
     python -m benchmarks.engine_throughput            # about half a minute
@@ -46,12 +47,12 @@ def rate(step: Callable[[], int], seconds: float) -> Rate:
             return Rate(done / elapsed, done / max(clock.cpu, 1e-9))
 
 
-def engine_rate(n: int, batch: int, seconds: float, with_obs: bool) -> Rate:
+def engine_rate(n: int, batch: int, seconds: float, with_obs: bool, **overrides: Any) -> Rate:
     from dqtcp.world.engine import World
     from dqtcp.world.observation import observe
     from dqtcp.world.scenario import preset
 
-    sc = preset("paper-single" if n == 1 else "paper-kcov")
+    sc = preset("paper-single" if n == 1 else "paper-kcov").replace(**overrides)
     world = World(sc, batch=batch, seed=0)
     rng = np.random.default_rng(0)
 
@@ -179,6 +180,10 @@ def main() -> None:
         measured[f"engine step + observations, n = {n}"] = {
             b: engine_rate(n, b, args.seconds, with_obs=True) for b in BATCHES
         }
+        if n == 1:
+            measured[f"engine step + observations, random layouts (resets included), n = {n}"] = {
+                b: engine_rate(n, b, args.seconds, with_obs=True, layout="random") for b in BATCHES
+            }
         for name, values in measured.items():
             if name.endswith(f"n = {n}"):
                 print(name, {b: f"{v.wall:,.0f}" for b, v in values.items()}, flush=True)
