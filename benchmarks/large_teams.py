@@ -3,7 +3,8 @@
 Each case runs in a fresh process (so its peak resident memory is its own): a batch of B worlds with n
 UAVs and m targets on a grid with room for them, a few steps under random actions, each followed by the
 observation. The table gives the process's peak memory (imports included; the first row is the imports
-alone) and the CPU milliseconds of one step + observation. Writes benchmarks/results/large_teams.md.
+alone) and the CPU milliseconds of one step + observation. The nearest K of a large team are found ring
+by ring around each UAV, so that time grows about as n K. Writes benchmarks/results/large_teams.md.
 
     python -m benchmarks.large_teams              # about a minute
 """
@@ -18,7 +19,7 @@ import sys
 
 from benchmarks.common import RESULTS
 
-CASES = [(64, 0), (64, 8), (256, 0), (256, 8), (256, 32)]
+CASES = [(64, 0), (64, 8), (256, 0), (256, 8), (256, 32), (1024, 8)]
 """(n, observe_nearest): 0 is the full observation."""
 
 

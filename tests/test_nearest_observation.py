@@ -46,10 +46,12 @@ def reference(full: np.ndarray, world: World, k: int) -> np.ndarray:
 
 @pytest.mark.parametrize("k", [1, 3, 20])
 @pytest.mark.parametrize("energy", [False, True])
-@pytest.mark.parametrize("keys", ["16-bit", "64-bit"])
-def test_nearest_parts_are_the_full_observations_parts_nearest_first(k, energy, keys, monkeypatch):
-    if keys == "64-bit":  # the ranking large grids take
+@pytest.mark.parametrize("search", ["16-bit keys", "64-bit keys", "rings"])
+def test_nearest_parts_are_the_full_observations_parts_nearest_first(k, energy, search, monkeypatch):
+    if search == "64-bit keys":  # the ranking large grids take
         monkeypatch.setattr(observation, "RADIX_LIMIT", 0)
+    # The ring search large teams take, here for every set (its first rings hold too few for k = 3 and 20).
+    monkeypatch.setattr(observation, "RINGS_BELOW", np.inf if search == "rings" else 0.0)
     sc = CROWDED.replace(battery=30.0, chargers=((3, 3),)) if energy else CROWDED
     full_world, near_world = World(sc, batch=5, seed=4), World(sc.replace(observe_nearest=k), batch=5, seed=4)
     rng = np.random.default_rng(1)
@@ -61,6 +63,16 @@ def test_nearest_parts_are_the_full_observations_parts_nearest_first(k, energy, 
         for world in (full_world, near_world):
             result = world.step(actions)
             world.reset(result.done)
+
+
+def test_the_ring_search_ranks_uavs_written_into_one_cell_as_the_whole_ranking_does(monkeypatch):
+    sc = CROWDED.replace(observe_nearest=3)
+    world = World(sc, batch=4, seed=3)
+    world.uav_pos[1, 2] = world.uav_pos[1, 5]  # written from outside: the engine never lets two share a cell
+    monkeypatch.setattr(observation, "RINGS_BELOW", 0.0)
+    whole = observe(world)
+    monkeypatch.setattr(observation, "RINGS_BELOW", np.inf)
+    np.testing.assert_array_equal(observe(world), whole)
 
 
 def test_blocks_of_environments_change_nothing(monkeypatch):

@@ -18,8 +18,8 @@ time left                  1      (max_steps - t) / max_steps, in [0, 1]
 With ``scenario.observe_nearest = K > 0`` the other UAVs and the targets are only the K nearest of each
 (fewer where there are fewer), nearest first by squared distance, ties by index: the parts keep their
 features, so a set network reads them alike, and the vector has 2 + 2 min(K, n - 1) + 4 min(K, m) (+ 3)
-+ 1 entries. For teams of hundreds this keeps the observation at n K per environment instead of n²
-(finding the nearest still takes time in n²).
++ 1 entries. For teams of hundreds this keeps the observation at n K per environment instead of n²,
+and finding them takes time in about n K too: large sets are searched ring by ring around each UAV.
 
 With ``scenario.observation = "grid"`` each UAV sees instead GRID_CHANNELS planes of W x H cells, all
 in [0, 1]: its own cell, the other UAVs, the targets, each target's coverage degree / n, the cells its
@@ -272,6 +272,92 @@ NEAREST_BLOCK = 1 << 22
 blocks of environments, so its scratch arrays stay at about 100 MB however large the team."""
 
 
+RINGS_BELOW = 2.0
+"""The nearest are searched ring by ring (:func:`_nearest_in_rings`) where the first rings to look in
+hold fewer cells than this many times the set's size; elsewhere ranking the whole set is as cheap
+(measured at n = 64 to 1024 on grids of about 4n cells)."""
+
+
+@functools.lru_cache(maxsize=16)
+def _rings(width: int, height: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Every cell offset on a width x height grid nearest first: the offsets (P, 2), the rank of each
+    one's squared length among the distinct lengths (P,), and where each ring of equal length ends."""
+    dx, dy = np.meshgrid(np.arange(1 - width, width), np.arange(1 - height, height), indexing="ij")
+    offsets = np.stack([dx.ravel(), dy.ravel()], axis=-1)
+    squared = (offsets * offsets).sum(-1)
+    order = np.argsort(squared, kind="stable")
+    lengths, rank = np.unique(squared[order], return_inverse=True)
+    ends = np.r_[np.flatnonzero(np.diff(lengths[rank])) + 1, len(order)]
+    return offsets[order], rank.astype(np.int64), ends
+
+
+def _first_rings(k: int, items: int, grid: tuple[int, int], skip_own_cell: bool) -> int:
+    """How many offsets the ring search looks in first: whole rings holding about 2k items on average."""
+    _, _, ends = _rings(*grid)
+    wanted = int(skip_own_cell) + int(np.ceil(2 * k * grid[0] * grid[1] / max(items, 1)))
+    return int(ends[min(np.searchsorted(ends, wanted), len(ends) - 1)])
+
+
+def _nearest_in_rings(
+    seekers: NDArray[np.int32], items: NDArray[np.int32], k: int, grid: tuple[int, int], skip_own_cell: bool
+) -> NDArray[np.int64] | None:
+    """Indices (c, n, k) of the ``k`` items (c, M, 2) nearest each seeker (c, n, 2), nearest first,
+    ties by index, as :func:`_nearest` ranks them; None where two items share a cell.
+
+    Each item is written into a grid of who holds each cell (padded, so no look leaves it), and each
+    seeker looks in the cells around it ring by ring, whole rings of equal squared distance: about
+    2k / density cells at first, twice as many for the seekers that found fewer than k. The work is
+    about n k per environment at a given density, not n M. ``skip_own_cell``: the seeker is one of the
+    items (a UAV among the UAVs) and is never its own nearest.
+    """
+    c, n, m = seekers.shape[0], seekers.shape[1], items.shape[1]
+    width, height = grid
+    tall, area = 3 * height - 2, (3 * width - 2) * (3 * height - 2)  # W - 1 cells of padding on each side
+    offsets, rank, ends = _rings(width, height)
+    # A key is ring * m + item, so sorting keys sorts by (distance, index) and key % m is the item.
+    # Empty cells hold `empty`, above every key; the keys fit 32 bits but on huge grids.
+    empty = (int(rank[-1]) + 1) * m
+    dtype = np.int32 if 2 * empty < np.iinfo(np.int32).max else np.int64
+    holder = np.full(c * area, empty, dtype=dtype)
+    cells = np.arange(c)[:, None] * area + (items[..., 0] + width - 1) * tall + (items[..., 1] + height - 1)
+    holder[cells] = np.arange(m)
+    if not (holder[cells] == np.arange(m)).all():
+        return None
+    flat = offsets[:, 0] * tall + offsets[:, 1]
+    ring_keys = (rank * m).astype(dtype)
+    first = int(skip_own_cell)  # offset (0, 0) comes first
+    looked = _first_rings(k, m, grid, skip_own_cell)
+    here = np.arange(c)[:, None] * area + (seekers[..., 0] + width - 1) * tall + (seekers[..., 1] + height - 1)
+    here = here.ravel()
+    out = np.empty((c * n, k), dtype=np.int64)
+    rows = np.arange(c * n)
+    while rows.size:
+        held = holder[here[rows, None] + flat[first:looked]]
+        done = ((held < m).sum(1) >= k) | (looked == len(offsets))
+        keys = held[done] + ring_keys[first:looked]
+        nearest = np.partition(keys, k - 1, axis=1)[:, :k] if k < keys.shape[1] else keys
+        nearest.sort(axis=1)
+        out[rows[done]] = nearest % m
+        rows = rows[~done]
+        looked = int(ends[min(np.searchsorted(ends, 2 * looked), len(ends) - 1)])
+    return out.reshape(c, n, k)
+
+
+def _nearest_of(
+    seekers: NDArray[np.int32], items: NDArray[np.int32], k: int, grid: tuple[int, int], others: bool
+) -> tuple[NDArray[np.int64], NDArray[np.int32]]:
+    """The ``k`` nearest items of each seeker and their offsets (c, n, k, 2) from it; ``others``: the
+    items are the seekers themselves, each never its own nearest."""
+    rings = _first_rings(k, items.shape[1], grid, others) < RINGS_BELOW * items.shape[1]
+    near = _nearest_in_rings(seekers, items, k, grid, others) if rings else None
+    if near is None:
+        diff = items[:, None, :, :] - seekers[:, :, None, :]  # diff[b, i, j] = item j - seeker i
+        near = _nearest(diff, k, skip_diagonal=others)
+        return near, np.take_along_axis(diff, near[..., None], axis=2)
+    chosen = np.take_along_axis(items[:, None, :, :], near[..., None], axis=2)
+    return near, chosen - seekers[:, :, None, :]
+
+
 def _nearest_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32], out: NDArray[np.float32]) -> None:
     """Write the K nearest other UAVs and targets of every UAV into ``out`` (B, n, D)."""
     sc = world.scenario
@@ -280,23 +366,16 @@ def _nearest_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32
     pos = world.uav_pos.astype(np.int32)
     targets = world.target_pos.astype(np.int32)
     degree = world.degree.astype(np.float32) / np.float32(n)
+    grid = (sc.width, sc.height)
     block = max(1, NEAREST_BLOCK // (n * max(n, m)))
     for start in range(0, b, block):
         part = slice(start, min(b, start + block))
         here = pos[part]
         c = len(here)
         if shown_uavs:
-            rel = here[:, None, :, :] - here[:, :, None, :]  # rel[b, i, o] = pos_o - pos_i
-            near = _nearest(rel, shown_uavs, skip_diagonal=True)
-            np.divide(
-                np.take_along_axis(rel, near[..., None], axis=2),
-                scale,
-                out=out[part][..., layout.others].reshape(c, n, shown_uavs, 2),
-                dtype=np.float32,
-            )
-        diff = targets[part][:, None, :, :] - here[:, :, None, :]  # (c, n, m, 2)
-        near = _nearest(diff, shown_targets)
-        chosen = np.take_along_axis(diff, near[..., None], axis=2)  # (c, n, K, 2)
+            _, rel = _nearest_of(here, here, shown_uavs, grid, others=True)
+            np.divide(rel, scale, out=out[part][..., layout.others].reshape(c, n, shown_uavs, 2), dtype=np.float32)
+        near, chosen = _nearest_of(here, targets[part], shown_targets, grid, others=False)  # (c, n, K), (c, n, K, 2)
         per_target = layout.per_target(out[part])  # a view into out
         np.divide(chosen, scale, out=per_target[..., 0:2], dtype=np.float32)
         per_target[..., 2] = np.einsum("...i,...i->...", chosen, chosen) <= world.radius_sq
