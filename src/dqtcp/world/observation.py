@@ -291,11 +291,15 @@ def _rings(width: int, height: int) -> tuple[NDArray[np.int64], NDArray[np.int64
     return offsets[order], rank.astype(np.int64), ends
 
 
+def _whole_rings(ends: NDArray[np.int64], offsets: int) -> int:
+    """The fewest offsets, in whole rings, that hold at least ``offsets`` (all of them if none do)."""
+    return int(ends[min(int(np.searchsorted(ends, offsets)), len(ends) - 1)])
+
+
 def _first_rings(k: int, items: int, grid: tuple[int, int], skip_own_cell: bool) -> int:
     """How many offsets the ring search looks in first: whole rings holding about 2k items on average."""
     _, _, ends = _rings(*grid)
-    wanted = int(skip_own_cell) + int(np.ceil(2 * k * grid[0] * grid[1] / max(items, 1)))
-    return int(ends[min(np.searchsorted(ends, wanted), len(ends) - 1)])
+    return _whole_rings(ends, int(skip_own_cell) + int(np.ceil(2 * k * grid[0] * grid[1] / max(items, 1))))
 
 
 def _nearest_in_rings(
@@ -339,7 +343,7 @@ def _nearest_in_rings(
         nearest.sort(axis=1)
         out[rows[done]] = nearest % m
         rows = rows[~done]
-        looked = int(ends[min(np.searchsorted(ends, 2 * looked), len(ends) - 1)])
+        looked = _whole_rings(ends, 2 * looked)
     return out.reshape(c, n, k)
 
 
