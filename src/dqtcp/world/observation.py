@@ -386,29 +386,27 @@ def _nearest_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32
         per_target[..., 3] = np.take_along_axis(np.broadcast_to(degree[part][:, None, :], (c, n, m)), near, axis=2)
 
 
-RADIX_LIMIT = int(np.iinfo(np.uint16).max)
-"""Squared distances below this are ranked as 16-bit keys (1.4x faster than 64-bit keys at n = 256)."""
+NARROW_KEYS_BELOW = int(np.iinfo(np.int32).max)
+"""Keys of the whole ranking below this are 32-bit (faster to partition than 64-bit ones)."""
 
 
 def _nearest(offsets: NDArray[np.int32], k: int, skip_diagonal: bool = False) -> NDArray[np.int64]:
     """Indices of the ``k`` smallest squared offsets (…, j, 2) along j, nearest first, ties by index j
-    (``skip_diagonal``: never j = i, the UAV itself, for (c, i, j, 2) offsets)."""
+    (``skip_diagonal``: never j = i, the UAV itself, for (c, i, j, 2) offsets).
+
+    A key is squared * count + j: distinct, ordered by (distance, index), and key % count is j, so the
+    k smallest keys are a partition and a sort of k away, with no index arrays to carry.
+    """
     squared = np.einsum("...i,...i->...", offsets, offsets)
     count = squared.shape[-1]
-    if squared.size and int(squared.max()) < RADIX_LIMIT:
-        # Small distances: a stable (radix) sort of 16-bit keys breaks ties by index by itself.
-        keys = squared.astype(np.uint16)
-        if skip_diagonal:
-            keys[:, np.arange(count), np.arange(count)] = RADIX_LIMIT
-        return np.argsort(keys, axis=-1, kind="stable")[..., :k]
-    ranked = squared.astype(np.int64) * count + np.arange(count, dtype=np.int64)  # distinct keys
+    top = (int(squared.max()) + 2) * count if squared.size else 0
+    dtype = np.int32 if top < NARROW_KEYS_BELOW else np.int64
+    keys = squared.astype(dtype) * dtype(count) + np.arange(count, dtype=dtype)
     if skip_diagonal:
-        ranked[:, np.arange(count), np.arange(count)] = np.iinfo(np.int64).max
-    if k < count:
-        picked = np.argpartition(ranked, k - 1, axis=-1)[..., :k]
-        order = np.argsort(np.take_along_axis(ranked, picked, axis=-1), axis=-1)
-        return np.take_along_axis(picked, order, axis=-1)
-    return np.argsort(ranked, axis=-1)
+        keys[:, np.arange(count), np.arange(count)] = np.iinfo(dtype).max
+    nearest = np.partition(keys, k - 1, axis=-1)[..., :k] if k < count else keys
+    nearest.sort(axis=-1)
+    return (nearest % dtype(count)).astype(np.int64)
 
 
 def nearest_charger(world: State) -> NDArray[np.int64]:
