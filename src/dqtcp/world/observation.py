@@ -338,10 +338,7 @@ def _nearest_in_rings(
     while rows.size:
         held = holder[here[rows, None] + flat[first:looked]]
         done = ((held < m).sum(1) >= k) | (looked == len(offsets))
-        keys = held[done] + ring_keys[first:looked]
-        nearest = np.partition(keys, k - 1, axis=1)[:, :k] if k < keys.shape[1] else keys
-        nearest.sort(axis=1)
-        out[rows[done]] = nearest % m
+        out[rows[done]] = _smallest(held[done] + ring_keys[first:looked], k, m)
         rows = rows[~done]
         looked = _whole_rings(ends, 2 * looked)
     return out.reshape(c, n, k)
@@ -404,9 +401,15 @@ def _nearest(offsets: NDArray[np.int32], k: int, skip_diagonal: bool = False) ->
     keys = squared.astype(dtype) * dtype(count) + np.arange(count, dtype=dtype)
     if skip_diagonal:
         keys[:, np.arange(count), np.arange(count)] = np.iinfo(dtype).max
-    nearest = np.partition(keys, k - 1, axis=-1)[..., :k] if k < count else keys
+    return _smallest(keys, k, count)
+
+
+def _smallest(keys: NDArray[np.integer], k: int, count: int) -> NDArray[np.int64]:
+    """The items (key % count) of the ``k`` smallest (distance, index) keys along the last axis, nearest
+    first; ``keys`` is scratch."""
+    nearest = np.partition(keys, k - 1, axis=-1)[..., :k] if k < keys.shape[-1] else keys
     nearest.sort(axis=-1)
-    return (nearest % dtype(count)).astype(np.int64)
+    return (nearest % count).astype(np.int64)
 
 
 def nearest_charger(world: State) -> NDArray[np.int64]:
