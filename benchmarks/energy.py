@@ -300,7 +300,7 @@ def _seeds(runs: list[dict[str, Any]]) -> str:
 
 def _per_run(rows: list[dict[str, Any]], run: dict[str, Any]) -> list[str]:
     """The run's own episode: the energy learner on the preset, the no-energy learner without batteries."""
-    policy = "energy learner" if run["energy"] else "no-energy learner, no batteries"
+    policy = PLAYED[bool(run["energy"])][0]
     row = next(r for r in rows if (r["preset"], r["policy"], r["seed"]) == (run["name"], policy, run["seed"]))
     return [f"{float(row[k]):.{d}f}" for k, d in zip(KEYS, DIGITS)]
 

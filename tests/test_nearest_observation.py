@@ -46,12 +46,14 @@ def reference(full: np.ndarray, world: World, k: int) -> np.ndarray:
 
 @pytest.mark.parametrize("k", [1, 3, 20])
 @pytest.mark.parametrize("energy", [False, True])
-@pytest.mark.parametrize("search", ["32-bit keys", "64-bit keys", "rings"])
+@pytest.mark.parametrize(
+    "search", ["whole, 32-bit keys", "whole, 64-bit keys", "rings, 32-bit keys", "rings, 64-bit keys"]
+)
 def test_nearest_parts_are_the_full_observations_parts_nearest_first(k, energy, search, monkeypatch):
-    if search == "64-bit keys":  # the ranking huge grids take
+    if search.endswith("64-bit keys"):  # the keys huge grids take
         monkeypatch.setattr(observation, "NARROW_KEYS_BELOW", 0)
     # The ring search large teams take, here for every set (its first rings hold too few for k = 3 and 20).
-    monkeypatch.setattr(observation, "RINGS_BELOW", np.inf if search == "rings" else 0.0)
+    monkeypatch.setattr(observation, "RINGS_BELOW", np.inf if search.startswith("rings") else 0.0)
     sc = CROWDED.replace(battery=30.0, chargers=((3, 3),)) if energy else CROWDED
     full_world, near_world = World(sc, batch=5, seed=4), World(sc.replace(observe_nearest=k), batch=5, seed=4)
     rng = np.random.default_rng(1)

@@ -321,9 +321,14 @@ def _nearest_in_rings(
     # A key is ring * m + item, so sorting keys sorts by (distance, index) and key % m is the item.
     # Empty cells hold `empty`, above every key; the keys fit 32 bits but on huge grids.
     empty = (int(rank[-1]) + 1) * m
-    dtype = np.int32 if 2 * empty < np.iinfo(np.int32).max else np.int64
+    dtype = np.int32 if 2 * empty < NARROW_KEYS_BELOW else np.int64
+
+    def padded(cells: NDArray[np.int32]) -> NDArray[np.int64]:
+        """Where each (c, ..., 2) cell lies in the padded grids, one after another."""
+        return np.arange(c)[:, None] * area + (cells[..., 0] + width - 1) * tall + (cells[..., 1] + height - 1)
+
     holder = np.full(c * area, empty, dtype=dtype)
-    cells = np.arange(c)[:, None] * area + (items[..., 0] + width - 1) * tall + (items[..., 1] + height - 1)
+    cells = padded(items)
     holder[cells] = np.arange(m)
     if not (holder[cells] == np.arange(m)).all():
         return None
@@ -331,8 +336,7 @@ def _nearest_in_rings(
     ring_keys = (rank * m).astype(dtype)
     first = int(skip_own_cell)  # offset (0, 0) comes first
     looked = _first_rings(k, m, grid, skip_own_cell)
-    here = np.arange(c)[:, None] * area + (seekers[..., 0] + width - 1) * tall + (seekers[..., 1] + height - 1)
-    here = here.ravel()
+    here = padded(seekers).ravel()
     out = np.empty((c * n, k), dtype=np.int64)
     rows = np.arange(c * n)
     while rows.size:
@@ -384,7 +388,7 @@ def _nearest_parts(world: State, layout: VectorLayout, scale: NDArray[np.float32
 
 
 NARROW_KEYS_BELOW = int(np.iinfo(np.int32).max)
-"""Keys of the whole ranking below this are 32-bit (faster to partition than 64-bit ones)."""
+"""Keys of the nearest search (both ways) below this are 32-bit, faster to partition than 64-bit ones."""
 
 
 def _nearest(offsets: NDArray[np.int32], k: int, skip_diagonal: bool = False) -> NDArray[np.int64]:
