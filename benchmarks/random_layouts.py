@@ -37,7 +37,7 @@ RUNS = {
 }
 WHAT = {
     "relational": "paper-single, vector, relational set network, offset embeddings, mirrored replay",
-    "relational-5min": "the same in 5 minutes on both cores (64 worlds, epsilon over 6000 episodes)",
+    "relational-5min": "the same in 5 minutes on both cores (64 worlds, epsilon over 6000 episodes, symmetric play)",
     "set": "paper-single, vector, set network",
     "mlp": "paper-single, vector, MLP",
     "grid": "paper-single, grid, CNN",

@@ -8,9 +8,10 @@ import torch
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
+from dqtcp.learn.networks import q_network
 from dqtcp.learn.replay import Batch
-from dqtcp.learn.symmetry import ACTION_MAPS, Symmetries
-from dqtcp.learn.train import train
+from dqtcp.learn.symmetry import ACTION_MAPS, MirroredQ, Symmetries
+from dqtcp.learn.train import new_learner, train
 from dqtcp.world import engine
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
@@ -118,3 +119,69 @@ def test_an_offset_embedding_without_a_set_network_is_refused_by_name():
     with pytest.raises(ConfigError, match=r"agent\.offset_embedding.*'set', 'relational' or 'team'"):
         config.build(overrides=["agent.offset_embedding=32"])
     assert config.build(overrides=["agent.offset_embedding=32", "agent.network=set"]).agent.offset_embedding == 32
+
+
+def _net(sc: Scenario, seed: int) -> torch.nn.Module:
+    """An untrained network for ``sc``'s observation: far from symmetric, which is what these tests need."""
+    torch.manual_seed(seed)
+    shape = observe(engine.World(sc, batch=1, seed=0)).shape[2:]
+    return q_network(shape, engine.N_ACTIONS, (32,))
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_symmetric_play_rates_every_mirror_image_of_a_state_alike(name):
+    """Q(g s, g a) = Q(s, a) for every transform g, even for a network that is itself far from it."""
+    sc = SCENARIOS[name]
+    sym, net = Symmetries.of(sc), _net(sc, 0)
+    world = engine.World(sc, batch=16, seed=2)
+    world.step(np.random.default_rng(2).integers(0, 6, size=(16, sc.n_uavs)))
+    obs = torch.as_tensor(observe(world)[:, 0])
+    with torch.no_grad():
+        values = sym.mean_q(net, obs)
+        assert not torch.allclose(
+            net(sym.observations(obs, torch.ones(16, dtype=torch.int64))), net(obs)[:, ACTION_MAPS[1]]
+        )
+        for g in range(sym.count):
+            image = sym.mean_q(net, sym.observations(obs, torch.full((16,), g)))
+            torch.testing.assert_close(image[:, ACTION_MAPS[g]], values)
+
+
+def test_symmetric_play_is_the_mean_over_the_images_written_out_one_by_one():
+    sc = SCENARIOS["rectangle"]
+    sym, net = Symmetries.of(sc), _net(sc, 1)
+    obs = torch.as_tensor(observe(engine.World(sc, batch=8, seed=4))[:, 1])
+    with torch.no_grad():
+        by_hand = sum(net(sym.observations(obs, torch.full((8,), g)))[:, ACTION_MAPS[g]] for g in range(4)) / 4
+    np.testing.assert_allclose(MirroredQ(net, sym).q_values(obs.numpy()), by_hand.numpy(), rtol=1e-5, atol=1e-6)
+
+
+def test_every_learner_plays_symmetrically_when_asked_and_explores_with_its_plain_network():
+    for learner in ("independent", "shared", "vdn"):
+        overrides = ["scenario.layout=random", f"train.learner={learner}", "train.num_envs=4"]
+        cfg = config.build(preset="paper-kcov", overrides=[*overrides, "agent.symmetric_play=true"])
+        mirrored, plain = new_learner(cfg), new_learner(config.build(preset="paper-kcov", overrides=overrides))
+        world, moves = engine.World(cfg.scenario, batch=64, seed=5), np.random.default_rng(5)
+        for _ in range(6):
+            world.step(moves.integers(0, 6, size=(64, cfg.scenario.n_uavs)))
+        obs = observe(world)
+        assert all(isinstance(q, MirroredQ) for q in mirrored.policy().q_functions)
+        for q in [*mirrored.policy().q_functions, *plain.policy().q_functions]:  # no action preferred at the start
+            [layer for layer in q.net.modules() if isinstance(layer, torch.nn.Linear)][-1].bias.data.zero_()
+        assert (mirrored.policy().act(obs) != plain.policy().act(obs)).any()
+        rng, rng_plain = np.random.default_rng(0), np.random.default_rng(0)
+        np.testing.assert_array_equal(mirrored.act(obs, 10**6, rng)[0], plain.act(obs, 10**6, rng_plain)[0])
+
+
+def test_symmetric_play_is_refused_where_a_mirror_image_is_not_one_of_the_world_and_by_the_assign_learner():
+    with pytest.raises(ConfigError, match=r"agent\.symmetric_play.*no-fly"):
+        config.build(overrides=["agent.symmetric_play=true", "scenario.no_fly=[[3, 3]]"])
+    with pytest.raises(ConfigError, match=r"agent\.symmetric_play.*assign"):
+        config.build(
+            preset="paper-kcov",
+            overrides=[
+                "agent.symmetric_play=true",
+                "train.learner=assign",
+                "train.teacher=none",
+                "scenario.layout=random",
+            ],
+        )

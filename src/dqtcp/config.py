@@ -74,6 +74,13 @@ class AgentConfig:
         "replay each transition as a random mirror image (or transpose, on a square grid) of itself, with the "
         "moves renamed: the world is symmetric, so this multiplies the layouts a policy learns from",
     )
+    symmetric_play: bool = setting(
+        False,
+        "greedy play (evaluation, held-out layouts, render, keep_best's checks) rates each action by the mean of "
+        "its values in the world's 8 mirror images (4 on a rectangle), the move renamed in each: one policy "
+        "for all images, whose errors in any one of them average out; exploring in training uses the plain "
+        "network",
+    )
     batch_size: int = setting(128, "minibatch size of a gradient step")
     loss: Literal["mse", "huber"] = setting("mse", "TD loss: the paper's squared error, or Huber")
     double: bool = setting(True, "Double DQN targets (the online network picks, the target network rates)")
@@ -302,7 +309,10 @@ class RunConfig:
                 f"{own.network!r} reads the vector observation; the grid has its CNN",
             )
             if own.augment:
-                sc.check_mirrorable()
+                sc.check_mirrorable(where + "augment")
+            if own.symmetric_play:
+                sc.check_mirrorable(where + "symmetric_play")
+                require(learner != "assign", where + "symmetric_play", "the assign learner plans placements, not moves")
         if learner == "shared" and any(a != self.agent for a in self.agents):
             raise ConfigError(
                 PER_AGENT,

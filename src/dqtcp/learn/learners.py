@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from torch import nn
 
 from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
-from dqtcp.judge.policies import GreedyPolicy, Policy, index_shape, with_index
+from dqtcp.judge.policies import GreedyPolicy, Policy, QFunction, index_shape, with_index
 from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.dqn import (
     DQNAgent,
@@ -40,7 +40,7 @@ from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.networks import TargetFeatures, network_for
 from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.learn.replay import Batch, ReplayBuffer
-from dqtcp.learn.symmetry import Symmetries
+from dqtcp.learn.symmetry import MirroredQ, Symmetries
 from dqtcp.rundir.replay_files import Ring
 from dqtcp.world import engine
 from dqtcp.world.observation import VectorLayout, obs_shape
@@ -124,6 +124,12 @@ def _symmetries(agent: AgentConfig, scenario: Scenario) -> Symmetries | None:
     return Symmetries.of(scenario) if agent.augment else None
 
 
+def _greedy(net: nn.Module, agent: AgentConfig, scenario: Scenario) -> QFunction:
+    """How greedy play rates a network's actions: as they are, or by their mean over the world's mirror
+    images (``agent.symmetric_play``)."""
+    return MirroredQ(net, Symmetries.of(scenario)) if agent.symmetric_play else _Net(net)
+
+
 def _ready(buffer: ReplayBuffer, config: RunConfig, agent: AgentConfig) -> bool:
     return len(buffer) >= max(config.train.learning_starts, agent.batch_size) and buffer.filled >= agent.n_step
 
@@ -191,7 +197,7 @@ class IndependentLearner:
         return (losses / max(1, self.config.train.updates_per_step)).tolist()
 
     def policy(self) -> GreedyPolicy:
-        return GreedyPolicy(self.agents)
+        return GreedyPolicy([_greedy(a.online, a.config, self.config.scenario) for a in self.agents])
 
     def replays(self) -> list[ReplayBuffer]:
         return self.buffers
@@ -260,7 +266,7 @@ class SharedLearner:
         return [loss / max(1, steps)] * self.n
 
     def policy(self) -> GreedyPolicy:
-        return GreedyPolicy([self.agent] * self.n, index_features=True)
+        return GreedyPolicy([_greedy(self.agent.online, self.agent.config, self.config.scenario)] * self.n, True)
 
     def replays(self) -> list[ReplayBuffer]:
         return [self.buffer]
@@ -315,7 +321,7 @@ class VDNLearner:
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
-        greedy = self.policy().act(obs)
+        greedy = GreedyPolicy([_Net(net) for net in self.online]).act(obs)
         actions, epsilons = np.empty_like(greedy), []
         for i in range(self.n):
             rates, epsilon = _rates(self.config.agent_for(i), episode, b)
@@ -355,7 +361,7 @@ class VDNLearner:
         return [total / max(1, self.config.train.updates_per_step)] * self.n
 
     def policy(self) -> GreedyPolicy:
-        return GreedyPolicy([_Net(net) for net in self.online])
+        return GreedyPolicy([_greedy(net, self.config.agent, self.config.scenario) for net in self.online])
 
     def replays(self) -> list[ReplayBuffer]:
         return [self.buffer]

@@ -1,4 +1,5 @@
-"""The grid's rigid symmetries acting on replayed transitions (``agent.augment``).
+"""The grid's rigid symmetries acting on replayed transitions (``agent.augment``) and on greedy play
+(``agent.symmetric_play``).
 
 Moves, sensing and reward do not change when the whole world is mirrored or, on a square grid,
 transposed: a transition seen once is as good as its 8 images (4 on a rectangle), with the moves
@@ -17,9 +18,11 @@ augmenting it is refused where there are any.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from dqtcp.learn.replay import NO_ADVICE, Batch
 from dqtcp.world import engine
@@ -72,10 +75,23 @@ class Symmetries:
         cols = torch.tensor(pairs, dtype=torch.int64)
         return cls(scenario.observation == "grid", scenario.width == scenario.height, cols, cols + 1, absolute)
 
+    @property
+    def count(self) -> int:
+        """How many transforms the world has: the first ``count`` rows of :data:`ACTION_MAPS`."""
+        return 8 if self.square else 4
+
     def draw(self, size: int, rng: np.random.Generator) -> torch.Tensor:
         """``size`` random transforms, as indices into :data:`ACTION_MAPS`."""
-        count = 8 if self.square else 4
-        return torch.as_tensor(rng.integers(0, count, size=size), dtype=torch.int64)
+        return torch.as_tensor(rng.integers(0, self.count, size=size), dtype=torch.int64)
+
+    def mean_q(self, q: Callable[[torch.Tensor], torch.Tensor], obs: torch.Tensor) -> torch.Tensor:
+        """Q-values (batch, actions) of ``obs`` as the mean over every transform g of q(g obs) at g's
+        image of each action: the same Q-function in every mirror image, by construction."""
+        b = obs.shape[0]
+        transforms = torch.arange(self.count).repeat_interleave(b)
+        images = self.observations(obs.repeat(self.count, *(1,) * (obs.dim() - 1)), transforms)
+        values = q(images).view(self.count, b, -1)
+        return values.gather(-1, ACTION_MAPS[: self.count, None, :].expand_as(values)).mean(0)
 
     def observations(self, obs: torch.Tensor, transforms: torch.Tensor) -> torch.Tensor:
         """Images of ``obs`` (batch, ...) under one transform per row."""
@@ -122,3 +138,15 @@ class Symmetries:
 def _mapped(maps: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """The images of ``actions`` (S,) or (S, n) under each row's action map (S, 6)."""
     return maps.gather(-1, actions.view(actions.shape[0], -1)).view_as(actions)
+
+
+class MirroredQ:
+    """A Q-network seen as a QFunction that plays symmetrically (``agent.symmetric_play``)."""
+
+    def __init__(self, net: Callable[[torch.Tensor], torch.Tensor], symmetries: Symmetries) -> None:
+        self.net = net
+        self.symmetries = symmetries
+
+    @torch.no_grad()
+    def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        return self.symmetries.mean_q(self.net, torch.as_tensor(obs)).numpy()

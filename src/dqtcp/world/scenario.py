@@ -262,13 +262,14 @@ class Scenario:
         terms = (abs(self.reward_k) + self.k_bonus, abs(self.reward_partial), abs(self.penalty_uncovered), 1e-9)
         return self.n_targets * max(terms)
 
-    def check_mirrorable(self) -> None:
-        """Refuse mirrored replay (``agent.augment``) where a mirror image of a transition would not be one
-        of this world's: with no-fly zones that the vector observation does not show."""
+    def check_mirrorable(self, key: str = "agent.augment") -> None:
+        """Refuse the mirror images of observations (``agent.augment``, ``agent.symmetric_play``) where
+        an image would not be one of this world's: with no-fly zones that the vector observation does
+        not show."""
         require(
             not (self.observation == "vector" and self.no_fly_mask is not None),
-            "agent.augment",
-            "no-fly zones are not in the vector observation, so a mirrored transition would not be one of "
+            key,
+            "no-fly zones are not in the vector observation, so a mirrored observation would not be one of "
             "this world's; use the grid observation, which shows them",
         )
 
