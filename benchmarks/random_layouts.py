@@ -136,7 +136,8 @@ def main() -> None:
     header = (
         "# Random layouts: scored on held-out layouts\n\n"
         f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this 2-core machine "
-        "(one torch thread, two runs at a time), or for a set number of episodes where the training column "
+        "(one torch thread, two runs at a time; the 5-minute recipe for its own 5 minutes on both cores, one run "
+        "at a time), or for a set number of episodes where the training column "
         f"says so (`--episodes`: the same run however loaded the machine is), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
         "against each layout's exact optimum. A row with several seeds gives the mean over seeds of each "

@@ -159,3 +159,14 @@ def test_evaluate_refuses_a_team_oracle_for_one_uav_and_a_bad_time_limit(run_dir
     with pytest.raises(SystemExit):
         main(["evaluate", str(run_dir), "--episode-optimum", "--time-limit", "nan"])
     assert "--time-limit" in capsys.readouterr().err
+
+
+def test_evaluate_plays_a_run_symmetrically_when_asked_without_retraining(run_dir, capsys):
+    from dqtcp.learn.symmetry import MirroredQ
+    from dqtcp.learn.train import load_learner
+
+    assert not isinstance(load_learner(run_dir)[1].policy().q_functions[0], MirroredQ)
+    assert isinstance(load_learner(run_dir, symmetric_play=True)[1].policy().q_functions[0], MirroredQ)
+    capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--symmetric-play", "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2

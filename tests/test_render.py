@@ -81,6 +81,8 @@ def test_render_oracle_policy_earns_the_optimum(tmp_path, capsys):
 def test_render_needs_a_run_for_the_greedy_policy(capsys):
     assert main(["render", "--preset", "paper-single", "--policy", "greedy"]) == 2
     assert "run folder" in capsys.readouterr().err
+    assert main(["render", "--preset", "paper-single", "--policy", "random", "--symmetric-play"]) == 2
+    assert "--symmetric-play" in capsys.readouterr().err
 
 
 @pytest.fixture

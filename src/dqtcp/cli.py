@@ -185,6 +185,7 @@ def parser() -> argparse.ArgumentParser:
         help="seconds per integer program with --episode-optimum (default 60); past it, the best plan found",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    _symmetric_play_arg(p)
 
     p = sub.add_parser(
         "oracle",
@@ -233,6 +234,7 @@ def parser() -> argparse.ArgumentParser:
         "--layouts", choices=("fixed", "random"), default="fixed", help="the scenario's layout or fresh random ones"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of random layouts and the random policy")
+    _symmetric_play_arg(p)
     p.add_argument(
         "--out", type=_picture, help="GIF to write (default episode.gif in the run folder, or ./episode.gif)"
     )
@@ -371,7 +373,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.judge.evaluate import run_episodes
     from dqtcp.learn.train import load_learner
 
-    cfg, learner = load_learner(args.run)
+    cfg, learner = load_learner(args.run, args.symmetric_play)
     if args.episode_optimum and cfg.scenario.n_uavs == 1:
         raise ConfigError("--episode-optimum", "is for teams; one UAV is always scored against its exact optimum")
     if args.layouts == "heldout" or args.layouts_file is not None:
@@ -505,6 +507,15 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _symmetric_play_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--symmetric-play",
+        action=argparse.BooleanOptionalAction,
+        help="greedy play by each action's mean value over the grid's mirror images, or not (default: as the "
+        "run's agent.symmetric_play says); a run trained with agent.augment gains most",
+    )
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from dqtcp.envs import render
     from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
@@ -514,11 +525,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.run is not None:
         from dqtcp.learn.train import load_learner
 
-        cfg, learner = load_learner(args.run)
+        cfg, learner = load_learner(args.run, args.symmetric_play)
         if args.overrides or args.config or args.preset:
             raise DqtcpError("a run folder brings its own scenario; drop --preset, --config and --set")
     elif policy_name == "greedy":
         raise DqtcpError("the greedy policy needs a run folder: dqtcp render RUN")
+    elif args.symmetric_play is not None:
+        raise DqtcpError("--symmetric-play is how a run's greedy policy plays; give a run folder")
     else:
         cfg = _load(args)
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario

@@ -131,9 +131,16 @@ def new_learner(config: RunConfig) -> Learner:
     return make_learner(config, seeds(config.train.seed)["agents"])
 
 
-def load_learner(folder: Path) -> tuple[RunConfig, Learner]:
-    """A run's configuration and its trained learner, ready to act."""
+def load_learner(folder: Path, symmetric_play: bool | None = None) -> tuple[RunConfig, Learner]:
+    """A run's configuration and its trained learner, ready to act; ``symmetric_play`` (True or False)
+    overrides how the run's greedy policy plays, which needs no retraining."""
     config = load_config(folder)
+    if symmetric_play is not None:
+        config = dataclasses.replace(
+            config,
+            agent=dataclasses.replace(config.agent, symmetric_play=symmetric_play),
+            agents=tuple(dataclasses.replace(a, symmetric_play=symmetric_play) for a in config.agents),
+        )
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
     if payload["config"] != (Path(folder) / "config.toml").read_text(encoding="utf-8"):
         raise CheckpointError(
