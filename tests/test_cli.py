@@ -168,5 +168,12 @@ def test_evaluate_plays_a_run_symmetrically_when_asked_without_retraining(run_di
     assert not isinstance(load_learner(run_dir)[1].policy().q_functions[0], MirroredQ)
     assert isinstance(load_learner(run_dir, symmetric_play=True)[1].policy().q_functions[0], MirroredQ)
     capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["symmetric_play"] is False
     assert main(["evaluate", str(run_dir), "--symmetric-play", "--episodes", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["episodes"] == 2
+    report = json.loads(capsys.readouterr().out)
+    assert report["symmetric_play"] is True and report["episodes"] == 2
+    out = ["--out", str(run_dir.parent / "heldout")]
+    (run_dir.parent / "heldout").mkdir()
+    assert main(["evaluate", str(run_dir), "--symmetric-play", "--layouts", "heldout", "--count", "3", *out]) == 0
+    assert "optimality of the greedy policy (symmetric play)" in capsys.readouterr().out

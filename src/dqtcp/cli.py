@@ -376,18 +376,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     cfg, learner = load_learner(args.run, args.symmetric_play)
     if args.episode_optimum and cfg.scenario.n_uavs == 1:
         raise ConfigError("--episode-optimum", "is for teams; one UAV is always scored against its exact optimum")
+    symmetric = all(cfg.agent_for(i).symmetric_play for i in range(cfg.scenario.n_uavs))
     if args.layouts == "heldout" or args.layouts_file is not None:
-        return _evaluate_layouts(args, cfg.scenario, learner.policy())
+        return _evaluate_layouts(args, cfg.scenario, learner.policy(), symmetric)
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
     episodes = run_episodes(
         scenario, learner.policy(), args.episodes, seed=args.seed, team_oracle=_team_limit(args), progress=True
     )
     summary, spread = episodes.summary(), episodes.spread()
     if args.json:
-        report = {"run": str(args.run), "layouts": args.layouts, "seed": args.seed, **summary, **spread}
-        print(_json(report))
+        report = {"run": str(args.run), "layouts": args.layouts, "seed": args.seed, "symmetric_play": symmetric}
+        print(_json({**report, **summary, **spread}))
     else:
-        print(f"greedy policy of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval")
+        print(
+            f"{_greedy_name(symmetric)} of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval"
+        )
         width = max([18, *map(len, summary)])
         for key, value in summary.items():
             half = spread["ci95"].get(key, math.nan)
@@ -404,7 +407,11 @@ def _team_limit(args: argparse.Namespace) -> float | None:
     return args.time_limit if args.episode_optimum else None
 
 
-def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> int:
+def _greedy_name(symmetric: bool) -> str:
+    return "greedy policy (symmetric play)" if symmetric else "greedy policy"
+
+
+def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symmetric: bool) -> int:
     from dqtcp.judge import heldout
 
     if args.layouts_file is not None:
@@ -431,11 +438,13 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any) -> i
     ]
     (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
     if args.json:
-        print(_json({"run": str(args.run), "source": source, "seed": args.seed, **summary}))
+        print(
+            _json({"run": str(args.run), "source": source, "seed": args.seed, "symmetric_play": symmetric, **summary})
+        )
     else:
         _print_table(
             {k: v for k, v in summary.items() if k != "score"},
-            f"{name} of {args.run} on {len(values)} layouts ({source})",
+            f"{name} of the {_greedy_name(symmetric)} of {args.run} on {len(values)} layouts ({source})",
         )
         print(f"histogram: {plot}  per layout: {Path(out) / 'heldout.csv'}")
     return 0
