@@ -178,7 +178,7 @@ def _fixed_section(rows: list[dict[str, Any]]) -> str:
     from dqtcp.config import RECIPE_NOTES
     from dqtcp.experiments.benchmarl_task import DqtcpTask
     from dqtcp.judge.evaluate import run_episodes
-    from dqtcp.judge.policies import PlacementPolicy
+    from dqtcp.policies.baselines import PlacementPolicy
 
     sc = DqtcpTask.of("paper-kcov", credit="team", objective="k_coverage", **_layout("fixed")).scenario
     greedy = run_episodes(sc, PlacementPolicy(sc, "k_coverage"), 1)

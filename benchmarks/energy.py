@@ -112,7 +112,7 @@ class Ruler:
 
 def limit(sc: Any) -> Ruler:
     from dqtcp.judge import oracle
-    from dqtcp.judge.policies import OraclePolicy
+    from dqtcp.judge.oracle_policy import OraclePolicy
 
     if sc.n_uavs == 1:
         best = measure(sc, OraclePolicy(sc))
@@ -149,8 +149,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/energy"))
     args = parser.parse_args()
-    from dqtcp.judge.policies import PlacementPolicy
     from dqtcp.learn.train import load_learner
+    from dqtcp.policies.baselines import PlacementPolicy
     from dqtcp.world.scenario import preset
 
     def per_preset(option: str, items: list[str], default: dict[str, list[int]]) -> dict[str, list[int]]:

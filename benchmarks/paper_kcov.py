@@ -75,7 +75,7 @@ def one_run(job: tuple[str, int, int]) -> dict[str, object]:
 
 def baselines() -> list[str]:
     from dqtcp.judge.evaluate import run_episodes
-    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
+    from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
     from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov")

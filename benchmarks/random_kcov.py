@@ -80,7 +80,7 @@ def train_one(job: tuple[str, int, str]) -> dict[str, Any]:
 
 def baselines() -> list[dict[str, Any]]:
     from dqtcp.judge import heldout
-    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
     from dqtcp.world.scenario import preset
 
     sc = preset("paper-kcov").replace(layout="random")

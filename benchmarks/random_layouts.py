@@ -53,8 +53,8 @@ def train_for(job: tuple[str, float, int, str, int]) -> dict[str, Any]:
 
     from dqtcp import config
     from dqtcp.judge import heldout
-    from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
     from dqtcp.learn.train import train
+    from dqtcp.policies.baselines import RandomPolicy, ScanInPlacePolicy
 
     torch.set_num_threads(1)
     budget = [f"train.episodes={episodes}", "train.minutes=0"] if episodes else []

@@ -67,7 +67,7 @@ def main() -> None:
 
     from dqtcp import config
     from dqtcp.judge import heldout
-    from dqtcp.judge.policies import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
 
     torch.set_num_threads(1)
     trained = config.load(args.runs[0] / "config.toml").scenario

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from dqtcp import config
 from dqtcp.envs import render
-from dqtcp.judge.policies import PlacementPolicy
 from dqtcp.learn.train import load_learner, train
+from dqtcp.policies.baselines import PlacementPolicy
 from dqtcp.world.engine import World
 from dqtcp.world.scenario import preset
 

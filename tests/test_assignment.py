@@ -8,7 +8,6 @@ from dqtcp import config
 from dqtcp.errors import ConfigError
 from dqtcp.judge import heldout
 from dqtcp.judge.oracle import cover_matrix
-from dqtcp.judge.policies import ScanInPlacePolicy
 from dqtcp.learn.assignment import (
     FEATURES,
     AssignmentPolicy,
@@ -18,6 +17,7 @@ from dqtcp.learn.assignment import (
     cover_sets,
 )
 from dqtcp.learn.train import train
+from dqtcp.policies.baselines import ScanInPlacePolicy
 from dqtcp.world import engine
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import preset

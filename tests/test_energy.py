@@ -8,8 +8,9 @@ from hypothesis import strategies as st
 from dqtcp.errors import ConfigError
 from dqtcp.judge import oracle
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+from dqtcp.judge.oracle_policy import OraclePolicy
 from dqtcp.judge.team_oracle import exhaustive_optimum
+from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.world import engine
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.observation import obs_bounds, observe

@@ -123,8 +123,8 @@ def test_a_policy_trained_on_random_layouts_beats_the_baselines_on_heldout_layou
     import dataclasses
 
     from dqtcp import config
-    from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
     from dqtcp.learn.train import train
+    from dqtcp.policies.baselines import RandomPolicy, ScanInPlacePolicy
 
     overrides = [
         "train.episodes=3000",

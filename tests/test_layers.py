@@ -1,5 +1,5 @@
-"""dqtcp's layers import one way only: errors <- settings <- world <- config <- {envs, judge} <- rundir <- learn
-<- experiments <- cli.
+"""dqtcp's layers import one way only: errors <- settings <- world <- config <- policies <- {envs, judge} <- rundir
+<- learn <- experiments <- cli.
 
 Every import counts, function-level and TYPE_CHECKING ones included, so no layer reaches up by hiding an
 import inside a function. The README's layout section explains the layers.
@@ -21,12 +21,13 @@ RANK = {
     "settings": 1,
     "world": 2,
     "config": 3,
-    "envs": 4,
-    "judge": 4,
-    "rundir": 5,
-    "learn": 6,
-    "experiments": 7,
-    "cli": 8,
+    "policies": 4,
+    "envs": 5,
+    "judge": 5,
+    "rundir": 6,
+    "learn": 7,
+    "experiments": 8,
+    "cli": 9,
 }
 
 
@@ -98,9 +99,7 @@ def test_the_check_sees_hidden_and_sideways_imports() -> None:
     upward = "def f():\n    from dqtcp.learn.train import train\n"
     assert violations(upward, "dqtcp.rundir.runs") == ["dqtcp.rundir.runs:2 (rundir) imports dqtcp.learn.train (learn)"]
     sideways = "from dqtcp.envs import render\n"
-    assert violations(sideways, "dqtcp.judge.policies") == [
-        "dqtcp.judge.policies:1 (judge) imports dqtcp.envs.render (envs)"
-    ]
+    assert violations(sideways, "dqtcp.judge.heldout") == ["dqtcp.judge.heldout:1 (judge) imports dqtcp.envs.render (envs)"]
     guarded = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from dqtcp import cli\n"
     assert len(violations(guarded, "dqtcp.world.engine")) == 1
     assert violations("from dqtcp.world import engine\nfrom dqtcp import errors\n", "dqtcp.learn.dqn") == []

@@ -7,9 +7,9 @@ import torch
 from dqtcp import config
 from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
 from dqtcp.learn.learners import make_learner
 from dqtcp.learn.train import train
+from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.world import engine
 from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario, preset

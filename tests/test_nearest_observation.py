@@ -15,8 +15,8 @@ import dqtcp
 from dqtcp import config
 from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import PlacementPolicy, RandomPolicy
 from dqtcp.learn.train import train
+from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.world import observation
 from dqtcp.world.engine import World
 from dqtcp.world.observation import TARGET_FEATURES, VectorLayout, observe

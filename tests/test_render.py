@@ -72,7 +72,7 @@ def test_render_oracle_policy_earns_the_optimum(tmp_path, capsys):
     out = tmp_path / "oracle.gif"
     assert main(["render", "--preset", "paper-single", "--policy", "oracle", "--out", str(out)]) == 0
     from dqtcp.judge.evaluate import run_episodes
-    from dqtcp.judge.policies import OraclePolicy
+    from dqtcp.judge.oracle_policy import OraclePolicy
 
     sc = dqtcp.preset("paper-single")
     assert run_episodes(sc, OraclePolicy(sc), 1).summary()["optimality"] == 1.0

@@ -10,8 +10,9 @@ from dqtcp.errors import ConfigError
 from dqtcp.judge import team_oracle
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.oracle import best_placement
-from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+from dqtcp.judge.oracle_policy import OraclePolicy
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum, reachable_k_covered
+from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
 

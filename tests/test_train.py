@@ -6,8 +6,8 @@ import torch
 
 from dqtcp import config
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import RandomPolicy, ScanInPlacePolicy
 from dqtcp.learn.train import train
+from dqtcp.policies.baselines import RandomPolicy, ScanInPlacePolicy
 
 QUICK = ["train.episodes=240", "agent.epsilon_decay_episodes=120", "train.learning_starts=300", "train.eval_every=16"]
 

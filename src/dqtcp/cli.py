@@ -527,7 +527,8 @@ def _symmetric_play_arg(p: argparse.ArgumentParser) -> None:
 
 def cmd_render(args: argparse.Namespace) -> int:
     from dqtcp.envs import render
-    from dqtcp.judge.policies import OraclePolicy, PlacementPolicy, RandomPolicy
+    from dqtcp.judge.oracle_policy import OraclePolicy
+    from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
     from dqtcp.world import engine
 
     policy_name = args.policy or ("greedy" if args.run else "placement")

@@ -171,14 +171,19 @@ class TrainConfig:
         "'independent': one DQN per UAV (the paper's DQTCP); 'shared': one network for all UAVs with the "
         "UAV's index in its input; 'vdn': per-UAV networks trained together on the team reward (sum of Q-values); "
         "'assign': one network that decides, UAV after UAV at the start of an episode, which cover set (a largest set "
-        "of targets one cell watches) each UAV goes to watch, learned by TD from the episode's return, with the "
-        "placement baseline's pilot flying there",
+        "of targets one cell watches) each UAV goes to watch, learned by TD from the episode's return, with a pilot (train.pilot) flying there",
     )
     teacher: Literal["none", "placement"] = setting(
         "none",
         "'placement': the greedy placement baseline (with the scenario's objective) drives a share of the "
         "training episodes, and the learner keeps its steps as demonstrations (DQfD): learning starts from a "
         "competent team instead of random play, and TD learning takes it further",
+    )
+    pilot: Literal["step", "planned"] = setting(
+        "step",
+        "what flies the assign learner's plan and the placement teacher's: 'step' decides each step from where "
+        "the UAVs are (large teams can block each other for good); 'planned' plans every UAV's way at once "
+        "in a table of who holds which cell when, so no move is blocked",
     )
     teacher_share: float = setting(0.25, "share of the episodes the teacher drives at first, in [0, 1]")
     teacher_episodes: int = setting(

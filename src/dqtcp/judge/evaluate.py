@@ -11,8 +11,8 @@ from numpy.typing import NDArray
 
 from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
-from dqtcp.judge.policies import Policy
 from dqtcp.judge.team_oracle import TeamPlan, episode_optimum, reachable_k_covered
+from dqtcp.policies.protocol import Policy
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.metrics import TEAM, mean_interval

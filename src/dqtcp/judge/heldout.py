@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
 from dqtcp.judge.evaluate import Episodes, run_episodes
-from dqtcp.judge.policies import Policy
+from dqtcp.policies.protocol import Policy
 from dqtcp.settings import parse_toml, read_text
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.metrics import mean_interval

@@ -1,6 +1,6 @@
 """The team's exact episode optimum: n UAVs over T steps, travel and blocking included (an integer program).
 
-The static placement (:func:`dqtcp.judge.oracle.best_placement`) bounds one step and ignores the way
+The static placement (:func:`dqtcp.policies.placement.best_placement`) bounds one step and ignores the way
 there. This program plans the whole episode in a time-expanded network of cells:
 
 - ``X[c, t]``: a UAV holds cell c at time t (0 or 1, the start cells at t = 0);
@@ -27,9 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
-from dqtcp.judge.oracle import best_placement, cover_matrix, rewards_grow_with_coverage
+from dqtcp.policies.baselines import PlacementPolicy
+from dqtcp.policies.placement import best_placement, cover_matrix, rewards_grow_with_coverage
 from dqtcp.world import engine
 from dqtcp.world.layouts import fixed_layout
+from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
 OBJECTIVES = ("reward", "k_coverage")
@@ -289,9 +291,6 @@ def _read_plan(
 
 def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) -> NDArray[np.int64]:
     """The greedy placement baseline's joint actions on this layout (a feasible plan, if not a good one)."""
-    from dqtcp.judge.policies import PlacementPolicy
-    from dqtcp.world.observation import observe
-
     fixed = _pinned(scenario.full_view, layout)
     world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
     plan = np.empty((scenario.max_steps, scenario.n_uavs), dtype=np.int64)

@@ -8,7 +8,7 @@ cell of it nearest its start. The ratings are Q-values: the decisions of one epi
 whose one reward, after the last UAV's choice, is the episode's learning return (the team reward
 summed over the episode, under the scenario's objective), so TD learning finds what each choice leads
 to, travel and blocking included. The plan's cells then go to the UAVs by the shortest total way and
-the placement baseline's pilot flies them there (:meth:`PlacementPolicy.fly`): this learner chooses
+a pilot flies them there (:mod:`dqtcp.policies.pilot`, ``train.pilot``): this learner chooses
 places, not moves.
 
 No weight depends on the grid, the number of UAVs or of targets: a candidate is described by shares,
@@ -29,8 +29,6 @@ from numpy.typing import NDArray
 from torch import nn
 
 from dqtcp.config import AgentConfig, RunConfig
-from dqtcp.judge.oracle import cover_matrix
-from dqtcp.judge.policies import CACHED_LAYOUTS, PlacementPolicy, grid_distances
 from dqtcp.learn.decisions import FEATURES, DecisionReplay, candidate_cap
 from dqtcp.learn.dqn import (
     chosen,
@@ -42,6 +40,9 @@ from dqtcp.learn.dqn import (
 )
 from dqtcp.learn.networks import Layers
 from dqtcp.learn.optimizer import Adam, gradient_step
+from dqtcp.policies.baselines import make_pilot
+from dqtcp.policies.pilot import CACHED_LAYOUTS, Pilot, grid_distances
+from dqtcp.policies.placement import cover_matrix
 from dqtcp.world import engine
 from dqtcp.world.observation import decode
 from dqtcp.world.scenario import Scenario
@@ -255,9 +256,9 @@ class AssignmentPolicy:
     layout is decoded the first time the layout is seen and kept; it plays any scenario, whatever its
     team size or grid."""
 
-    def __init__(self, net: nn.Module, scenario: Scenario) -> None:
+    def __init__(self, net: nn.Module, scenario: Scenario, pilot: str = "step") -> None:
         self.planner = Planner(scenario)
-        self.pilot = PlacementPolicy(scenario)
+        self.pilot = make_pilot(scenario, pilot)
         self.choose = _greedy(net)
         self._goals: dict[bytes, NDArray[np.int64]] = {}
 
@@ -303,7 +304,7 @@ class AssignmentLearner:
         self.choices = np.full((b, self.n), -1, dtype=np.int64)
         self.returns = np.zeros(b, dtype=np.float64)
         self.updates = 0
-        self._tasks: dict[Scenario, tuple[Planner, PlacementPolicy]] = {}
+        self._tasks: dict[Scenario, tuple[Planner, Pilot]] = {}
         self.task(sc)
 
     def task(self, scenario: Scenario) -> None:
@@ -312,7 +313,7 @@ class AssignmentLearner:
         if scenario not in self._tasks:
             if len(self._tasks) >= 64:
                 self._tasks.clear()
-            self._tasks[scenario] = (Planner(scenario, self.cap), PlacementPolicy(scenario))
+            self._tasks[scenario] = (Planner(scenario, self.cap), make_pilot(scenario, self.config.train.pilot))
         self.scenario = scenario
         self.planner, self.pilot = self._tasks[scenario]
         self.scale = _return_scale(self.config.agent, scenario)
@@ -376,7 +377,7 @@ class AssignmentLearner:
         return [total / max(1, tc.updates_per_step)] * self.n
 
     def policy(self) -> AssignmentPolicy:
-        return AssignmentPolicy(self.online, self.config.scenario)
+        return AssignmentPolicy(self.online, self.config.scenario, self.config.train.pilot)
 
     def replays(self) -> list[DecisionReplay]:
         return [self.replay]

@@ -22,7 +22,6 @@ from numpy.typing import NDArray
 from torch import nn
 
 from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
-from dqtcp.judge.policies import GreedyPolicy, Policy, QFunction, index_shape, with_index
 from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.dqn import (
     DQNAgent,
@@ -41,6 +40,7 @@ from dqtcp.learn.networks import TargetFeatures, network_for
 from dqtcp.learn.optimizer import Adam, gradient_step
 from dqtcp.learn.replay import Batch, ReplayBuffer
 from dqtcp.learn.symmetry import MirroredQ, Symmetries
+from dqtcp.policies.protocol import GreedyPolicy, Policy, QFunction, index_shape, with_index
 from dqtcp.rundir.replay_files import Ring
 from dqtcp.world import engine
 from dqtcp.world.observation import VectorLayout, obs_shape

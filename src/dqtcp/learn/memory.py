@@ -13,8 +13,8 @@ import numpy as np
 
 from dqtcp.config import RunConfig
 from dqtcp.errors import ConfigError
-from dqtcp.judge.policies import index_shape
 from dqtcp.learn.decisions import FEATURES, candidate_cap
+from dqtcp.policies.protocol import index_shape
 from dqtcp.world.observation import obs_shape
 
 

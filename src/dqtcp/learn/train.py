@@ -24,11 +24,11 @@ from numpy.typing import NDArray
 from dqtcp.config import RunConfig, draw_task, task
 from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingInterrupted
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.judge.policies import PlacementPolicy
 from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.learners import Learner, make_learner
 from dqtcp.learn.memory import check_memory
 from dqtcp.learn.replay import NO_ADVICE
+from dqtcp.policies.baselines import PlacementPolicy
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
@@ -255,7 +255,9 @@ class Trainer:
         if config.tasks.active:
             self._new_task()
         self.teacher = (
-            PlacementPolicy(sc, sc.objective, rematch=tc.teacher_advice) if tc.teacher == "placement" else None
+            PlacementPolicy(sc, sc.objective, rematch=tc.teacher_advice, pilot=tc.pilot)
+            if tc.teacher == "placement"
+            else None
         )
         self.teacher_rng = np.random.default_rng(self.seed["teacher"])
         self.result = TrainResult(learner=self.learner, episodes=0, wall_time=0.0, evaluations=[])
