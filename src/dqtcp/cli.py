@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from dqtcp.learn.train import TrainResult
 
 POLICIES = ("greedy", "random", "placement", "oracle")
+BASELINES = ("placement", "scan", "random")
 EXAMPLES = {
     "plot": "examples:\n  dqtcp plot runs/single\n  dqtcp plot runs/seed0 runs/seed1 runs/seed2 --out plots --format svg",
     "config": "examples:\n  dqtcp config paper-kcov > my.toml\n  dqtcp train --config my.toml",
@@ -34,7 +35,9 @@ EXAMPLES = {
     "  dqtcp train --resume runs/single",
     "evaluate": "examples:\n  dqtcp evaluate runs/single\n  dqtcp evaluate runs/single --layouts random --episodes 200 --json\n"
     "  dqtcp evaluate runs/any --layouts heldout --count 1000 --layout-seed 7\n"
-    "  dqtcp evaluate runs/any --layouts-file my-targets.toml",
+    "  dqtcp evaluate runs/any --layouts-file my-targets.toml\n"
+    "  dqtcp evaluate runs/assign --layouts heldout --set n_uavs=32 --set k=3 --set n_targets=60 --set width=48 --set height=48\n"
+    "  dqtcp evaluate --policy placement --preset paper-kcov --set objective=k_coverage --layouts heldout --json",
     "sweep": "examples:\n  dqtcp sweep examples/sweep-radius.toml --workers 2\n"
     "  dqtcp sweep examples/sweep-radius.toml --backend ray --address ray://head:10001",
     "sweep-report": "examples:\n  dqtcp sweep-report sweeps/sweep-radius",
@@ -144,7 +147,29 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES["evaluate"],
         formatter_class=fmt,
     )
-    p.add_argument("run", type=Path, help="run folder written by dqtcp train")
+    p.add_argument("run", type=Path, nargs="?", help="run folder written by dqtcp train (or a baseline: --policy)")
+    p.add_argument(
+        "--policy",
+        choices=BASELINES,
+        help="score a baseline instead of a run: the greedy placement heuristic, scan in place or random play, "
+        "on the scenario of --preset, --config and --set",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change the scenario, e.g. n_uavs=32 (repeatable): a run's weights play it unchanged; a grid of "
+        "another size moves a centred base to its centre, and new target counts or grids draw random layouts",
+    )
+    p.add_argument("--preset", help="with --policy: the base preset")
+    p.add_argument("--config", type=Path, help="with --policy: a TOML config file whose scenario to play")
+    p.add_argument(
+        "--pilot",
+        choices=("step", "planned"),
+        help="what flies the placement baseline's or an assign run's plan (default: the run's train.pilot, step for --policy)",
+    )
     p.add_argument(
         "--episodes",
         "--count",
@@ -371,32 +396,84 @@ def _report(result: TrainResult, out: Path) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.judge.evaluate import run_episodes
-    from dqtcp.learn.train import load_learner
 
-    cfg, learner = load_learner(args.run, args.symmetric_play)
-    if args.episode_optimum and cfg.scenario.n_uavs == 1:
+    scenario, policy, symmetric = _evaluated(args)
+    if args.episode_optimum and scenario.n_uavs == 1:
         raise ConfigError("--episode-optimum", "is for teams; one UAV is always scored against its exact optimum")
-    symmetric = all(cfg.agent_for(i).symmetric_play for i in range(cfg.scenario.n_uavs))
     if args.layouts == "heldout" or args.layouts_file is not None:
-        return _evaluate_layouts(args, cfg.scenario, learner.policy(), symmetric)
-    scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
+        return _evaluate_layouts(args, scenario, policy, symmetric)
+    scenario = scenario.replace(layout="random") if args.layouts == "random" else scenario
     episodes = run_episodes(
-        scenario, learner.policy(), args.episodes, seed=args.seed, team_oracle=_team_limit(args), progress=True
+        scenario, policy, args.episodes, seed=args.seed, team_oracle=_team_limit(args), progress=True
     )
     summary, spread = episodes.summary(), episodes.spread()
     if args.json:
-        report = {"run": str(args.run), "layouts": args.layouts, "seed": args.seed, "symmetric_play": symmetric}
+        report = {
+            "run": _played(args),
+            "scenario": _shape(scenario),
+            "layouts": args.layouts,
+            "seed": args.seed,
+            "symmetric_play": symmetric,
+        }
         print(_json({**report, **summary, **spread}))
     else:
-        print(
-            f"{_greedy_name(symmetric)} of {args.run} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval"
-        )
+        print(f"{_name(args, symmetric)} on {args.layouts} layouts (seed {args.seed}), mean ± 95% interval")
         width = max([18, *map(len, summary)])
         for key, value in summary.items():
             half = spread["ci95"].get(key, math.nan)
             half = 0.0 if abs(half) <= 1e-9 * max(1.0, abs(value)) else half  # rounding noise of equal values
             print(f"  {key:{width}s} {value:10.4g}" + (f" ± {half:.3g}" if math.isfinite(half) else ""))
     return 0
+
+
+def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
+    """The scenario to play, the policy and whether it plays symmetrically: a run's greedy policy (on its
+    scenario, or on the one --set makes of it) or a baseline's."""
+    from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+
+    random_layouts = args.layouts != "fixed" or args.layouts_file is not None
+    if args.run is None and args.policy is None:
+        raise DqtcpError("name a run folder to evaluate, or a baseline with --policy placement|scan|random")
+    if args.run is not None:
+        from dqtcp.learn.train import load_learner
+        from dqtcp.rundir.runs import load_config
+
+        if args.policy is not None or args.preset or args.config:
+            raise DqtcpError("a run folder brings its own policy and scenario; drop --policy, --preset and --config")
+        trained = load_config(args.run)
+        scenario = config_mod.scenario_with(trained.scenario, args.overrides, random_layouts)
+        if args.pilot is not None and trained.train.learner != "assign":
+            raise ConfigError(
+                "--pilot", f"flies the assign learner's plans; this run's learner is {trained.train.learner!r}"
+            )
+        cfg, learner = load_learner(args.run, args.symmetric_play, scenario, args.pilot)
+        symmetric = all(cfg.agent_for(i).symmetric_play for i in range(cfg.scenario.n_uavs))
+        return cfg.scenario, learner.policy(), symmetric
+    if args.symmetric_play is not None:
+        raise DqtcpError("--symmetric-play is how a run's greedy policy plays; give a run folder")
+    base = config_mod.load(args.config, preset=args.preset).scenario
+    scenario = config_mod.scenario_with(base, args.overrides, random_layouts).replace(observe_nearest=0)
+    if args.policy == "placement":
+        return scenario, PlacementPolicy(scenario, scenario.objective, pilot=args.pilot or "step"), False
+    if args.pilot is not None:
+        raise ConfigError("--pilot", "flies the placement baseline's plan; --policy scan and random do not fly one")
+    return scenario, ScanInPlacePolicy() if args.policy == "scan" else RandomPolicy(args.seed), False
+
+
+def _shape(scenario: Any) -> dict[str, int]:
+    """The settings that say which task was played, for JSON reports."""
+    return {key: getattr(scenario, key) for key in ("n_uavs", "k", "n_targets", "width", "height", "max_steps")}
+
+
+def _played(args: argparse.Namespace) -> str:
+    """What was evaluated, for reports: the run folder or the baseline."""
+    return str(args.run) if args.run is not None else f"policy:{args.policy}"
+
+
+def _name(args: argparse.Namespace, symmetric: bool) -> str:
+    if args.run is None:
+        return f"{args.policy} baseline"
+    return f"{_greedy_name(symmetric)} of {args.run}"
 
 
 TEAM_COLUMNS = ("episode_optimum", "k_coverage_reachable")
@@ -422,8 +499,10 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symm
     name, values = heldout.scores(episodes)
     summary: dict[str, Any] = {"score": name, **heldout.summarize(values)}
     summary.update({k: v for k, v in episodes.summary().items() if k in metrics.TEAM})
-    out = args.out or args.run
-    title = f"{args.run.name}: {len(values)} layouts ({source})"
+    means, spread = episodes.summary(), episodes.spread()["ci95"]
+    summary.update({k: {"mean": means[k], "ci95": spread[k]} for k in ("k_coverage_ratio", "return") if k in means})
+    out = args.out or args.run or Path(".")
+    title = f"{args.run.name if args.run is not None else args.policy}: {len(values)} layouts ({source})"
     plot = heldout.histogram(values, name, Path(out) / "heldout.png", title)
     team = episodes.team
     extra = [] if team is None else [team.optimum, team.k_max]
@@ -439,12 +518,21 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symm
     (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
     if args.json:
         print(
-            _json({"run": str(args.run), "source": source, "seed": args.seed, "symmetric_play": symmetric, **summary})
+            _json(
+                {
+                    "run": _played(args),
+                    "scenario": _shape(scenario),
+                    "source": source,
+                    "seed": args.seed,
+                    "symmetric_play": symmetric,
+                    **summary,
+                }
+            )
         )
     else:
         _print_table(
-            {k: v for k, v in summary.items() if k != "score"},
-            f"{name} of the {_greedy_name(symmetric)} of {args.run} on {len(values)} layouts ({source})",
+            {k: v for k, v in summary.items() if k != "score" and not isinstance(v, dict)},
+            f"{name} of the {_name(args, symmetric)} on {len(values)} layouts ({source})",
         )
         print(f"histogram: {plot}  per layout: {Path(out) / 'heldout.csv'}")
     return 0

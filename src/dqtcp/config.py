@@ -34,6 +34,7 @@ from dqtcp.world.scenario import Scenario
 NetworkName = Literal["auto", "set", "relational", "team"]
 """Every Q-network (``agent.network``); :mod:`dqtcp.learn.networks` has one builder per name."""
 LearnerName = Literal["independent", "shared", "vdn", "assign"]
+PilotName = Literal["step", "planned"]
 """Every multi-UAV learner (``train.learner``)."""
 SET_NETWORKS: tuple[NetworkName, ...] = ("set", "relational", "team")
 """The networks that read the vector observation's targets as a set (the grid has its CNN)."""
@@ -179,7 +180,7 @@ class TrainConfig:
         "training episodes, and the learner keeps its steps as demonstrations (DQfD): learning starts from a "
         "competent team instead of random play, and TD learning takes it further",
     )
-    pilot: Literal["step", "planned"] = setting(
+    pilot: PilotName = setting(
         "step",
         "what flies the assign learner's plan and the placement teacher's: 'step' decides each step from where "
         "the UAVs are (large teams can block each other for good); 'planned' plans every UAV's way at once "
@@ -584,6 +585,28 @@ def build(
             for u in uavs
         )
     return RunConfig(scenario=scenario, agent=agent, train=train, preset=name, agents=agents, tasks=tasks)
+
+
+def scenario_with(scenario: Scenario, overrides: Iterable[str], random_layouts: bool = False) -> Scenario:
+    """``scenario`` changed by ``key=value`` scenario settings, as ``dqtcp evaluate --set`` plays a run's
+    weights elsewhere. A grid of another size moves a base that sat at the old grid's centre to the new
+    centre; where the grid or the target count changes, or ``random_layouts`` asks for it, an explicit
+    layout gives way to random draws (the listed targets would not fit)."""
+    changes: dict[str, Any] = {}
+    for text in overrides:
+        key, value = settings.parse_override(text)
+        section, dot, field = key.partition(".")
+        if dot and section != "scenario":
+            raise ConfigError(key, "evaluate --set changes the scenario only; a run's learning settings are its own")
+        changes[field if dot else key] = value
+    resized = "width" in changes or "height" in changes
+    centred = scenario.base is not None and tuple(scenario.base) == (scenario.width // 2, scenario.height // 2)
+    if resized and centred and "base" not in changes:
+        changes["base"] = None
+    redrawn = random_layouts or resized or "n_targets" in changes
+    if scenario.layout == "explicit" and redrawn and "layout" not in changes and "targets" not in changes:
+        changes["layout"] = "random"
+    return scenario.replace(**changes) if changes else scenario
 
 
 def load(path: Path | None = None, preset: str | None = None, overrides: Iterable[str] = ()) -> RunConfig:

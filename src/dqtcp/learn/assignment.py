@@ -397,6 +397,9 @@ class AssignmentLearner:
             },
         }
 
+    def load_weights(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])

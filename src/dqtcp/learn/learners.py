@@ -95,6 +95,11 @@ class Learner(Protocol):
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
+    def load_weights(self, state: dict[str, Any]) -> None:
+        """Only what the greedy policy plays with (the online networks) from a :meth:`state_dict`: how a
+        run's weights play another scenario than the one they were trained on."""
+        ...
+
 
 def _rates(config: AgentConfig, episode: int, batch: int) -> tuple[NDArray[np.float64], float]:
     epsilon = linear_epsilon(config, episode)
@@ -208,6 +213,9 @@ class IndependentLearner:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         _load_list(self.agents, state, "agents")
 
+    def load_weights(self, state: dict[str, Any]) -> None:
+        _load_online([a.online for a in self.agents], [a["online"] for a in state["agents"]])
+
 
 class SharedLearner:
     """One DQN for every UAV; each UAV's one-hot index is part of its input."""
@@ -276,6 +284,9 @@ class SharedLearner:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         _load_list([self.agent], state, "agents")
+
+    def load_weights(self, state: dict[str, Any]) -> None:
+        _load_online([self.agent.online], [a["online"] for a in state["agents"]])
 
 
 class _Net:
@@ -383,6 +394,9 @@ class VDNLearner:
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
 
+    def load_weights(self, state: dict[str, Any]) -> None:
+        _load_online(self.online, state["online"])
+
 
 def _per_uav(obs: NDArray[np.float32]) -> NDArray[np.float32]:
     """(B, n, ...) observations as B * n rows, each with its UAV's index, for the shared network."""
@@ -396,6 +410,13 @@ def _load_list(agents: Sequence[DQNAgent], state: dict[str, Any], key: str) -> N
         raise ValueError(f"checkpoint holds {len(states)} agents, the config {len(agents)}")
     for agent, s in zip(agents, states):
         agent.load_state_dict(s)
+
+
+def _load_online(nets: Sequence[nn.Module], states: Sequence[dict[str, Any]]) -> None:
+    if len(states) != len(nets):
+        raise ValueError(f"the run has {len(states)} networks, one for each of its UAVs; this team needs {len(nets)}")
+    for net, s in zip(nets, states):
+        net.load_state_dict(s)
 
 
 def make_learner(config: RunConfig, seed: int) -> Learner:

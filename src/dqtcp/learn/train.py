@@ -21,8 +21,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from dqtcp.config import RunConfig, draw_task, task
-from dqtcp.errors import CheckpointError, RunError, TrainingDiverged, TrainingInterrupted
+from dqtcp.config import PilotName, RunConfig, TaskConfig, draw_task, task
+from dqtcp.errors import CheckpointError, ConfigError, RunError, TrainingDiverged, TrainingInterrupted
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.learners import Learner, make_learner
@@ -37,6 +37,7 @@ from dqtcp.rundir.runs import RunWriter, load_config, remove_temporaries
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.observation import observe
+from dqtcp.world.scenario import Scenario
 
 
 @dataclasses.dataclass
@@ -131,9 +132,14 @@ def new_learner(config: RunConfig) -> Learner:
     return make_learner(config, seeds(config.train.seed)["agents"])
 
 
-def load_learner(folder: Path, symmetric_play: bool | None = None) -> tuple[RunConfig, Learner]:
+def load_learner(
+    folder: Path, symmetric_play: bool | None = None, scenario: Scenario | None = None, pilot: PilotName | None = None
+) -> tuple[RunConfig, Learner]:
     """A run's configuration and its trained learner, ready to act; ``symmetric_play`` (True or False)
-    overrides how the run's greedy policy plays, which needs no retraining."""
+    and ``pilot`` (what flies an assign learner's plans) override how the run's greedy policy plays, which
+    needs no retraining. With ``scenario`` the run's
+    weights, unchanged, play that scenario instead (another team size, k, grid or target count): the
+    configuration returned has it, and a network that cannot play it is refused with the reason."""
     config = load_config(folder)
     if symmetric_play is not None:
         config = dataclasses.replace(
@@ -141,6 +147,8 @@ def load_learner(folder: Path, symmetric_play: bool | None = None) -> tuple[RunC
             agent=dataclasses.replace(config.agent, symmetric_play=symmetric_play),
             agents=tuple(dataclasses.replace(a, symmetric_play=symmetric_play) for a in config.agents),
         )
+    if pilot is not None:
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, pilot=pilot))
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
     if payload["config"] != (Path(folder) / "config.toml").read_text(encoding="utf-8"):
         raise CheckpointError(
@@ -153,11 +161,33 @@ def load_learner(folder: Path, symmetric_play: bool | None = None) -> tuple[RunC
         raise CheckpointError(
             f"checkpoint in {str(folder)!r} holds a {payload.get('learner')!r} learner, its config names {config.train.learner!r}"
         )
+    if scenario is not None and scenario != config.scenario:
+        return _playing_elsewhere(folder, config, scenario, payload["state"])
     learner = new_learner(config)
     try:
         learner.load_state_dict(payload["state"])
     except (KeyError, RuntimeError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint in {str(folder)!r} does not fit its config: {exc}") from None
+    return config, learner
+
+
+def _playing_elsewhere(
+    folder: Path, trained: RunConfig, scenario: Scenario, state: dict[str, Any]
+) -> tuple[RunConfig, Learner]:
+    """The run's weights in a learner built for ``scenario`` (without the run's task distribution)."""
+    config = dataclasses.replace(trained, scenario=scenario, tasks=TaskConfig())
+    learner = new_learner(config)
+    try:
+        learner.load_weights(state)
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        why = str(exc).splitlines()[0]
+        raise ConfigError(
+            "--set",
+            f"the {trained.train.learner} network of {str(folder)!r} was trained for {trained.scenario.n_uavs} UAVs "
+            f"and {trained.scenario.n_targets} targets on {trained.scenario.width} x {trained.scenario.height} and "
+            f"cannot play this scenario ({why}); networks with no weight tied to the team or the grid are "
+            "train.learner = 'assign' and agent.network = 'team'",
+        ) from None
     return config, learner
 
 
