@@ -99,7 +99,59 @@ def test_the_check_sees_hidden_and_sideways_imports() -> None:
     upward = "def f():\n    from dqtcp.learn.train import train\n"
     assert violations(upward, "dqtcp.rundir.runs") == ["dqtcp.rundir.runs:2 (rundir) imports dqtcp.learn.train (learn)"]
     sideways = "from dqtcp.envs import render\n"
-    assert violations(sideways, "dqtcp.judge.heldout") == ["dqtcp.judge.heldout:1 (judge) imports dqtcp.envs.render (envs)"]
+    assert violations(sideways, "dqtcp.judge.heldout") == [
+        "dqtcp.judge.heldout:1 (judge) imports dqtcp.envs.render (envs)"
+    ]
     guarded = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from dqtcp import cli\n"
     assert len(violations(guarded, "dqtcp.world.engine")) == 1
     assert violations("from dqtcp.world import engine\nfrom dqtcp import errors\n", "dqtcp.learn.dqn") == []
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Each dqtcp module's dqtcp imports (modules only, function-level ones included)."""
+    known = {module for module, _ in modules()}
+    graph: dict[str, set[str]] = {}
+    for module, path in modules():
+        targets = set()
+        for _, target in imported(ast.parse(path.read_text(encoding="utf-8"))):
+            while target not in known and "." in target:
+                target = target.rsplit(".", 1)[0]
+            if target in known and target != module:
+                targets.add(target)
+        graph[module] = targets
+    return graph
+
+
+def cycle_in(graph: dict[str, set[str]]) -> list[str]:
+    """One import cycle of ``graph`` (its modules in order, the first again at the end), or []."""
+    state: dict[str, int] = {}
+    trail: list[str] = []
+
+    def visit(node: str) -> list[str]:
+        state[node] = 1
+        trail.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return [*trail[trail.index(nxt) :], nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        state[node] = 2
+        trail.pop()
+        return []
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return []
+
+
+def test_no_two_modules_import_each_other() -> None:
+    graph = import_graph()
+    facade = "dqtcp"
+    graph.pop(facade, None)  # the facade re-exports; nothing below it imports it (test_imports_point_down)
+    assert cycle_in(graph) == []
+
+
+def test_the_cycle_check_finds_a_hidden_cycle() -> None:
+    assert cycle_in({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert cycle_in({"a": {"b"}, "b": set()}) == []

@@ -281,58 +281,43 @@ class PlannedPilot:
 def plan_ways(scenario: Scenario, here: NDArray[np.int64], goals: NDArray[np.int64], steps: int) -> NDArray[np.int64]:
     """(steps + 1, n, 2) a way for every UAV from ``here`` to ``goals`` (n, 2) in which, played in the
     engine, no move is blocked (see :class:`PlannedPilot`); a UAV that cannot reach its goal within
-    ``steps`` ends as near to it as it can."""
-    w, h = scenario.width, scenario.height
+    ``steps`` ends as near to it as it can.
+
+    UAVs not planned yet are obstacles where they are, at every step: so a way planned later always has
+    its start cell to stay on, and no UAV is ever squeezed out. The UAVs on their goals go first, then
+    the outermost of the team (they are the ones free to leave a crowd), the farthest from their goals
+    first. A UAV whose goal another UAV still holds waits until that one is planned, and one that cannot
+    reach its goal yet is tried once more after the others.
+    """
     n = len(here)
-    walls = scenario.no_fly_mask if scenario.no_fly_mask is not None else np.zeros((w, h), dtype=bool)
-    held0 = np.zeros((w, h), dtype=bool)
-    held0[here[:, 0], here[:, 1]] = True
-    far = [
-        int(np.abs(goals[i] - here[i]).sum())
-        if scenario.no_fly_mask is None
-        else int(_field(scenario, goals[i])[tuple(here[i])])
-        for i in range(n)
-    ]
-    order = sorted(range(n), key=lambda i: (far[i] > 0, -far[i], i))
-    best: tuple[int, NDArray[np.int64]] | None = None
-    for _ in range(REPLANS):
-        ways, squeezed = _ways_in_order(here, goals, order, held0, walls, steps)
-        if best is None or len(squeezed) < best[0]:
-            best = (len(squeezed), ways)
-        if not squeezed:
-            break
-        order = squeezed + [i for i in order if i not in squeezed]  # those squeezed out go first next time
-    assert best is not None
-    return best[1]
-
-
-REPLANS = 8
-"""Orders of the UAVs :func:`plan_ways` tries before it keeps the plan that squeezes out the fewest."""
-
-
-def _ways_in_order(
-    here: NDArray[np.int64],
-    goals: NDArray[np.int64],
-    order: list[int],
-    held0: NDArray[np.bool_],
-    walls: NDArray[np.bool_],
-    steps: int,
-) -> tuple[NDArray[np.int64], list[int]]:
-    """Every UAV's way, planned in ``order``, and the UAVs the ways before them squeezed out (left with
-    no cell to hold at some step, so that they will be blocked)."""
+    walls = (
+        scenario.no_fly_mask if scenario.no_fly_mask is not None else np.zeros((scenario.width, scenario.height), bool)
+    )
+    if scenario.no_fly_mask is None:
+        far = np.abs(goals - here).sum(-1)
+    else:
+        far = np.array([_field(scenario, goals[i])[tuple(here[i])] for i in range(n)])
+    outer = np.abs(here - here.mean(0)).max(-1)
+    pending = sorted(range(n), key=lambda i: (bool(far[i] > 0), -float(outer[i]), -int(far[i]), i))
+    waiting = np.zeros(walls.shape, dtype=bool)
+    waiting[here[:, 0], here[:, 1]] = True
     held = np.zeros((steps + 1, *walls.shape), dtype=bool)
-    held[0] = held0
-    ways = np.empty((steps + 1, len(here), 2), dtype=np.int64)
-    squeezed = []
-    for i in order:
-        held[0, here[i, 0], here[i, 1]] = False
-        way, ok = _earliest_way(here[i], goals[i], held, walls)
+    ways = np.empty((steps + 1, n, 2), dtype=np.int64)
+    tried: set[int] = set()
+    while pending:
+        i = next((j for j in pending if far[j] == 0 or not waiting[goals[j, 0], goals[j, 1]]), pending[0])
+        pending.remove(i)
+        waiting[here[i, 0], here[i, 1]] = False
+        way, reached = _earliest_way(here[i], goals[i], held | waiting[None], walls)
+        if not reached and pending and i not in tried:  # others may clear the way: try it again after them
+            tried.add(i)
+            pending.append(i)
+            waiting[here[i, 0], here[i, 1]] = True
+            continue
         held[np.arange(steps + 1), way[:, 0], way[:, 1]] = True
         held[np.arange(steps), way[1:, 0], way[1:, 1]] = True  # a cell it moves into must be empty the step before
         ways[:, i] = way
-        if not ok:
-            squeezed.append(i)
-    return ways, squeezed
+    return ways
 
 
 def _field(scenario: Scenario, goal: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -345,8 +330,7 @@ def _earliest_way(
     """(S + 1, 2) one UAV's cells over S steps: the earliest way to ``goal`` that keeps out of the cells
     ``held`` (S + 1, W, H) by others at each step, then parked there; or, where there is none, the way to
     the cell nearest the goal it can hold at the end. A move into a cell needs it free at both ends of
-    the step; staying needs the cell free after. The flag is false where the UAV is squeezed out: at some
-    step no cell is left for it."""
+    the step; staying needs the cell free after. The flag says whether it reaches its goal."""
     steps = held.shape[0] - 1
     free = ~held & ~walls[None]
     gx, gy = int(goal[0]), int(goal[1])
@@ -354,7 +338,7 @@ def _earliest_way(
     reach = np.zeros_like(held)
     reach[0, start[0], start[1]] = True
     end = 0 if later[0] == 0 and (start == goal).all() else -1
-    s, squeezed = 0, False
+    s = 0
     while end < 0 and s < steps:
         r = reach[s]
         moved = np.zeros_like(r)
@@ -364,12 +348,12 @@ def _earliest_way(
         moved[:, :-1] |= r[:, 1:]
         reach[s + 1] = (r | (moved & free[s])) & free[s + 1]
         if not reach[s + 1].any():  # squeezed out by the ways before it: from here it may be blocked
-            squeezed = True
             break
         s += 1
         if reach[s, gx, gy] and later[s] == 0:
             end = s
-    if end >= 0:
+    reached = end >= 0
+    if reached:
         cell = (gx, gy)
     else:
         end = s
@@ -388,4 +372,4 @@ def _earliest_way(
                 x, y = px, py
                 break
         way[t - 1] = (x, y)
-    return way, not squeezed
+    return way, reached
