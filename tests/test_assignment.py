@@ -20,7 +20,7 @@ from dqtcp.learn.train import train
 from dqtcp.policies.baselines import ScanInPlacePolicy
 from dqtcp.world import engine
 from dqtcp.world.layouts import draw_targets
-from dqtcp.world.scenario import preset
+from dqtcp.world.scenario import Scenario, preset
 
 KCOV = preset("paper-kcov").replace(layout="random")
 
@@ -212,3 +212,24 @@ def test_training_over_tasks_logs_each_episodes_task_and_plays_the_base_scenario
         assert int(t["steps"]) == steps and 10 <= steps <= 14
         assert t[f"uav_{n - 1}/return"] != "" and (n == 8 or t[f"uav_{n}/return"] == "")
     assert len({t["task/n_uavs"] for t in tasks}) > 1
+
+
+def test_cover_set_tables_match_their_plain_formulas() -> None:
+    """The subset table and the nearest free cell of each candidate, computed the fast way, equal the
+    plain (sets x sets x targets) and (cells x candidates) formulas on random layouts and claims."""
+    from dqtcp.learn.assignment import cover_sets, nearest_free
+
+    rng = np.random.default_rng(3)
+    for n, m, size in ((4, 5, 20), (12, 15, 32), (8, 40, 24)):
+        sc = Scenario(n_uavs=n, k=2, n_targets=m, width=size, height=size, layout="random")
+        for layout in heldout.heldout_layouts(sc, 3, int(rng.integers(1 << 30))):
+            s = cover_sets(sc, layout)
+            plain = (s.sets[:, None] <= s.sets[None]).all(-1) & (s.sets[:, None] != s.sets[None]).any(-1)
+            assert (s.inside == plain).all()
+            distance = rng.integers(0, 50, size=(n, len(s.cells)))
+            taken = rng.random(len(s.cells)) < 0.3
+            options = rng.permutation(len(s.sets))[: max(1, len(s.sets) // 2)]
+            free, reach = nearest_free(s, taken, distance, options, 10**9)
+            realises = (s.set_of[:, None] == options[None]) & ~taken[:, None]
+            assert (free == realises.sum(0)).all()
+            assert (reach == np.where(realises[None], distance[:, :, None], 10**9).min(1)).all()

@@ -60,6 +60,10 @@ class CoverSets:
     """(S, m) the distinct sets, the largest first."""
     inside: NDArray[np.bool_]
     """(S, S) whether set a lies strictly inside set b."""
+    by_set: NDArray[np.int64]
+    """(c,) the cells ordered by their set, so each set's cells lie together."""
+    bounds: NDArray[np.int64]
+    """(S,) where each set's cells start in ``by_set``."""
 
 
 def cover_sets(scenario: Scenario, targets: NDArray[np.int64]) -> CoverSets:
@@ -69,16 +73,20 @@ def cover_sets(scenario: Scenario, targets: NDArray[np.int64]) -> CoverSets:
     cells, covers = cells[useful], covers[useful]
     if len(cells) == 0:
         m = covers.shape[1]
-        return CoverSets(
-            np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros((0, m), bool), np.zeros((0, 0), bool)
-        )
+        none = np.zeros(0, np.int64)
+        return CoverSets(np.zeros((0, 2), np.int64), none, np.zeros((0, m), bool), np.zeros((0, 0), bool), none, none)
     unique, inverse = np.unique(covers, axis=0, return_inverse=True)
     order = np.argsort(-unique.sum(1), kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     sets = unique[order]
-    inside = (sets[:, None] <= sets[None]).all(-1) & (sets[:, None] != sets[None]).any(-1)
-    return CoverSets(cells, rank[inverse.ravel()], sets, inside)
+    size = sets.sum(1)
+    shared = sets.astype(np.float32) @ sets.T.astype(np.float32)  # exact: counts of at most m targets
+    inside = (shared == size[:, None]) & (size[:, None] < size[None])  # a inside b, and smaller
+    set_of = rank[inverse.ravel()]
+    by_set = np.argsort(set_of, kind="stable")
+    bounds = np.searchsorted(set_of[by_set], np.arange(len(sets)))
+    return CoverSets(cells, set_of, sets, inside, by_set, bounds)
 
 
 def candidates(sets: CoverSets, taken: NDArray[np.bool_], cap: int | None = None) -> NDArray[np.int64]:
@@ -185,10 +193,8 @@ class Planner:
         out = np.zeros((len(options), FEATURES), dtype=np.float32)
         if len(options) == 0:
             return out
-        realises = (s.set_of[:, None] == options[None]) & ~taken[:, None]  # (c, C) free cells of each
-        free = realises.sum(0)
         far = np.iinfo(np.int64).max // 4
-        reach = np.where(realises[None], distance[:, :, None], far).min(1)  # (n, C) each UAV to each
+        free, reach = nearest_free(s, taken, distance, options, far)
         mine, later = reach[i], reach[i + 1 :]
         short, completes, done = degree < k, degree == k - 1, degree >= k
         members = s.sets[options]
@@ -215,6 +221,17 @@ class Planner:
         out[:, 15] = mine >= steps
         out[:, 16] = done.sum() / m
         return out
+
+
+def nearest_free(
+    s: CoverSets, taken: NDArray[np.bool_], distance: NDArray[np.int64], options: NDArray[np.int64], far: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """For each candidate set in ``options``: how many free cells realise it, and (n, C) each UAV's
+    ``distance`` to the nearest of them (``far`` where none is free). One pass over the cells, ordered
+    by set, instead of a (cells x candidates) table."""
+    free = np.bincount(s.set_of[~taken], minlength=len(s.sets))[options]
+    open_cells = np.where(taken[None], far, distance)[:, s.by_set]
+    return free, np.minimum.reduceat(open_cells, s.bounds, axis=1)[:, options]
 
 
 def _padded(rows: list[NDArray[np.float32]], width: int | None) -> NDArray[np.float32]:
