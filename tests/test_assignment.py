@@ -79,7 +79,7 @@ def test_a_plan_puts_the_uavs_on_distinct_cells_that_watch_what_they_chose():
         valid = features[..., 0] > 0.5
         return np.array([rng.choice(np.flatnonzero(row)) for row in valid])
 
-    goals, features, choices = planner.decode(batch, choose)
+    goals, features, choices, gains = planner.decode(batch, choose)
     assert goals.shape == (40, KCOV.n_uavs, 2) and features.shape[-1] == FEATURES
     radius_sq = engine.radius_sq_cells(KCOV.radius)
     for e, t in enumerate(batch):
@@ -87,6 +87,8 @@ def test_a_plan_puts_the_uavs_on_distinct_cells_that_watch_what_they_chose():
         assert (choices[e] >= 0).all()
         watched = engine.coverage(goals[e][None], np.ones((1, KCOV.n_uavs), bool), t[None], radius_sq)[0]
         assert watched.any(1).all()  # every UAV watches at least one target
+        k_covered = (watched.sum(0) >= KCOV.k).sum()  # the plan's gains add up to its static k-coverage
+        assert gains[e].sum() == pytest.approx(k_covered / KCOV.n_targets) and (gains[e] >= 0).all()
 
 
 def test_one_network_plays_any_team_size_and_grid():
@@ -233,3 +235,40 @@ def test_cover_set_tables_match_their_plain_formulas() -> None:
             realises = (s.set_of[:, None] == options[None]) & ~taken[:, None]
             assert (free == realises.sum(0)).all()
             assert (reach == np.where(realises[None], distance[:, :, None], 10**9).min(1)).all()
+
+
+def test_sampled_plans_fly_the_one_that_k_covers_most():
+    """With plan_samples the policy flies, on every layout, a plan that k-covers at least as many targets
+    with the UAVs on their cells as the greedy plan, and more on some layouts; play stays deterministic."""
+    torch.manual_seed(0)
+    net = CandidateQNetwork(32)
+    sc = KCOV.replace(n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50, layout="random")
+    layouts = heldout.heldout_layouts(sc, 12, 0)
+    radius_sq = engine.radius_sq_cells(sc.radius)
+
+    def k_covered(goals):
+        watched = engine.coverage(goals, np.ones(goals.shape[:2], bool), layouts, radius_sq)
+        return (watched.sum(1) >= sc.k).sum(-1)
+
+    greedy = k_covered(AssignmentPolicy(net, sc).goals(layouts))
+    sampled = AssignmentPolicy(net, sc, samples=8, temperature=0.05)
+    best = k_covered(sampled.goals(layouts))
+    assert (best >= greedy).all() and (best > greedy).any()
+    assert (k_covered(AssignmentPolicy(net, sc, samples=8, temperature=0.05).goals(layouts)) == best).all()
+
+
+def test_plan_settings_are_checked_by_name():
+    for key, value in (("plan_samples", 0), ("plan_temperature", 0), ("plan_credit", -1)):
+        with pytest.raises(ConfigError, match=rf"agent\.{key}"):
+            config.build(preset="paper-kcov", overrides=[f"agent.{key}={value}"])
+
+
+def test_decisions_keep_their_own_rewards_and_the_last_the_return():
+    from dqtcp.learn.decisions import DecisionReplay
+
+    replay = DecisionReplay(8, 4)
+    features = np.zeros((3, 4, FEATURES), np.float32)
+    replay.add(features, np.array([0, 1, 2]), 5.0, own=np.array([0.5, 0.0, 0.25], np.float32))
+    replay.add(features[:2], np.array([1, 1]), -1.0)
+    assert replay.rewards[:5].tolist() == [0.5, 0.0, 5.25, 0.0, -1.0]
+    assert replay.last[:5].tolist() == [False, False, True, False, True]

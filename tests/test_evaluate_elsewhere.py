@@ -92,7 +92,7 @@ def test_baselines_are_scored_by_name_on_any_scenario(capsys, tmp_path):
     [
         (["--set", "n_uavs=6"], "cannot play this scenario"),
         (["--set", "agent.lr=0.1"], "changes the scenario only"),
-        (["--pilot", "planned"], "flies the assign learner's plans"),
+        (["--pilot", "planned"], "is for the assign learner's plans"),
         (["--policy", "scan"], "brings its own policy"),
         (["--set", "k=9"], "config key 'k'"),
     ],

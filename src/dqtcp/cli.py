@@ -171,6 +171,11 @@ def parser() -> argparse.ArgumentParser:
         help="what flies the placement baseline's or an assign run's plan (default: the run's train.pilot, step for --policy)",
     )
     p.add_argument(
+        "--plan-samples",
+        type=_count(4096),
+        help="an assign run's plans decoded per layout, the best flown (default: the run's agent.plan_samples)",
+    )
+    p.add_argument(
         "--episodes",
         "--count",
         type=_count(MAX_EPISODES),
@@ -442,11 +447,12 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
             raise DqtcpError("a run folder brings its own policy and scenario; drop --policy, --preset and --config")
         trained = load_config(args.run)
         scenario = config_mod.scenario_with(trained.scenario, args.overrides, random_layouts)
-        if args.pilot is not None and trained.train.learner != "assign":
-            raise ConfigError(
-                "--pilot", f"flies the assign learner's plans; this run's learner is {trained.train.learner!r}"
-            )
-        cfg, learner = load_learner(args.run, args.symmetric_play, scenario, args.pilot)
+        for flag, value in (("--pilot", args.pilot), ("--plan-samples", args.plan_samples)):
+            if value is not None and trained.train.learner != "assign":
+                raise ConfigError(
+                    flag, f"is for the assign learner's plans; this run's learner is {trained.train.learner!r}"
+                )
+        cfg, learner = load_learner(args.run, args.symmetric_play, scenario, args.pilot, args.plan_samples)
         symmetric = all(cfg.agent_for(i).symmetric_play for i in range(cfg.scenario.n_uavs))
         return cfg.scenario, learner.policy(), symmetric
     if args.symmetric_play is not None:

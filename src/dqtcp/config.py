@@ -90,6 +90,19 @@ class AgentConfig:
     tau: float = setting(1.0, "Polyak rate of the target network per gradient step (1 = hard copies)")
     grad_clip: float = setting(10.0, "gradient norm clip (0 = none)")
     reward_scale: float = setting(0.0, "factor applied to rewards inside the learner (0 = 1 / largest step reward)")
+    plan_credit: float = setting(
+        0.0,
+        "assign learner: each decision also earns this times the share of the targets its choice newly k-covers in "
+        "the plan (the UAVs on their cells at once, travel aside), so the plan's k-coverage is credited to the "
+        "choices that make it; 0 = the episode's return alone",
+    )
+    plan_samples: int = setting(
+        1,
+        "assign learner's greedy play: plans decoded per layout, the greedy one and the rest by the network's values "
+        "with Gumbel noise; the plan that k-covers the most targets with the UAVs on their cells (then the shortest "
+        "way there) is flown. 1 = the greedy plan alone",
+    )
+    plan_temperature: float = setting(0.02, "the noise's temperature in the network's value units (plan_samples > 1)")
     demo_margin: float = setting(
         0.1,
         "with a teacher (train.teacher): how much more, in scaled reward units, the teacher's action must be "
@@ -144,6 +157,17 @@ class AgentConfig:
             math.isfinite(self.reward_scale) and self.reward_scale >= 0,
             "agent.reward_scale",
             f"must be >= 0, got {self.reward_scale}",
+        )
+        require(1 <= self.plan_samples <= 4096, "agent.plan_samples", f"must be in [1, 4096], got {self.plan_samples}")
+        require(
+            math.isfinite(self.plan_temperature) and self.plan_temperature > 0,
+            "agent.plan_temperature",
+            f"must be a finite number > 0, got {self.plan_temperature}",
+        )
+        require(
+            math.isfinite(self.plan_credit) and 0 <= self.plan_credit <= 100,
+            "agent.plan_credit",
+            f"must be in [0, 100], got {self.plan_credit}",
         )
         for key in ("demo_margin", "demo_weight"):
             value = getattr(self, key)

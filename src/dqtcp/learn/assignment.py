@@ -128,9 +128,11 @@ class Planner:
 
     def decode(
         self, layouts: NDArray[np.int64], choose: Callable[[NDArray[np.float32]], NDArray[np.int64]]
-    ) -> tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.int64]]:
-        """Each UAV's goal (B, n, 2), the features of the candidates it chose from (B, n, C, FEATURES)
-        and the one it chose (B, n), -1 where it had none (it then scans where it starts). ``choose``
+    ) -> tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
+        """Each UAV's goal (B, n, 2), the features of the candidates it chose from (B, n, C, FEATURES),
+        the one it chose (B, n), -1 where it had none (it then scans where it starts), and the share of
+        the targets its choice newly k-covers in the plan (B, n: the plan's static k-coverage, summed over
+        its decisions). ``choose``
         maps features (b, C, FEATURES) to one candidate per row; C is the cap, or else the most
         candidates any decision of the batch had."""
         sc = self.scenario
@@ -138,6 +140,7 @@ class Planner:
         sets = [self.sets(t) for t in layouts]
         goals = np.broadcast_to(self.starts, (b, n, 2)).copy()
         choices = np.full((b, n), -1, dtype=np.int64)
+        gains = np.zeros((b, n), dtype=np.float32)
         distances = [self._distances(s.cells) for s in sets]
         degree = np.zeros((b, sc.n_targets), dtype=np.int64)
         taken = [np.zeros(len(s.cells), dtype=bool) for s in sets]
@@ -155,13 +158,22 @@ class Planner:
                 cell = free[np.argmin(distances[e][i, free])]
                 taken[e][cell] = True
                 goals[e, i] = s.cells[cell]
+                before = int((degree[e] >= sc.k).sum())
                 degree[e] += s.sets[chosen]
+                gains[e, i] = (int((degree[e] >= sc.k).sum()) - before) / max(1, sc.n_targets)
                 choices[e, i] = pick
         goals = self._matched(goals)
         features = np.stack(
             [_padded(rows[i], self.cap or max(1, max(len(r) for rs in rows for r in rs))) for i in range(n)], 1
         )
-        return goals, features, choices
+        return goals, features, choices, gains
+
+    def travel(self, goals: NDArray[np.int64]) -> NDArray[np.int64]:
+        """(B,) the steps all UAVs need from their starts to their goals (B, n, 2), blocking aside."""
+        if self._fields is None:
+            return np.abs(goals - self.starts[None]).sum((-1, -2))
+        n = len(self.starts)
+        return self._fields[np.arange(n)[None], goals[..., 0], goals[..., 1]].sum(-1)
 
     def _matched(self, goals: NDArray[np.int64]) -> NDArray[np.int64]:
         """The plan's cells (B, n, 2) given to the UAVs by the shortest total way there: UAVs that
@@ -269,14 +281,24 @@ def _greedy(net: nn.Module) -> Callable[[NDArray[np.float32]], NDArray[np.int64]
 
 
 class AssignmentPolicy:
-    """The greedy plan of a cover-set network, flown by the placement baseline's pilot. The plan of a
-    layout is decoded the first time the layout is seen and kept; it plays any scenario, whatever its
-    team size or grid."""
+    """The greedy plan of a cover-set network, flown by a pilot. The plan of a layout is decoded the first
+    time the layout is seen and kept; it plays any scenario, whatever its team size or grid.
 
-    def __init__(self, net: nn.Module, scenario: Scenario, pilot: str = "step") -> None:
+    With ``samples`` > 1 it also decodes ``samples - 1`` plans that choose by the network's values
+    perturbed by Gumbel noise at ``temperature`` (seeded, so play stays deterministic), and flies the
+    plan that k-covers the most targets with the UAVs on their cells, the shortest total way first: a
+    search the network guides, with the plan's coverage read off the cover sets (the world's geometry),
+    not from an oracle.
+    """
+
+    def __init__(
+        self, net: nn.Module, scenario: Scenario, pilot: str = "step", samples: int = 1, temperature: float = 0.02
+    ) -> None:
         self.planner = Planner(scenario)
         self.pilot = make_pilot(scenario, pilot)
-        self.choose = _greedy(net)
+        self.net = net
+        self.samples = samples
+        self.temperature = temperature
         self._goals: dict[bytes, NDArray[np.int64]] = {}
 
     def goals(self, layouts: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -287,14 +309,40 @@ class AssignmentPolicy:
             if len(self._goals) + len(new) > CACHED_LAYOUTS:
                 self._goals.clear()
                 new = list(range(len(keys)))
-            goals, _, _ = self.planner.decode(layouts[new], self.choose)
-            for e, g in zip(new, goals):
+            for e, g in zip(new, self._plans(layouts[new])):
                 self._goals[keys[e]] = g
         return np.stack([self._goals[key] for key in keys])
+
+    def _plans(self, layouts: NDArray[np.int64]) -> NDArray[np.int64]:
+        goals, _, _, gains = self.planner.decode(layouts, _greedy(self.net))
+        if self.samples <= 1:
+            return goals
+        rng = np.random.default_rng(0)
+        others, _, _, more = self.planner.decode(
+            np.repeat(layouts, self.samples - 1, axis=0), _perturbed(self.net, self.temperature, rng)
+        )
+        b, n = goals.shape[:2]
+        every = np.concatenate([goals[:, None], others.reshape(b, self.samples - 1, n, 2)], axis=1)
+        covered = np.concatenate([gains.sum(-1)[:, None], more.sum(-1).reshape(b, self.samples - 1)], axis=1)
+        travel = self.planner.travel(every.reshape(-1, n, 2)).reshape(b, self.samples)
+        best = np.lexsort((travel, -np.round(covered * self.planner.scenario.n_targets)), axis=-1)[:, 0]
+        return every[np.arange(b), best]
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
         _, layouts, _ = decode(obs, self.planner.scenario)
         return self.pilot.fly(obs, self.goals(layouts))
+
+
+def _perturbed(
+    net: nn.Module, temperature: float, rng: np.random.Generator
+) -> Callable[[NDArray[np.float32]], NDArray[np.int64]]:
+    @torch.no_grad()
+    def choose(features: NDArray[np.float32]) -> NDArray[np.int64]:
+        q = net(torch.from_numpy(features)).numpy()
+        noisy = q / temperature + rng.gumbel(size=q.shape)
+        return np.where(features[..., 0] > 0.5, noisy, -np.inf).argmax(-1)
+
+    return choose
 
 
 class AssignmentLearner:
@@ -320,6 +368,7 @@ class AssignmentLearner:
         self.features = np.zeros((b, self.n, cap, FEATURES), dtype=np.float32)
         self.choices = np.full((b, self.n), -1, dtype=np.int64)
         self.returns = np.zeros(b, dtype=np.float64)
+        self.gains = np.zeros((b, self.n), dtype=np.float32)
         self.updates = 0
         self._tasks: dict[Scenario, tuple[Planner, Pilot]] = {}
         self.task(sc)
@@ -351,10 +400,12 @@ class AssignmentLearner:
                 random = np.array([rng.choice(np.flatnonzero(row)) for row in valid])
                 return np.where(rng.random(len(picks)) < epsilon, random, picks)
 
-            goals, features, choices = self.planner.decode(layouts, explore)
+            goals, features, choices, gains = self.planner.decode(layouts, explore)
             self.goals[starting, :n], self.features[starting, :n] = goals, features
             self.choices[starting] = -1
             self.choices[starting, :n] = choices
+            self.gains[starting] = 0.0
+            self.gains[starting, :n] = gains
             self.returns[starting] = 0.0
             self.planned[starting] = True
         return self.pilot.fly(obs, self.goals[:, :n]), [epsilon] * self.n
@@ -371,7 +422,8 @@ class AssignmentLearner:
         for e in np.flatnonzero(step.done):
             decided = self.choices[e] >= 0
             if decided.any():
-                self.replay.add(self.features[e, decided], self.choices[e, decided], self.returns[e] * self.scale)
+                own = self.config.agent.plan_credit * self.gains[e, decided]
+                self.replay.add(self.features[e, decided], self.choices[e, decided], self.returns[e] * self.scale, own)
             self.planned[e] = False
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
@@ -394,7 +446,10 @@ class AssignmentLearner:
         return [total / max(1, tc.updates_per_step)] * self.n
 
     def policy(self) -> AssignmentPolicy:
-        return AssignmentPolicy(self.online, self.config.scenario, self.config.train.pilot)
+        ac = self.config.agent
+        return AssignmentPolicy(
+            self.online, self.config.scenario, self.config.train.pilot, ac.plan_samples, ac.plan_temperature
+        )
 
     def replays(self) -> list[DecisionReplay]:
         return [self.replay]
@@ -411,6 +466,7 @@ class AssignmentLearner:
                 "features": self.features.copy(),
                 "choices": self.choices.copy(),
                 "returns": self.returns.copy(),
+                "gains": self.gains.copy(),
             },
         }
 

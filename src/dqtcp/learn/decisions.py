@@ -45,12 +45,20 @@ class DecisionReplay:
     def __len__(self) -> int:
         return self.filled
 
-    def add(self, features: NDArray[np.float32], actions: NDArray[np.int64], reward: float) -> None:
-        """One episode's decisions (L, C, FEATURES) and choices (L,), and its return."""
+    def add(
+        self,
+        features: NDArray[np.float32],
+        actions: NDArray[np.int64],
+        reward: float,
+        own: NDArray[np.float32] | None = None,
+    ) -> None:
+        """One episode's decisions (L, C, FEATURES) and choices (L,), its return (earned after the last
+        decision) and what each decision earns of its own (L,), if anything."""
         rows = (self.cursor + np.arange(len(actions))) % self.capacity
         self.features[rows], self.actions[rows] = features, actions
-        self.rewards[rows], self.last[rows] = 0.0, False
-        self.rewards[rows[-1]], self.last[rows[-1]] = reward, True
+        self.rewards[rows], self.last[rows] = 0.0 if own is None else own, False
+        self.rewards[rows[-1]] += reward
+        self.last[rows[-1]] = True
         self.chain[rows] = self.chains
         self.chains += 1
         self.cursor = int(rows[-1] + 1) % self.capacity

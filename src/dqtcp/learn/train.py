@@ -133,10 +133,15 @@ def new_learner(config: RunConfig) -> Learner:
 
 
 def load_learner(
-    folder: Path, symmetric_play: bool | None = None, scenario: Scenario | None = None, pilot: PilotName | None = None
+    folder: Path,
+    symmetric_play: bool | None = None,
+    scenario: Scenario | None = None,
+    pilot: PilotName | None = None,
+    plan_samples: int | None = None,
 ) -> tuple[RunConfig, Learner]:
     """A run's configuration and its trained learner, ready to act; ``symmetric_play`` (True or False)
-    and ``pilot`` (what flies an assign learner's plans) override how the run's greedy policy plays, which
+    ``pilot`` (what flies an assign learner's plans) and ``plan_samples`` (the plans it decodes to fly the
+    best) override how the run's greedy policy plays, which
     needs no retraining. With ``scenario`` the run's
     weights, unchanged, play that scenario instead (another team size, k, grid or target count): the
     configuration returned has it, and a network that cannot play it is refused with the reason."""
@@ -149,6 +154,8 @@ def load_learner(
         )
     if pilot is not None:
         config = dataclasses.replace(config, train=dataclasses.replace(config.train, pilot=pilot))
+    if plan_samples is not None:
+        config = dataclasses.replace(config, agent=dataclasses.replace(config.agent, plan_samples=plan_samples))
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
     if payload["config"] != (Path(folder) / "config.toml").read_text(encoding="utf-8"):
         raise CheckpointError(

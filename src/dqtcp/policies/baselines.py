@@ -6,6 +6,8 @@ scores them the same way.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,14 +51,23 @@ class PlacementPolicy:
     """
 
     def __init__(
-        self, scenario: Scenario, objective: str = "reward", rematch: bool = False, pilot: str = "step"
+        self,
+        scenario: Scenario,
+        objective: str = "reward",
+        rematch: bool = False,
+        pilot: str = "step",
+        placements: dict[bytes, NDArray[np.int64]] | None = None,
     ) -> None:
         self.scenario = scenario
         self.objective = objective
         self.rematch = rematch
         self.pilot: Pilot = make_pilot(scenario, pilot)
         self._goals: dict[bytes, NDArray[np.int64]] = {}
-        self._cells: dict[bytes, NDArray[np.int64]] = {}
+        self.placements: dict[bytes, NDArray[np.int64]] = {} if placements is None else placements
+        """The placement of each layout; ``placements`` shares them with another policy of the same
+        scenario and objective (say, one that flies them with another pilot)."""
+        self.program_seconds = 0.0
+        """CPU-seconds spent in the placement program, for decision-time tables."""
         self._options: dict[tuple[bytes, int], NDArray[np.int64]] = {}
 
     def goals(self, targets: NDArray[np.int64], uavs: NDArray[np.int64] | None = None) -> NDArray[np.int64]:
@@ -79,12 +90,16 @@ class PlacementPolicy:
     def _placement(self, targets: NDArray[np.int64]) -> NDArray[np.int64]:
         """The oracle's placement cells (n, 2) for one layout, solved once and kept."""
         key = targets.tobytes()
-        if key not in self._cells:
-            if len(self._cells) >= CACHED_LAYOUTS:
-                self._cells.clear()
+        if key not in self.placements:
+            if len(self.placements) >= CACHED_LAYOUTS:
+                self.placements.clear()
                 self._goals.clear()
-            self._cells[key] = np.array(best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64)
-        return self._cells[key]
+            started = time.process_time()
+            self.placements[key] = np.array(
+                best_placement(self.scenario, targets, self.objective).cells, dtype=np.int64
+            )
+            self.program_seconds += time.process_time() - started
+        return self.placements[key]
 
     def _covering(self, targets: NDArray[np.int64], goal: NDArray[np.int64]) -> NDArray[np.int64]:
         """The cells (c, 2) that cover every target ``goal`` covers, in the cover matrix's order."""
