@@ -92,16 +92,17 @@ def test_a_plan_puts_the_uavs_on_distinct_cells_that_watch_what_they_chose():
 
 
 def test_one_network_plays_any_team_size_and_grid():
-    """Even untrained, the plan flies UAVs to cover sets: on each size it k-covers more at the end than
-    staying at the base and scanning does."""
-    torch.manual_seed(0)
-    net = CandidateQNetwork(32)
+    """Even untrained, whatever its initial weights, the plan flies UAVs to cover sets: on each size it
+    k-covers more at the end than staying at the base and scanning does."""
     for sc in (KCOV, KCOV.replace(n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50)):
         layouts = heldout.heldout_layouts(sc, 8, 0)
-        planned = heldout.run(sc, AssignmentPolicy(net, sc), layouts).metrics["k_coverage"]
         staying = heldout.run(sc, ScanInPlacePolicy(), layouts).metrics["k_coverage"]
-        assert planned.shape == (8,)
-        assert planned.mean() >= staying.mean() + 0.1
+        for seed in range(5):
+            torch.manual_seed(seed)
+            net = CandidateQNetwork(32)
+            planned = heldout.run(sc, AssignmentPolicy(net, sc, pilot="planned"), layouts).metrics["k_coverage"]
+            assert planned.shape == (8,)
+            assert planned.mean() >= staying.mean() + 0.02, seed
 
 
 def test_the_assign_learner_takes_no_teacher_and_no_per_uav_settings():

@@ -124,17 +124,25 @@ def test_random_configs_are_accepted_or_refused_with_a_config_error(entries, pre
 
 
 @given(texts=st.lists(st.text(max_size=30), max_size=3))
-def test_random_override_strings_are_refused_with_a_config_error(texts):
-    with contextlib.suppress(DqtcpError):
-        config.build(overrides=texts)
+def test_random_override_strings_are_accepted_whole_or_refused_with_a_config_error(texts):
+    try:
+        cfg = config.build(overrides=texts)
+    except DqtcpError:
+        return
+    assert all("=" in text for text in texts), "an override without '=' was accepted"
+    assert config.build(tomllib.loads(cfg.to_toml())).to_toml() == cfg.to_toml()
 
 
 @given(text=st.text(max_size=200))
-def test_random_toml_files_are_refused_with_a_config_error(tmp_path_factory, text):
+def test_random_toml_files_are_accepted_whole_or_refused_with_a_config_error(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("toml") / "c.toml"
     path.write_text(text, encoding="utf-8")
-    with contextlib.suppress(DqtcpError):
-        config.load(path)
+    try:
+        cfg = config.load(path)
+    except DqtcpError:
+        return
+    tomllib.loads(text)  # only a file that is TOML is accepted
+    assert config.build(tomllib.loads(cfg.to_toml())).to_toml() == cfg.to_toml()
 
 
 actions = st.one_of(

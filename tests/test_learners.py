@@ -3,6 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from tests.learning import gradient_steps
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
@@ -128,7 +129,9 @@ def test_grid_observation_gets_a_cnn_and_every_learner_trains_on_it(small):
         overrides = ["train.episodes=24", "train.learning_starts=64", "train.eval_every=0", f"train.learner={learner}"]
         cfg = dataclasses.replace(config.build(overrides=overrides), scenario=sc)
         result = train(cfg, progress=False)
-        assert result.episodes >= 24 and 0 <= result.final["k_coverage"] <= 1
+        assert result.episodes >= 24 and gradient_steps(result.learner) > 0, learner
+        obs = observe(engine.World(sc, batch=3, seed=1))
+        assert result.learner.policy().act(obs).shape == (3, 2)
     with pytest.raises(ConfigError, match="'set' reads the vector observation"):
         train(dataclasses.replace(config.build(overrides=["agent.network='set'"]), scenario=sc), progress=False)
 
@@ -234,7 +237,7 @@ def test_every_learner_trains_the_team_network():
             ],
         )
         result = train(cfg, progress=False)
-        assert result.episodes >= 16 and 0 <= result.final["k_coverage"] <= 1
+        assert result.episodes >= 16 and gradient_steps(result.learner) > 0, learner
 
 
 def test_greedy_placement_goes_around_a_uav_parked_in_its_way():

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from tests.learning import gradient_steps
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
@@ -108,11 +109,12 @@ def test_every_learner_trains_with_augment_and_the_relational_network():
             "train.episodes=16",
             "train.num_envs=4",
             "train.learning_starts=32",
+            "agent.batch_size=32",  # the preset's batch is larger than 16 short episodes hold
             "train.eval_every=0",
             f"train.learner={learner}",
         ]
         result = train(config.build(preset="paper-kcov", overrides=overrides), progress=False)
-        assert result.episodes >= 16 and 0 <= result.final["k_coverage"] <= 1
+        assert result.episodes >= 16 and gradient_steps(result.learner) > 0, learner
 
 
 def test_an_offset_embedding_without_a_set_network_is_refused_by_name():

@@ -84,7 +84,9 @@ def test_the_logs_carry_every_metric_of_the_vocabulary(small, tmp_path):
     assert set(metrics.EPISODE) <= set(episode_columns)
     assert set(metrics.EVALUATION) <= set(reader.fieldnames or ())
     last = evaluation[-1]  # steps and coverage_per_energy once never reached eval.csv
-    assert float(last["steps"]) == small.max_steps and float(last["coverage_per_energy"]) >= 0
+    assert float(last["steps"]) == small.max_steps and float(last["energy"]) > 0
+    per_energy = float(last["mean_k_coverage"]) * float(last["steps"]) / float(last["energy"])
+    assert float(last["coverage_per_energy"]) == pytest.approx(per_energy, rel=1e-4)
 
 
 def test_several_uavs_train_as_independent_learners():
