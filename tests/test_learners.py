@@ -45,6 +45,7 @@ def quick(learner, *overrides):
     return dataclasses.replace(cfg, scenario=TWO)
 
 
+@pytest.mark.slow  # trains each of the four learners to a score
 @pytest.mark.parametrize("learner", ["independent", "shared", "vdn", "assign"])
 def test_each_learner_beats_random_play_at_k_coverage(learner):
     random = run_episodes(TWO, RandomPolicy(0), 300).summary()
@@ -270,6 +271,7 @@ def test_greedy_placement_passes_a_uav_flying_head_on_at_it():
     assert world.uav_pos[0].tolist() == [[0, 8], [0, 1]]
 
 
+@pytest.mark.slow  # 200 placement programs
 def test_greedy_placement_with_the_k_coverage_objective_reaches_the_oracle_on_held_out_layouts():
     from dqtcp.judge import heldout
 
