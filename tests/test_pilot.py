@@ -97,3 +97,20 @@ def test_placement_flown_by_the_planned_pilot_k_covers_what_the_step_pilot_misse
 def test_an_unknown_pilot_is_refused() -> None:
     with pytest.raises(ValueError, match="pilot must be one of"):
         PlacementPolicy(SCENARIOS["8 on 12x12"], pilot="teleport")
+
+
+def test_a_fresh_planned_pilot_flies_on_exactly_where_a_plan_was_followed():
+    """A resumed run's pilot keeps no plans: from the same cells and step it must choose what the pilot
+    that flew the first steps would have, so that the resumed episode is the same."""
+    sc = SCENARIOS["16 on 10x10"]
+    goals = np.stack([random_goals(sc, np.random.default_rng(seed)) for seed in range(3)])
+    first, world = PlannedPilot(sc), engine.World(sc, batch=3, seed=0)
+    for t in range(sc.max_steps):
+        obs = observe(world)
+        if t == 7:
+            resumed = PlannedPilot(sc)
+        actions = first.fly(obs, goals)
+        if t >= 7:
+            assert (resumed.fly(obs, goals) == actions).all(), t
+        world.step(actions)
+    assert (world.uav_pos == goals).all()

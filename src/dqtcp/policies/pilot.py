@@ -258,17 +258,25 @@ class PlannedPilot:
 
     def cells(self, here: NDArray[np.int64], goals: NDArray[np.int64], t: int) -> NDArray[np.int64]:
         """(max_steps + 1 - t, n, 2) every UAV's planned cell from step ``t`` on, from the cells ``here``
-        (n, 2): the plan made before where the UAVs are where it put them, else a new one."""
+        (n, 2): the plan made before where the UAVs are where it put them, else a new one. A plan is a
+        function of the cells and the step it starts from, so a policy restored mid-episode, which keeps
+        no plans, flies on exactly where the UAVs followed the plan made at the episode's start."""
         key = goals.tobytes()
         for start, cells in self._plans.get(key, ()):
             if start <= t < start + len(cells) - 1 and (cells[t - start] == here).all():
                 return cells[t - start :]
-        cells = plan_ways(self.scenario, here, goals, self.scenario.max_steps - t)
+        start, cells = t, plan_ways(self.scenario, here, goals, self.scenario.max_steps - t)
+        if t > 0:  # UAVs that flew the plan made from the start (a resumed run's) go on with it, exactly
+            first = plan_ways(
+                self.scenario, np.array(self.scenario.start_cells, dtype=np.int64), goals, self.scenario.max_steps
+            )
+            if (first[t] == here).all():
+                start, cells = 0, first
         if len(self._plans) >= CACHED_LAYOUTS:
             self._plans.clear()
         kept = self._plans.setdefault(key, [])
-        kept[:] = [*kept[-7:], (t, cells)]
-        return cells
+        kept[:] = [*kept[-7:], (start, cells)]
+        return cells[t - start :]
 
     def _actions(self, now: NDArray[np.int64], after: NDArray[np.int64], goals: NDArray[np.int64]) -> NDArray[np.int64]:
         delta = after - now
