@@ -191,6 +191,7 @@ TEACHER = ("train.teacher=placement", "train.teacher_share=0.5", "train.teacher_
         ("vdn", TEACHER),
         ("vdn", (*TEACHER, "train.teacher_advice=true")),
         ("assign", ("train.learning_starts=40",)),
+        ("assign", ("train.learning_starts=40", "train.pilot=planned", "agent.plan_credit=1.0")),
     ],
 )
 def test_multi_uav_learners_resume_exactly(learner, extra, tmp_path):
