@@ -231,6 +231,7 @@ def test_every_learner_trains_the_team_network():
                 "train.episodes=16",
                 "train.num_envs=4",
                 "train.learning_starts=16",
+                "agent.batch_size=16",  # the preset's batch is larger than 16 short episodes hold
                 "train.eval_every=0",
                 f"train.learner={learner}",
                 "agent.network=team",
