@@ -15,7 +15,6 @@ Writes ``benchmarks/results/team_sizes.md``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import re
 import time
 from pathlib import Path
@@ -35,21 +34,11 @@ COMBINATIONS = [  # n, k, m, width = height, max_steps
 
 
 def zero_shot(run: Path, scenario: Any) -> Any:
-    """The greedy policy of ``run``'s learned weights on another scenario, unchanged."""
-    from dqtcp import config
-    from dqtcp.learn.learners import make_learner
-    from dqtcp.rundir import checkpoints
+    """The greedy policy of ``run``'s learned weights on another scenario, unchanged (refused, with the
+    reason, for a network tied to its team or grid)."""
+    from dqtcp.learn.train import load_learner
 
-    trained = config.load(run / "config.toml")
-    state = checkpoints.load(run / checkpoints.NAME)["state"]
-    learner: Any = make_learner(dataclasses.replace(trained, scenario=scenario), seed=0)
-    if trained.train.learner == "assign":
-        learner.online.load_state_dict(state["online"])
-    elif trained.agent.network == "team" and trained.train.learner == "shared":
-        learner.agent.online.load_state_dict(state["agents"][0]["online"])
-    else:
-        raise SystemExit(f"{run}: the run must use train.learner = 'assign', or 'shared' with agent.network = 'team'")
-    return learner.policy()
+    return load_learner(run, scenario=scenario)[1].policy()
 
 
 def recipe_of(run: Path) -> str:

@@ -100,17 +100,14 @@ def _picture(text: str) -> Path:
     return path
 
 
-def _scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", help=f"base preset ({', '.join(PRESETS)}); default paper-single or the config's")
-    p.add_argument("--config", type=Path, help="TOML config file with [scenario], [agent] and [train] tables")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a setting, e.g. radius=5 or agent.lr=0.001 (repeatable)",
-    )
+def _scenario_args(
+    p: argparse.ArgumentParser,
+    changes: str = "override a setting, e.g. radius=5 or agent.lr=0.001 (repeatable)",
+    base: str = "",
+) -> None:
+    p.add_argument("--preset", help=f"{base}base preset ({', '.join(PRESETS)}); default paper-single or the config's")
+    p.add_argument("--config", type=Path, help=f"{base}TOML config file with [scenario], [agent] and [train] tables")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=changes)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -154,17 +151,12 @@ def parser() -> argparse.ArgumentParser:
         help="score a baseline instead of a run: the greedy placement heuristic, scan in place or random play, "
         "on the scenario of --preset, --config and --set",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="change the scenario, e.g. n_uavs=32 (repeatable): a run's weights play it unchanged; a grid of "
-        "another size moves a centred base to its centre, and new target counts or grids draw random layouts",
+    _scenario_args(
+        p,
+        "change the scenario, e.g. n_uavs=32 (repeatable): a run's weights play it unchanged; a grid of another "
+        "size moves a centred base to its centre, and new target counts or grids draw random layouts",
+        base="with --policy: ",
     )
-    p.add_argument("--preset", help="with --policy: the base preset")
-    p.add_argument("--config", type=Path, help="with --policy: a TOML config file whose scenario to play")
     p.add_argument(
         "--pilot",
         choices=("step", "planned"),
