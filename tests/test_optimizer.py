@@ -68,3 +68,31 @@ def test_training_never_imports_torch_dynamo():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_without_the_private_kernels_torch_optim_steps_and_checkpoints_still_swap(monkeypatch):
+    """A torch without ``_fused_adam_`` and the foreach kernels gets torch.optim.Adam's own steps and
+    clip_grad_norm_'s, with the same checkpoint format as the fast path."""
+    from dqtcp.learn import optimizer
+
+    monkeypatch.setattr(optimizer, "KERNELS", False)
+    ours, theirs = _net(), _net()
+    ours_opt = Adam(ours.parameters(), lr=1e-3)
+    torch_opt = torch.optim.Adam(theirs.parameters(), lr=1e-3)
+    gen = torch.Generator().manual_seed(2)
+    for t in range(20):
+        x, y = torch.randn(16, 7, generator=gen), torch.randn(16, 6, generator=gen)
+        if t == 10:
+            ours_opt.lr = torch_opt.param_groups[0]["lr"] = 3e-4
+        for net, opt in ((ours, ours_opt), (theirs, torch_opt)):
+            opt.zero_grad()
+            ((net(x) - y) ** 2).mean().backward()
+            (clip_grad_norm if net is ours else torch.nn.utils.clip_grad_norm_)(net.parameters(), 1.0)
+            opt.step()
+    assert all(torch.equal(p, q) for p, q in zip(ours.parameters(), theirs.parameters()))
+    saved = ours_opt.state_dict()
+    assert saved["param_groups"][0]["lr"] == 3e-4
+    monkeypatch.setattr(optimizer, "KERNELS", True)
+    fast = Adam(copy.deepcopy(ours).parameters(), lr=1.0)
+    fast.load_state_dict(saved)
+    assert fast.lr == 3e-4 and torch.equal(fast.state[0]["exp_avg"], saved["state"][0]["exp_avg"])

@@ -6,6 +6,10 @@ grouping of tensors by device, and the import of ``torch._dynamo`` that its firs
 (1-2 s, a tenth of a default paper-single run). :class:`Adam` calls the fused kernel
 ``torch.optim.Adam(fused=True)`` calls, in the same order, and keeps its ``state_dict`` format, so the
 numbers are bit-identical and checkpoints of either load into the other.
+
+Those kernels are torch's private API (tested here on torch 2.13). Where a torch lacks them, :class:`Adam`
+steps through ``torch.optim.Adam`` itself and clipping through ``clip_grad_norm_``: the same checkpoints,
+the cost of torch.optim (tests force this path).
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from torch import nn
 
 BETAS = (0.9, 0.999)
 EPS = 1e-8
+KERNELS = all(hasattr(torch, name) for name in ("_fused_adam_", "_foreach_add_", "_foreach_norm", "_foreach_mul_"))
+"""Whether this torch has the private kernels the fast path calls; without them torch.optim steps."""
 
 
 class Adam:
@@ -31,6 +37,7 @@ class Adam:
         self.params = list(params)
         self.lr = lr
         self.state: dict[int, dict[str, torch.Tensor]] = {}
+        self._torch = None if KERNELS else torch.optim.Adam(self.params, lr=lr, betas=BETAS, eps=EPS)
 
     def zero_grad(self) -> None:
         for p in self.params:
@@ -39,6 +46,10 @@ class Adam:
     @torch.no_grad()
     def step(self) -> None:
         """One Adam step on every parameter that has a gradient."""
+        if self._torch is not None:
+            self._torch.param_groups[0]["lr"] = self.lr
+            self._torch.step()
+            return
         params: list[torch.Tensor] = []
         grads: list[torch.Tensor] = []
         avgs: list[torch.Tensor] = []
@@ -82,6 +93,9 @@ class Adam:
 
     def state_dict(self) -> dict[str, Any]:
         """``torch.optim.Adam(fused=True)``'s format: tensors and plain containers."""
+        if self._torch is not None:
+            self._torch.param_groups[0]["lr"] = self.lr
+            return self._torch.state_dict()
         group = {
             "lr": self.lr,
             "betas": BETAS,
@@ -121,12 +135,18 @@ class Adam:
             }
         self.state = state
         self.lr = float(groups[0]["lr"])
+        if self._torch is not None:
+            self._torch.load_state_dict(saved)
 
 
 @torch.no_grad()
 def clip_grad_norm(params: Iterable[nn.Parameter], max_norm: float) -> None:
     """``torch.nn.utils.clip_grad_norm_`` on CPU tensors, with its operations and numbers, without
     its per-call grouping."""
+    params = list(params)
+    if not KERNELS:
+        torch.nn.utils.clip_grad_norm_(params, max_norm)
+        return
     grads = [p.grad for p in params if p.grad is not None]
     if not grads:
         return
