@@ -107,3 +107,23 @@ def test_what_a_run_cannot_play_is_refused_in_one_line(independent_run, capsys, 
 def test_evaluate_needs_a_run_or_a_baseline(capsys):
     assert main(["evaluate"]) == 2
     assert "--policy" in capsys.readouterr().err
+
+
+def test_a_swarm_too_large_for_memory_is_refused_before_it_is_played(capsys):
+    huge = ["--set", "n_uavs=1000", "--set", "k=1", "--set", "width=2000", "--set", "height=2000"]
+    huge += ["--set", "n_targets=1000", "--episodes", "100000", "--layouts", "random"]
+    assert main(["evaluate", "--policy", "random", "--preset", "paper-kcov", *huge]) == 2
+    err = capsys.readouterr().err
+    assert "'--episodes'" in err and "GiB" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_play_estimate_grows_with_the_team_and_refuses_by_name():
+    from dqtcp.errors import ConfigError
+    from dqtcp.learn.memory import check_play_memory, play_memory
+    from dqtcp.world.scenario import Scenario
+
+    small, large = Scenario(n_uavs=4, k=2), Scenario(n_uavs=64, k=3, n_targets=120, width=64, height=64)
+    assert play_memory(large, 50) > 100 * play_memory(small, 50)
+    check_play_memory(large, 50, available=2**34)
+    with pytest.raises(ConfigError, match="--episodes"):
+        check_play_memory(large, 50, available=play_memory(large, 50))

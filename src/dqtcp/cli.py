@@ -393,8 +393,10 @@ def _report(result: TrainResult, out: Path) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.learn.memory import check_play_memory
 
     scenario, policy, symmetric = _evaluated(args)
+    check_play_memory(scenario, args.episodes)
     if args.episode_optimum and scenario.n_uavs == 1:
         raise ConfigError("--episode-optimum", "is for teams; one UAV is always scored against its exact optimum")
     if args.layouts == "heldout" or args.layouts_file is not None:

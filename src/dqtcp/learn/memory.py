@@ -16,6 +16,7 @@ from dqtcp.errors import ConfigError
 from dqtcp.learn.decisions import FEATURES, candidate_cap
 from dqtcp.policies.protocol import index_shape
 from dqtcp.world.observation import obs_shape
+from dqtcp.world.scenario import Scenario
 
 
 def rows_for(capacity: int, width: int) -> int:
@@ -68,6 +69,27 @@ def check_memory(config: RunConfig, available: int | None = None) -> None:
             "train.buffer_size",
             f"the run needs about {need / gib:.1f} GiB of memory (replay and observations); this machine has "
             f"{have / gib:.1f} GiB: lower train.buffer_size or train.num_envs",
+        )
+
+
+def play_memory(scenario: Scenario, episodes: int) -> int:
+    """Bytes that playing ``episodes`` worlds side by side holds at its largest: a few copies of every
+    UAV's observation, and the engine's (world, UAV, target) distance table of a step."""
+    observations = episodes * scenario.n_uavs * int(np.prod(obs_shape(scenario))) * 4
+    return 4 * observations + 3 * episodes * scenario.n_uavs * scenario.n_targets * 8
+
+
+def check_play_memory(scenario: Scenario, episodes: int, available: int | None = None) -> None:
+    """A ConfigError naming ``--episodes``, before anything is allocated, when that many worlds of
+    ``scenario`` would not fit in this machine's memory."""
+    have = machine_memory() if available is None else available
+    need = play_memory(scenario, episodes)
+    if have > 0 and need > 0.8 * have:
+        gib = 2.0**30
+        raise ConfigError(
+            "--episodes",
+            f"{episodes:,} episodes of {scenario.n_uavs} UAVs and {scenario.n_targets} targets side by side need "
+            f"about {need / gib:.1f} GiB of memory; this machine has {have / gib:.1f} GiB: ask for fewer",
         )
 
 
