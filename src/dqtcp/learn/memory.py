@@ -61,15 +61,13 @@ def memory_needed(config: RunConfig) -> int:
 def check_memory(config: RunConfig, available: int | None = None) -> None:
     """A ConfigError, before anything is allocated or written, when the run would need more memory
     than the machine has (the replay's arrays are mapped lazily, so it would fail only when full)."""
-    have = machine_memory() if available is None else available
-    need = memory_needed(config)
-    if have > 0 and need > 0.8 * have:
-        gib = 2.0**30
-        raise ConfigError(
-            "train.buffer_size",
-            f"the run needs about {need / gib:.1f} GiB of memory (replay and observations); this machine has "
-            f"{have / gib:.1f} GiB: lower train.buffer_size or train.num_envs",
-        )
+    _refuse_beyond(
+        memory_needed(config),
+        available,
+        "train.buffer_size",
+        "the run needs about {need} of memory (replay and observations); this machine has {have}: "
+        "lower train.buffer_size or train.num_envs",
+    )
 
 
 def play_memory(scenario: Scenario, episodes: int) -> int:
@@ -82,15 +80,22 @@ def play_memory(scenario: Scenario, episodes: int) -> int:
 def check_play_memory(scenario: Scenario, episodes: int, available: int | None = None) -> None:
     """A ConfigError naming ``--episodes``, before anything is allocated, when that many worlds of
     ``scenario`` would not fit in this machine's memory."""
+    _refuse_beyond(
+        play_memory(scenario, episodes),
+        available,
+        "--episodes",
+        f"{episodes:,} episodes of {scenario.n_uavs} UAVs and {scenario.n_targets} targets side by side need "
+        "about {need} of memory; this machine has {have}: ask for fewer",
+    )
+
+
+def _refuse_beyond(need: int, available: int | None, key: str, message: str) -> None:
+    """A ConfigError on ``key`` when ``need`` bytes pass 80% of the machine's memory (``message`` gets
+    both sizes in GiB as ``{need}`` and ``{have}``)."""
     have = machine_memory() if available is None else available
-    need = play_memory(scenario, episodes)
     if have > 0 and need > 0.8 * have:
         gib = 2.0**30
-        raise ConfigError(
-            "--episodes",
-            f"{episodes:,} episodes of {scenario.n_uavs} UAVs and {scenario.n_targets} targets side by side need "
-            f"about {need / gib:.1f} GiB of memory; this machine has {have / gib:.1f} GiB: ask for fewer",
-        )
+        raise ConfigError(key, message.format(need=f"{need / gib:.1f} GiB", have=f"{have / gib:.1f} GiB"))
 
 
 def machine_memory() -> int:
