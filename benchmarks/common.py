@@ -95,3 +95,11 @@ def rates_table(unit: str, ours: str, theirs: str, rows: Sequence[tuple[int, Rat
     for n, (bw, bc), (sw, sc) in rows:
         lines.append(f"| {n:,} | {bw:,.0f} | {bc:,.0f} | {sw:,.0f} | {sc:,.0f} | {bw / sw:.0f}x |")
     return "\n".join(lines)
+
+
+def sized(base: Any, n: int, k: int, m: int, size: int, steps: int) -> Any:
+    """``base`` with n UAVs, k, m targets on a size x size grid and episodes of ``steps``, the base at the
+    grid's centre: one rung of a ladder of team sizes."""
+    return base.replace(
+        n_uavs=n, k=k, n_targets=m, width=size, height=size, max_steps=steps, base=(size // 2, size // 2)
+    )

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS, interval
+from benchmarks.common import RESULTS, interval, sized
 from benchmarks.team_sizes import recipe_of, zero_shot
 
 REPORT = RESULTS / "swarm.md"
@@ -54,12 +54,6 @@ class Timed:
         return out
 
 
-def rung_scenario(base: Any, n: int, k: int, m: int, size: int, steps: int) -> Any:
-    return base.replace(
-        n_uavs=n, k=k, n_targets=m, width=size, height=size, max_steps=steps, base=(size // 2, size // 2)
-    )
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="*", help="run folders of the assign learner (seeds as NAME-SEED)")
@@ -88,15 +82,14 @@ def main() -> None:
     for n, k, m, size, steps in LADDER:
         if args.rungs and n not in args.rungs:
             continue
-        sc = rung_scenario(base, n, k, m, size, steps)
+        sc = sized(base, n, k, m, size, steps)
         count = args.largest if n >= 64 else args.layouts
         layouts = heldout.heldout_layouts(sc, count, args.seed)
         policies: dict[str, list[Any]] = {name: [zero_shot(run, sc) for run in runs] for name, runs in recipes.items()}
         step = PlacementPolicy(sc, "k_coverage")  # solves each layout's placement program once for both
+        planned = PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
         policies["greedy placement, step pilot"] = [step]
-        policies["greedy placement, planned pilot"] = [
-            PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
-        ]
+        policies["greedy placement, planned pilot"] = [planned]
         policies["scan in place"] = [ScanInPlacePolicy()]
         policies["random"] = [RandomPolicy(0)]
         for name, seeds in policies.items():
@@ -108,8 +101,8 @@ def main() -> None:
                 assert ratio is not None
                 ratios.append(float(ratio.mean()))
                 returns.append(float(episodes.metrics["return"].mean()))
-                programs = step.program_seconds if isinstance(policy, PlacementPolicy) else 0.0
-                seconds.append((timed.cpu + (programs if policy is not step else 0.0)) / count)
+                shared = step.program_seconds if policy is planned else 0.0  # the programs it did not solve
+                seconds.append((timed.cpu + shared) / count)
             label = f"{name} (zero-shot)" if name in recipes else name
             rows.append(
                 (

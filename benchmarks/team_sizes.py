@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, interval
+from benchmarks.common import RESULTS, interval, sized
 
 REPORT = RESULTS / "team_sizes.md"
 COMBINATIONS = [  # n, k, m, width = height, max_steps
@@ -65,9 +65,7 @@ def main() -> None:
         recipes.setdefault(recipe_of(run), []).append(run)
     rows = []
     for n, k, m, size, steps in COMBINATIONS:
-        sc = trained.replace(
-            n_uavs=n, k=k, n_targets=m, width=size, height=size, max_steps=steps, base=(size // 2, size // 2)
-        )
+        sc = sized(trained, n, k, m, size, steps)
         layouts = heldout.heldout_layouts(sc, args.layouts, args.seed)
         policies: dict[str, list[Any]] = {name: [zero_shot(run, sc) for run in runs] for name, runs in recipes.items()}
         policies.update(

@@ -31,11 +31,9 @@ def actions_of(ways: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 def random_goals(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    free = (
-        np.argwhere(scenario.no_fly_mask is None or ~scenario.no_fly_mask) if scenario.no_fly_mask is not None else None
-    )
-    if free is None:
-        free = np.argwhere(np.ones((scenario.width, scenario.height), dtype=bool))
+    """n distinct cells outside no-fly zones."""
+    mask = scenario.no_fly_mask
+    free = np.argwhere(np.ones((scenario.width, scenario.height), dtype=bool) if mask is None else ~mask)
     return free[rng.choice(len(free), scenario.n_uavs, replace=False)]
 
 
@@ -81,7 +79,7 @@ def test_placement_flown_by_the_planned_pilot_k_covers_what_the_step_pilot_misse
     sc = Scenario(n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50, layout="random")
     layouts = heldout.heldout_layouts(sc, 10, 2026)
     step = PlacementPolicy(sc, "k_coverage")
-    planned = PlacementPolicy(sc, "k_coverage", pilot="planned")
+    planned = PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
     ratios = {}
     for name, policy in (("step", step), ("planned", planned)):
         episodes = heldout.run(sc, policy, layouts, seed=2026)

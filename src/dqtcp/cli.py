@@ -452,7 +452,7 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
     if args.symmetric_play is not None:
         raise DqtcpError("--symmetric-play is how a run's greedy policy plays; give a run folder")
     base = config_mod.load(args.config, preset=args.preset).scenario
-    scenario = config_mod.scenario_with(base, args.overrides, random_layouts).replace(observe_nearest=0)
+    scenario = config_mod.scenario_with(base, args.overrides, random_layouts).full_view  # baselines read the layout
     if args.policy == "placement":
         return scenario, PlacementPolicy(scenario, scenario.objective, pilot=args.pilot or "step"), False
     if args.pilot is not None:

@@ -63,11 +63,10 @@ class PlacementPolicy:
         self.rematch = rematch
         self.pilot: Pilot = make_pilot(scenario, pilot)
         self._goals: dict[bytes, NDArray[np.int64]] = {}
+        # Each layout's placement; ``placements`` shares them with another policy of the same scenario and
+        # objective (one that flies them with another pilot, say), so the program is solved once for both.
         self.placements: dict[bytes, NDArray[np.int64]] = {} if placements is None else placements
-        """The placement of each layout; ``placements`` shares them with another policy of the same
-        scenario and objective (say, one that flies them with another pilot)."""
-        self.program_seconds = 0.0
-        """CPU-seconds spent in the placement program, for decision-time tables."""
+        self.program_seconds = 0.0  # CPU-seconds in the placement program, for decision-time tables
         self._options: dict[tuple[bytes, int], NDArray[np.int64]] = {}
 
     def goals(self, targets: NDArray[np.int64], uavs: NDArray[np.int64] | None = None) -> NDArray[np.int64]:

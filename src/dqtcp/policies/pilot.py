@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from dqtcp.policies.placement import rewards_grow_with_coverage
 from dqtcp.world import engine
 from dqtcp.world.observation import GRID_CHANNELS, VectorLayout, decode
 from dqtcp.world.scenario import Scenario
@@ -222,20 +223,18 @@ def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.f
 class PlannedPilot:
     """Plans every UAV's whole way at once, so that no move it makes is blocked (prioritised planning).
 
-    UAVs are planned one after another: first those already on their goals (they keep them), then the
-    farthest from their goals. Each takes the earliest way to its goal, found by a breadth-first search
-    in space and time through a table of the cells the UAVs planned before it hold at each step, under
-    the engine's blocking rule: a move needs its cell free now and after. A UAV parks on its goal only
-    where no earlier way passes through it later, and waits scanning (staying, where rewards do not grow
-    with coverage). One that cannot reach its goal in the episode gets as near as it can. Where the UAVs
+    UAVs are planned one after another (the order is :func:`plan_ways`'s). Each takes the earliest way
+    to its goal, found by a breadth-first search in space and time through a table of the cells the UAVs
+    planned before it hold at each step, under the engine's blocking rule: a move needs its cell free
+    now and after. A UAV parks on its goal only where no earlier way passes through it later, and waits
+    scanning (staying, where rewards do not grow with coverage). One that cannot reach its goal in the
+    episode gets as near as it can. Where the UAVs
     are not where the plan put them (another pilot flew them, or the plan was made for other goals), it
     plans again from where they are. With batteries it flies as :class:`StepPilot` does (recharging is
     not planned).
     """
 
     def __init__(self, scenario: Scenario) -> None:
-        from dqtcp.policies.placement import rewards_grow_with_coverage
-
         self.scenario = scenario
         self.steps = StepPilot(scenario)
         self.wait = engine.SCAN if rewards_grow_with_coverage(scenario) else engine.STAY
@@ -265,13 +264,10 @@ class PlannedPilot:
         for start, cells in self._plans.get(key, ()):
             if start <= t < start + len(cells) - 1 and (cells[t - start] == here).all():
                 return cells[t - start :]
-        start, cells = t, plan_ways(self.scenario, here, goals, self.scenario.max_steps - t)
-        if t > 0:  # UAVs that flew the plan made from the start (a resumed run's) go on with it, exactly
-            first = plan_ways(
-                self.scenario, np.array(self.scenario.start_cells, dtype=np.int64), goals, self.scenario.max_steps
-            )
-            if (first[t] == here).all():
-                start, cells = 0, first
+        sc = self.scenario
+        start, cells = 0, plan_ways(sc, np.array(sc.start_cells, dtype=np.int64), goals, sc.max_steps)
+        if not (cells[t] == here).all():  # only UAVs that flew the plan from the start (a resumed run's) go on with it
+            start, cells = t, plan_ways(sc, here, goals, sc.max_steps - t)
         if len(self._plans) >= CACHED_LAYOUTS:
             self._plans.clear()
         kept = self._plans.setdefault(key, [])
