@@ -259,9 +259,16 @@ def test_sampled_plans_fly_the_one_that_k_covers_most():
 
 
 def test_plan_settings_are_checked_by_name():
+    assign = ["train.learner=assign", "train.teacher=none"]
     for key, value in (("plan_samples", 0), ("plan_temperature", 0), ("plan_credit", -1)):
         with pytest.raises(ConfigError, match=rf"agent\.{key}"):
+            config.build(preset="paper-kcov", overrides=[*assign, f"agent.{key}={value}"])
+    for key, value in (("plan_samples", 4), ("plan_temperature", 0.1), ("plan_credit", 1.0)):
+        with pytest.raises(ConfigError, match=rf"agent\.{key}.*assign learner"):  # a setting that would do nothing
             config.build(preset="paper-kcov", overrides=[f"agent.{key}={value}"])
+    with pytest.raises(ConfigError, match=r"train\.pilot"):
+        config.build(preset="paper-kcov", overrides=["train.pilot=planned", "train.teacher=none"])
+    config.build(preset="paper-kcov", overrides=["train.pilot=planned", "train.teacher=placement"])
 
 
 def test_decisions_keep_their_own_rewards_and_the_last_the_return():

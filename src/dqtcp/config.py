@@ -369,6 +369,19 @@ class RunConfig:
                 PER_AGENT,
                 "the assign learner has one network for the team; per-UAV settings do not apply",
             )
+        else:
+            for key, unset in (("plan_credit", 0.0), ("plan_samples", 1), ("plan_temperature", 0.02)):
+                require(
+                    getattr(self.agent, key) == unset,
+                    f"agent.{key}",
+                    f"is for the assign learner's plans; train.learner is {learner!r}",
+                )
+            require(
+                self.train.pilot == "step" or self.train.teacher != "none",
+                "train.pilot",
+                f"flies the assign learner's plans and the placement teacher's; train.learner is {learner!r} "
+                "with no teacher",
+            )
         if learner == "vdn":
             for i, own in enumerate(self.agents):
                 changed = [
