@@ -61,6 +61,16 @@ def is_action(space: spaces.Space[Any], action: Any) -> bool:
     return space.contains(action)
 
 
+def check_seed(seed: Any) -> None:
+    """A DqtcpError naming ``seed`` unless it is None or a whole number >= 0 (what numpy's generators take)."""
+    if seed is None:
+        return
+    if not isinstance(seed, int | np.integer):
+        raise DqtcpError(f"seed must be a whole number >= 0 or None, got {seed!r} ({type(seed).__name__})")
+    if seed < 0:
+        raise DqtcpError(f"seed must be a whole number >= 0 or None, got {seed}")
+
+
 class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     """One UAV over a grid of static targets, rewarded for covering them (DQTCP, docs/semantics.md).
 
@@ -134,6 +144,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        check_seed(seed)
         super().reset(seed=seed)
         self._world.rng = self.np_random
         self._world.reset()

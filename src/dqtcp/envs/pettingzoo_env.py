@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import functools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -10,7 +10,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from dqtcp.envs.gym_env import is_action, resolve_scenario, step_info
+from dqtcp.envs.gym_env import check_seed, is_action, resolve_scenario, step_info
 from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.errors import DqtcpError
 from dqtcp.world import engine, observation
@@ -55,6 +55,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         self._render = RenderSlot(render_mode, RENDER_FPS)
         self.render_mode = render_mode
         self.possible_agents = [f"uav_{i}" for i in range(self.scenario.n_uavs)]
+        self._known = frozenset(self.possible_agents)
         self.agents: list[str] = []
         low, high = observation.obs_bounds(self.scenario)
         self._obs_space = spaces.Box(low, high, dtype=np.float32)
@@ -65,13 +66,17 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         self._world = engine.World(self.scenario, batch=1, rng=self._rng)
         self._last: engine.StepResult | None = None
 
-    @functools.cache  # noqa: B019 - the same space object on every call, as PettingZoo asks
     def observation_space(self, agent: str) -> spaces.Box:
-        return self._obs_space
+        self._check_agent(agent)
+        return self._obs_space  # the same object on every call, as PettingZoo asks
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
+        self._check_agent(agent)
         return self._act_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._known:
+            raise DqtcpError(f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}")
 
     @property
     def world(self) -> engine.World:
@@ -81,6 +86,7 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        check_seed(seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._world.rng = self._rng
@@ -98,6 +104,10 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     ]:
         if not self.agents:
             raise DqtcpError("step() called on a finished episode; call reset() first")
+        if not isinstance(actions, Mapping):
+            raise DqtcpError(
+                f"actions must be a dict from agent to action, as {{'uav_0': 4, ...}}; got {type(actions).__name__}"
+            )
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise DqtcpError(f"no action for {', '.join(missing)}; every live UAV acts each step")

@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from dqtcp.envs.gym_env import resolve_scenario
+from dqtcp.envs.gym_env import check_seed, resolve_scenario
 from dqtcp.errors import ConfigError, DqtcpError
 from dqtcp.world import engine, observation
 from dqtcp.world.scenario import Scenario
@@ -72,6 +72,7 @@ class TargetCoverageVectorEnv(VectorEnv):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         if isinstance(seed, list):
             raise DqtcpError("the batched environment takes one seed for all its worlds, not a list")
+        check_seed(seed)
         super().reset(seed=seed)
         if self._world is None or seed is not None:
             self._world = engine.World(self.scenario, batch=self.num_envs, rng=self.np_random)
@@ -84,10 +85,11 @@ class TargetCoverageVectorEnv(VectorEnv):
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         world = self.world
         actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,) or not self.action_space.contains(actions.astype(np.int64)):
+        whole = np.issubdtype(actions.dtype, np.integer)  # as the single env, which refuses floats
+        if actions.shape != (self.num_envs,) or not whole or not self.action_space.contains(actions.astype(np.int64)):
             raise DqtcpError(
                 f"actions must be {self.num_envs} integers in [0, 5] ({', '.join(engine.ACTIONS)}), "
-                f"got shape {actions.shape}"
+                f"got {actions.dtype} of shape {actions.shape}"
             )
         result = world.step(actions.astype(np.int64)[:, None])
         info = self._info(result)
