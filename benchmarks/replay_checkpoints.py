@@ -24,11 +24,11 @@ import torch
 
 from benchmarks.common import RESULTS, Stopwatch
 from dqtcp import config as config_mod
+from dqtcp.files import atomic_write
 from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.replay import ReplayBuffer
 from dqtcp.rundir.checkpoints import tensors
 from dqtcp.rundir.replay_files import ReplayFiles
-from dqtcp.rundir.runs import atomic_write
 
 EXAMPLES = Path(__file__).parent.parent / "src" / "dqtcp" / "examples"
 

@@ -1,4 +1,4 @@
-"""dqtcp's layers import one way only: errors <- settings <- world <- config <- policies <- {envs, judge} <- rundir
+"""dqtcp's layers import one way only: {errors, files} <- settings <- world <- config <- policies <- {envs, judge} <- rundir
 <- learn <- experiments <- cli.
 
 Every import counts, function-level and TYPE_CHECKING ones included, so no layer reaches up by hiding an
@@ -18,6 +18,7 @@ PACKAGE = Path(dqtcp.__file__).parent
 RANK = {
     "errors": 0,
     "version": 0,
+    "files": 0,
     "settings": 1,
     "world": 2,
     "config": 3,

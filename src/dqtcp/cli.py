@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from dqtcp import config as config_mod
 from dqtcp import settings
 from dqtcp.errors import ConfigError, DqtcpError, RunError, TrainingInterrupted
+from dqtcp.files import atomic_write
 from dqtcp.version import __version__
 from dqtcp.world import metrics
 from dqtcp.world.scenario import PRESET_NOTES, PRESETS
@@ -88,9 +89,16 @@ _seconds = _number(0.1, 86400)
 """A solver's time limit."""
 
 
+def _path(text: str) -> Path:
+    """An argparse type: a path the system can take (no NUL character, which no file name holds)."""
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text[:200]!r} holds a NUL character, which no file name can")
+    return Path(text)
+
+
 def _picture(text: str) -> Path:
     """An argparse type: a .gif (an episode) or .png (a still) file to write, in a folder that exists."""
-    path = Path(text)
+    path = _path(text)
     if path.suffix.lower() not in (".gif", ".png"):
         raise argparse.ArgumentTypeError(f"must name a .gif file (or a .png with --frame), got {text[:200]!r}")
     if path.is_dir():
@@ -106,7 +114,7 @@ def _scenario_args(
     base: str = "",
 ) -> None:
     p.add_argument("--preset", help=f"{base}base preset ({', '.join(PRESETS)}); default paper-single or the config's")
-    p.add_argument("--config", type=Path, help=f"{base}TOML config file with [scenario], [agent] and [train] tables")
+    p.add_argument("--config", type=_path, help=f"{base}TOML config file with [scenario], [agent] and [train] tables")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=changes)
 
 
@@ -128,11 +136,11 @@ def parser() -> argparse.ArgumentParser:
         choices=settings.choices(config_mod.TrainConfig, "learner"),
         help="multi-UAV learner (same as --set train.learner=L)",
     )
-    p.add_argument("--out", type=Path, help="run folder to write (default runs/PRESET-seedS)")
+    p.add_argument("--out", type=_path, help="run folder to write (default runs/PRESET-seedS)")
     p.add_argument("--force", action="store_true", help="replace the run folder if it exists")
     p.add_argument(
         "--resume",
-        type=Path,
+        type=_path,
         metavar="DIR",
         help="go on with the run in DIR from its last checkpoint, exactly (its settings come from DIR)",
     )
@@ -144,7 +152,7 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES["evaluate"],
         formatter_class=fmt,
     )
-    p.add_argument("run", type=Path, nargs="?", help="run folder written by dqtcp train (or a baseline: --policy)")
+    p.add_argument("run", type=_path, nargs="?", help="run folder written by dqtcp train (or a baseline: --policy)")
     p.add_argument(
         "--policy",
         choices=BASELINES,
@@ -183,7 +191,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--layouts-file",
-        type=Path,
+        type=_path,
         help="score the layouts of a file instead (TOML layouts = [[[x, y], ...], ...] or JSON)",
     )
     p.add_argument(
@@ -193,7 +201,7 @@ def parser() -> argparse.ArgumentParser:
         default=12345,
         help="seed of the random or held-out layouts (default 12345)",
     )
-    p.add_argument("--out", type=Path, help="folder for heldout.png and heldout.csv (default: the run folder)")
+    p.add_argument("--out", type=_path, help="folder for heldout.png and heldout.csv (default: the run folder)")
     p.add_argument(
         "--episode-optimum",
         action="store_true",
@@ -237,7 +245,7 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument(
-        "run", type=Path, nargs="?", help="run folder (its greedy policy); omit to render a baseline on a preset"
+        "run", type=_path, nargs="?", help="run folder (its greedy policy); omit to render a baseline on a preset"
     )
     _scenario_args(p)
     p.add_argument(
@@ -275,8 +283,8 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES["plot"],
         formatter_class=fmt,
     )
-    p.add_argument("runs", type=Path, nargs="+", help="run folders (several: mean and 95%% band over them)")
-    p.add_argument("--out", type=Path, help="folder for the figures (default: the run folder, or ./plots for several)")
+    p.add_argument("runs", type=_path, nargs="+", help="run folders (several: mean and 95%% band over them)")
+    p.add_argument("--out", type=_path, help="folder for the figures (default: the run folder, or ./plots for several)")
     p.add_argument("--format", choices=("png", "svg"), default="png", help="image format (default png)")
 
     p = sub.add_parser(
@@ -285,11 +293,11 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES["sweep"],
         formatter_class=fmt,
     )
-    p.add_argument("file", type=Path, help="sweep file (TOML: preset/config, seeds, [set], [grid])")
+    p.add_argument("file", type=_path, help="sweep file (TOML: preset/config, seeds, [set], [grid])")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="process pool (default) or Ray tasks")
     p.add_argument("--address", help="Ray cluster to join (with --backend ray); default: start a local Ray")
-    p.add_argument("--workers", type=int, help="trials at once (default: the CPUs of this machine)")
-    p.add_argument("--out", type=Path, help="sweep folder (default sweeps/FILE-STEM)")
+    p.add_argument("--workers", type=_count(4096), help="trials at once, >= 1 (default: the CPUs of this machine)")
+    p.add_argument("--out", type=_path, help="sweep folder (default sweeps/FILE-STEM)")
     p.add_argument("--retry", action="store_true", help="also run again the trials that failed last time")
 
     p = sub.add_parser(
@@ -298,8 +306,8 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES["sweep-report"],
         formatter_class=fmt,
     )
-    p.add_argument("sweep", type=Path, help="sweep folder written by dqtcp sweep")
-    p.add_argument("--out", type=Path, help="folder for report.md, report.csv and sweep.png (default: the sweep's)")
+    p.add_argument("sweep", type=_path, help="sweep folder written by dqtcp sweep")
+    p.add_argument("--out", type=_path, help="folder for report.md, report.csv and sweep.png (default: the sweep's)")
 
     sub.add_parser("presets", help="list the built-in scenarios")
     p = sub.add_parser(
@@ -309,7 +317,7 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("name", nargs="?", help="an example to copy (its name, with or without .toml)")
-    p.add_argument("--out", type=Path, default=Path("."), help="folder to copy it into (default: here)")
+    p.add_argument("--out", type=_path, default=Path("."), help="folder to copy it into (default: here)")
     p = sub.add_parser(
         "config",
         help="print a commented TOML config to start a scenario of one's own",
@@ -327,7 +335,7 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.Run
 def cmd_train(args: argparse.Namespace) -> int:
     from dqtcp.learn.memory import check_memory
     from dqtcp.learn.train import resume, train
-    from dqtcp.rundir.runs import replace_run_folder
+    from dqtcp.rundir.runs import remove_temporaries, replace_run_folder, reusable
 
     if args.resume is not None:
         given = [
@@ -358,7 +366,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = _load(args, extra)
     check_memory(cfg)  # before --force replaces anything
     out = args.out or Path("runs") / f"{cfg.preset}-seed{cfg.train.seed}"
-    if out.exists():
+    if reusable(out):  # what a run that failed at its start left: only the lock
+        remove_temporaries(out)
+    elif out.exists():
         if not args.force:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
         replace_run_folder(out)
@@ -383,6 +393,11 @@ def _interrupt_names(folder: Path) -> Iterator[None]:
 def _report(result: TrainResult, out: Path) -> int:
     final = result.final
     print(f"trained {result.episodes} episodes in {result.wall_time:.1f} s -> {out}")
+    if result.ended_by == "minutes":
+        print(
+            f"the time budget (train.minutes) ended it at episode {result.episodes}; to repeat this run exactly: "
+            f"dqtcp train --config {out / 'config.toml'} --episodes {result.episodes} --set train.minutes=0 --out NEW_FOLDER"
+        )
     _print_table(
         {k: final[k] for k in metrics.HEADLINE if k in final},
         "greedy policy",
@@ -515,7 +530,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symm
             )
         ),
     ]
-    (Path(out) / "heldout.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    atomic_write(Path(out) / "heldout.csv", ("\n".join(rows) + "\n").encode())
     if args.json:
         print(
             _json(
@@ -844,9 +859,20 @@ def _crash_report(exc: BaseException) -> Path | None:
     return Path(fh.name)
 
 
+def _printable_anywhere() -> None:
+    """Print what a terminal's encoding cannot show as escapes (a non-ASCII folder name on an ASCII
+    terminal), instead of failing after the work is done and saved."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            with contextlib.suppress(ValueError, OSError):
+                reconfigure(errors="backslashreplace")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line: a DqtcpError or a file the system refuses becomes one line on stderr and
     exit code 2; anything unexpected becomes one line too, with its traceback saved to a file."""
+    _printable_anywhere()
     args = parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)

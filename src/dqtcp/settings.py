@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from dqtcp.errors import ConfigError, UnknownSettingError
+from dqtcp.files import FileRefused, read_bytes
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -138,19 +139,12 @@ FILE_LIMIT = 16 * 2**20
 
 def read_text(path: Path, what: str) -> str:
     """The text of a small input file, or a ConfigError naming ``what`` and the problem (missing, a
-    folder, too large, not UTF-8)."""
+    folder, a FIFO or device, too large, not UTF-8)."""
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            data = fh.read(FILE_LIMIT + 1)
-    except FileNotFoundError:
-        raise ConfigError(what, f"file {str(path)!r} does not exist") from None
-    except IsADirectoryError:
-        raise ConfigError(what, f"{str(path)!r} is a folder, not a file") from None
-    except OSError as exc:
-        raise ConfigError(what, f"file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    if len(data) > FILE_LIMIT:
-        raise ConfigError(what, f"file {str(path)!r} is larger than {FILE_LIMIT // 2**20} MB; is it the right file?")
+        data = read_bytes(path, FILE_LIMIT)
+    except FileRefused as exc:
+        raise ConfigError(what, f"file {str(path)!r} {exc.reason}") from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import os
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import DqtcpError
+from dqtcp.files import atomic_save
 from dqtcp.world import engine
 
 BACKGROUND = (247, 247, 242)
@@ -257,11 +259,16 @@ def write_gif(frames: list[NDArray[np.uint8]], path: os.PathLike[str] | str, fps
     from PIL import Image
 
     images = [Image.fromarray(f) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=True)
+    atomic_save(
+        Path(path),
+        lambda fh: images[0].save(
+            fh, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=True
+        ),
+    )
 
 
 def write_png(frame: NDArray[np.uint8], path: os.PathLike[str] | str) -> None:
     """Write one frame as a PNG still (for a paper's figure of the grid)."""
     from PIL import Image
 
-    Image.fromarray(frame).save(path)
+    atomic_save(Path(path), lambda fh: Image.fromarray(frame).save(fh, format="PNG"))

@@ -41,9 +41,10 @@ from dqtcp import config as config_mod
 from dqtcp import settings
 from dqtcp.config import RunConfig, toml_value
 from dqtcp.errors import ConfigError, DqtcpError
+from dqtcp.files import atomic_write
 from dqtcp.learn.memory import check_memory
 from dqtcp.rundir import checkpoints
-from dqtcp.rundir.runs import atomic_write
+from dqtcp.rundir.runs import read_run_file
 from dqtcp.settings import tomllib
 
 KEYS = ("preset", "config", "seeds", "set", "grid")
@@ -141,7 +142,7 @@ def load(path: Path, out: Path | None = None) -> Sweep:
     sweep = Sweep(folder=folder, source=source, grid=grid, trials=tuple(trials))
     for trial in trials:
         started = sweep.trial_folder(trial) / "config.toml"
-        if started.is_file() and started.read_text(encoding="utf-8") != trial.toml:
+        if started.is_file() and settings.read_text(started, "trial config") != trial.toml:
             raise DqtcpError(
                 f"trial {trial.name} in {str(folder)!r} was started with other settings than the sweep file now "
                 "gives; restore the file, or delete that trial's folder to start it again"
@@ -260,7 +261,7 @@ def run(
     report: Callable[[Outcome, int, int], None] | None = None,
 ) -> list[Outcome]:
     """Run every trial not yet finished (failed ones only with ``retry``); the outcomes, in trial order."""
-    workers = workers or os.cpu_count() or 1
+    workers = workers if workers is not None else os.cpu_count() or 1
     if workers < 1:
         raise DqtcpError(f"--workers must be >= 1, got {workers}")
     sweep.folder.mkdir(parents=True, exist_ok=True)
@@ -277,7 +278,7 @@ def run(
         if state == "done":
             outcomes[trial.name].status = "skipped"
         elif state == "failed" and not retry:
-            error = (sweep.trial_folder(trial) / ERROR_FILE).read_text(encoding="utf-8").splitlines()[0]
+            error = read_run_file(sweep.trial_folder(trial) / ERROR_FILE).decode(errors="replace").splitlines()[0]
             outcomes[trial.name] = Outcome(trial.name, "failed", error=error)
         else:
             todo.append(trial)

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from dqtcp.errors import RunError
-from dqtcp.rundir.runs import atomic_write
+from dqtcp.files import atomic_write
+from dqtcp.rundir.runs import read_run_file
 from dqtcp.world.metrics import BY_NAME, HEADLINE, mean_interval
 
 METRICS = HEADLINE
@@ -26,12 +27,9 @@ def collect(folder: Path) -> tuple[dict[str, list[Any]], list[dict[str, Any]]]:
     """The sweep's grid and one row per setting: its values, seeds finished, and each metric's mean and
     95% interval over those seeds."""
     folder = Path(folder)
-    try:
-        manifest = json.loads((folder / "sweep.json").read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RunError(
-            f"{str(folder)!r} is not a sweep folder (no sweep.json); start one with: dqtcp sweep FILE"
-        ) from None
+    if not (folder / "sweep.json").exists():
+        raise RunError(f"{str(folder)!r} is not a sweep folder (no sweep.json); start one with: dqtcp sweep FILE")
+    manifest = json.loads(read_run_file(folder / "sweep.json"))
     groups: dict[str, dict[str, Any]] = {}
     for trial in manifest["trials"]:
         key = json.dumps(trial["setting"], sort_keys=True)
@@ -40,7 +38,7 @@ def collect(folder: Path) -> tuple[dict[str, list[Any]], list[dict[str, Any]]]:
         summary = folder / "trials" / trial["name"] / "summary.json"
         if summary.is_file():
             group["seeds"] += 1
-            group["finals"].append(json.loads(summary.read_text(encoding="utf-8"))["final"])
+            group["finals"].append(json.loads(read_run_file(summary))["final"])
     rows = []
     for group in groups.values():
         row: dict[str, Any] = {**group["setting"], "seeds": f"{group['seeds']}/{group['trials']}"}

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
+from dqtcp.files import atomic_save
 from dqtcp.judge.evaluate import Episodes, run_episodes
 from dqtcp.policies.protocol import Policy
 from dqtcp.settings import parse_toml, read_text
@@ -28,6 +29,10 @@ from dqtcp.world.scenario import Scenario
 def heldout_layouts(scenario: Scenario, count: int, seed: int) -> NDArray[np.int64]:
     """``count`` held-out layouts (count, m, 2), the same for the same seed."""
     return draw_targets(scenario, np.random.default_rng(seed), count, pool="heldout")
+
+
+MAX_LAYOUTS = 100_000
+"""Most layouts one evaluation takes, from a file or drawn (``--count``)."""
 
 
 def read_layouts(path: Path, scenario: Scenario) -> NDArray[np.int64]:
@@ -42,11 +47,14 @@ def read_layouts(path: Path, scenario: Scenario) -> NDArray[np.int64]:
         raise ConfigError(str(path), f"expected a list of layouts, each a list of [x, y] cells ({exc})") from None
     if not isinstance(data, list) or not data:
         raise ConfigError(str(path), "expected a non-empty list of layouts")
+    if len(data) > MAX_LAYOUTS:
+        raise ConfigError(str(path), f"holds {len(data)} layouts; at most {MAX_LAYOUTS} are evaluated at once")
     starts = set(scenario.start_cells)
     for i, layout in enumerate(data):
         where = f"{path.name}: layout {i}"
         ok = isinstance(layout, list) and all(
-            isinstance(c, list) and len(c) == 2 and all(isinstance(v, int) for v in c) for c in layout
+            isinstance(c, list) and len(c) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in c)
+            for c in layout
         )
         if not ok:
             raise ConfigError(where, "expected a list of [x, y] integer cells")
@@ -119,6 +127,6 @@ def histogram(values: NDArray[np.float64], name: str, path: Path, title: str) ->
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    atomic_save(path, lambda fh: fig.savefig(fh, format=Path(path).suffix[1:], dpi=120))
     plt.close(fig)
     return path

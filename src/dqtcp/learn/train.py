@@ -13,6 +13,7 @@ import math
 import signal
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,8 @@ from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
 from dqtcp.rundir.replay_files import ReplayFiles, is_manifest
-from dqtcp.rundir.runs import RunWriter, load_config, remove_temporaries
+from dqtcp.rundir.runs import RunWriter, check_logs, check_no_links, check_run_id, load_config, remove_temporaries
+from dqtcp.settings import read_text
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.observation import observe
@@ -49,6 +51,9 @@ class TrainResult:
     wall_time: float
     evaluations: list[dict[str, float]]
     """Greedy evaluations during training, each with its ``episode`` and ``wall_time``."""
+    ended_by: str = "episodes"
+    """What ended training: ``episodes`` (train.episodes reached), ``minutes`` (the time budget; a rerun
+    with ``train.episodes`` set to :attr:`episodes` and no budget repeats the run exactly) or ``stop``."""
 
     @property
     def final(self) -> dict[str, float]:
@@ -157,7 +162,7 @@ def load_learner(
     if plan_samples is not None:
         config = dataclasses.replace(config, agent=dataclasses.replace(config.agent, plan_samples=plan_samples))
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
-    if payload["config"] != (Path(folder) / "config.toml").read_text(encoding="utf-8"):
+    if payload["config"] != read_text(Path(folder) / "config.toml", "config"):
         raise CheckpointError(
             f"checkpoint in {str(folder)!r} was written by another configuration than its config.toml; "
             "it belongs to another run"
@@ -219,6 +224,7 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     and checked before any file of the run changes, so a bad one leaves the folder as it was.
     """
     out = Path(out)
+    check_no_links(out)
     config = load_config(out)
     path = out / checkpoints.NAME
     if not path.exists():
@@ -235,21 +241,22 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
     payload = checkpoints.load(path)
     if payload.get("complete"):
         raise RunError(f"run {str(out)!r} has finished; there is nothing to resume")
-    if payload["config"] != (out / "config.toml").read_text(encoding="utf-8"):
+    if payload["config"] != read_text(out / "config.toml", "config"):
         raise CheckpointError(f"checkpoint in {str(out)!r} was written by another configuration than its config.toml")
-    if not isinstance(payload.get("training"), dict):
+    training = payload.get("training")
+    if not isinstance(training, dict):
         raise CheckpointError(f"checkpoint in {str(out)!r} holds no training state to resume from")
+    tied = payload["version"] >= checkpoints.TIED
+    if tied:
+        check_run_id(out, training.get("run") if isinstance(training.get("run"), str) else None)
+    files = training.get("files", {})
+    check_logs(out, files if isinstance(files, dict) else {}, digests=tied)
     trainer = Trainer(config, None)
-    replay_files = ReplayFiles(out, saved=payload["training"].get("replay"))
+    replay_files = ReplayFiles(out, saved=training.get("replay"), verify=tied)
     try:
-        trainer.load_state_dict(payload["state"], payload["training"], replay_files)
+        trainer.load_state_dict(payload["state"], training, replay_files)
     except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint in {str(out)!r} does not fit its config: {exc}") from None
-    files = payload["training"].get("files", {})
-    for name in RunWriter.FILES:
-        have = (out / name).stat().st_size if (out / name).is_file() else -1
-        if not isinstance(files.get(name), int) or have < files[name]:
-            raise CheckpointError(f"{name} in {str(out)!r} is shorter than its checkpoint says; it was changed by hand")
     # Everything was read and checked without a change; from here on this process is the folder's writer.
     with writing(out) as lock:
         remove_temporaries(out)
@@ -306,6 +313,8 @@ class Trainer:
             losses=[math.nan] * config.max_uavs,
         )
         self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
+        self.run_id: str | None = uuid.uuid4().hex
+        """Names this run in its checkpoints and provenance.json (None: a run begun before runs had ids)."""
         self.folder: RunFolder | None = None
         if out is not None:
             self.attach(Path(out), None)
@@ -321,7 +330,11 @@ class Trainer:
         keeps its replay chunks), as its only writer: a RunError, and nothing changed, while another
         process holds it."""
         held = (lock or WriterLock(out)).acquire()
-        writer = RunWriter(out, self.config, resume_from=files)
+        try:
+            writer = RunWriter(out, self.config, resume_from=files, run_id=self.run_id)
+        except BaseException:  # a full disk, say: the folder is left to be used again
+            held.release()
+            raise
         self.folder = RunFolder(out, held, writer, replay_files or ReplayFiles(out))
 
     def run(self, progress: bool = True, stop: Callable[[TrainResult], bool] | None = None) -> TrainResult:
@@ -369,11 +382,13 @@ class Trainer:
                     self._check_finite(losses)
                     self.loop.losses = losses
 
-                out_of_time = budget > 0 and time.perf_counter() - start >= budget
+                # Only when episodes end, so that a budgeted run stops at an episode count a rerun can name.
+                out_of_time = budget > 0 and step.done.any() and time.perf_counter() - start >= budget
                 if result.episodes >= self.loop.next_eval or result.episodes >= tc.episodes or out_of_time:
                     self._evaluate(start)
                     stopping = stop is not None and stop(result)
                     if out_of_time or stopping:
+                        result.ended_by = "minutes" if out_of_time else "stop"
                         break
                 if result.episodes >= self.loop.next_checkpoint or interrupted:
                     if result.episodes >= self.loop.next_checkpoint:
@@ -396,7 +411,9 @@ class Trainer:
         result.wall_time = time.perf_counter() - start
         if self.folder is not None:
             out = self.folder.path
-            self.folder.writer.finish(result.evaluations, result.wall_time, self.loop.visits)
+            self.folder.writer.finish(
+                result.evaluations, result.wall_time, self.loop.visits, result.episodes, result.ended_by
+            )
             plot_runs([out], out)
             checkpoints.save(
                 out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
@@ -511,6 +528,7 @@ class Trainer:
         """Everything but the learner's weights and the replay that the run needs to go on exactly."""
         return {
             **self.loop.saved(self.result),
+            "run": self.run_id,
             "world": self.world.state_dict(),
             "task": self.task,
             "rngs": {
@@ -529,6 +547,7 @@ class Trainer:
         ``replay_files`` where the checkpoint names chunk files."""
         self.learner.load_state_dict(state)
         self.loop.restore(training, self.result)
+        self.run_id = training["run"] if isinstance(training.get("run"), str) else None
         if self.task is not None:
             self._new_task({key: int(v) for key, v in training["task"].items()})
         self.world.load_state_dict(training["world"])

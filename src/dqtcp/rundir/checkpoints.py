@@ -4,7 +4,7 @@ A checkpoint is a ``torch.save`` of tensors and plain containers only (numpy arr
 written atomically, and read back with ``torch.load(weights_only=True)``: a checkpoint from anyone can
 be opened without running their code. Its keys::
 
-    format, version   "dqtcp-checkpoint", 3
+    format, version   "dqtcp-checkpoint", 4
     config            the run's config.toml, as text (a checkpoint from another run is refused)
     learner           the learner's name (train.learner)
     state             the learner's networks, target networks, optimiser states and counters
@@ -14,6 +14,10 @@ be opened without running their code. Its keys::
                       metrics files at that moment (resume cuts them back to these lengths). The
                       replay is a manifest of chunk files in the run's replay/ folder
                       (dqtcp.rundir.replay_files); version 2 held the rows themselves.
+
+Version 4 ties every file of a run to its checkpoint, so that resume refuses, by name, a file that is
+not the run's own: ``training`` holds the run's id (also in provenance.json) and the SHA-256 of each log
+up to its length, and each replay manifest the SHA-256 of each chunk.
 """
 
 from __future__ import annotations
@@ -28,12 +32,14 @@ import numpy as np
 import torch
 
 from dqtcp.errors import CheckpointError
-from dqtcp.rundir.runs import atomic_write
+from dqtcp.files import FileRefused, atomic_write, read_bytes
 
 FORMAT = "dqtcp-checkpoint"
-VERSION = 3
-READABLE = (1, 2, 3)
+VERSION = 4
+READABLE = (1, 2, 3, 4)
 """Versions whose weights this dqtcp reads (version 1 had no training state, so it cannot resume)."""
+TIED = 4
+"""The first version whose run id and digests tie a run's files to its checkpoint."""
 NAME = "checkpoint.pt"
 
 
@@ -89,16 +95,31 @@ def load(path: Path) -> dict[str, Any]:
     return payload
 
 
-def read(path: Path, what: str) -> Any:
+CHECKPOINT_LIMIT = 8 * 2**30
+"""Largest checkpoint read (bytes): weights and the loop's state, the replay lying in chunk files."""
+
+
+def read(path: Path, what: str, limit: int = CHECKPOINT_LIMIT) -> Any:
     """What ``torch.save`` wrote to ``path``, read as data only, or one CheckpointError calling the file
     ``what`` (a checkpoint, or one of its replay chunks)."""
-    _check_archive(path, what)
+    return parse(read_file(path, what, limit), path, what)
+
+
+def read_file(path: Path, what: str, limit: int = CHECKPOINT_LIMIT) -> bytes:
+    """The bytes of a checkpoint file: a regular file no larger than ``limit``, or a CheckpointError."""
+    try:
+        return read_bytes(path, limit)
+    except FileRefused as exc:
+        raise CheckpointError(f"{what} {str(path)!r} {exc.reason}") from None
+
+
+def parse(data: bytes, path: Path, what: str) -> Any:
+    """What ``torch.save`` wrote, from the bytes of the file ``path``, read as data only."""
+    _check_archive(data, path, what)
     try:
         with warnings.catch_warnings():  # torch's long warning on a refused pickle; our one line says it
             warnings.simplefilter("ignore")
-            return torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"{what} {str(path)!r} does not exist") from None
+            return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for bad bytes; all mean the same to a user
         raise CheckpointError(
             f"{what} {str(path)!r} cannot be read safely ({type(exc).__name__}): "
@@ -106,17 +127,13 @@ def read(path: Path, what: str) -> Any:
         ) from None
 
 
-def _check_archive(path: Path, what: str) -> None:
+def _check_archive(data: bytes, path: Path, what: str) -> None:
     """Refuse, before torch reads a byte of it, a file that is not torch's zip archive or whose entries
     are compressed: torch.save stores them as they are, so what a checkpoint unpacks to is never more
     than its size on disk, and a small compressed file cannot grow into gigabytes while it loads."""
     try:
-        with zipfile.ZipFile(path) as archive:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
             packed = [i.filename for i in archive.infolist() if i.compress_type != zipfile.ZIP_STORED]
-    except FileNotFoundError:
-        raise CheckpointError(f"{what} {str(path)!r} does not exist") from None
-    except IsADirectoryError:
-        raise CheckpointError(f"{what} {str(path)!r} is a folder, not a file") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
         raise CheckpointError(
             f"{what} {str(path)!r} cannot be read safely ({type(exc).__name__}): "

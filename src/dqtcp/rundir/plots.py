@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import warnings
@@ -14,8 +15,9 @@ from numpy.typing import NDArray
 
 from dqtcp.config import RunConfig
 from dqtcp.errors import RunError
+from dqtcp.files import atomic_save
 from dqtcp.judge import oracle
-from dqtcp.rundir.runs import load_config, read_csv
+from dqtcp.rundir.runs import load_config, read_csv, read_run_file
 from dqtcp.world.layouts import fixed_layout
 
 
@@ -34,7 +36,7 @@ def _final(folder: Path, key: str) -> float | None:
     summary = Path(folder) / "summary.json"
     if not summary.is_file():
         return None
-    value = json.loads(summary.read_text()).get("final", {}).get(key)
+    value = json.loads(read_run_file(summary)).get("final", {}).get(key)
     return float(value) if value is not None else None
 
 
@@ -230,7 +232,11 @@ def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
     """Where the UAVs spent their time during training (summed over runs), with the targets drawn in."""
     import matplotlib.pyplot as plt
 
-    counts = [np.load(f / "visits.npy", allow_pickle=False) for f in folders if (f / "visits.npy").is_file()]
+    counts = [
+        np.load(io.BytesIO(read_run_file(f / "visits.npy")), allow_pickle=False)
+        for f in folders
+        if (f / "visits.npy").is_file()
+    ]
     if not counts:
         return None
     visits = np.sum(counts, axis=0).astype(np.float64)
@@ -252,7 +258,7 @@ def _heatmap(folders: list[Path], path: Path, title: str) -> Path | None:
     ax.set_ylabel("y (cell)")
     ax.set_title(f"Where the UAVs flew: {title}")
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_save(path, lambda fh: fig.savefig(fh, format=Path(path).suffix[1:]))
     plt.close(fig)
     return path
 
@@ -306,6 +312,6 @@ def _curve(
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_save(path, lambda fh: fig.savefig(fh, format=Path(path).suffix[1:]))
     plt.close(fig)
     return path

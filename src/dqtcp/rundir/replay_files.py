@@ -10,16 +10,19 @@ its chunks (a manifest).
 A chunk file is never rewritten with other rows: its name holds the chunk, the count of rows ever added
 to its buffer when it was written and the rows per chunk, so a changed chunk gets a new name, and a name
 written again (a run resumed after a crash) gets the same rows. A file is deleted only once the checkpoint
-on disk no longer names it. So a crash at any moment
+on disk no longer names it, and only a file whose name is a chunk's. So a crash at any moment
 leaves the last checkpoint and every chunk it names whole, and a resumed run is still exact.
+
+The manifest holds each chunk's SHA-256 beside its name (checkpoints of version 4 on): a chunk from
+another run, which has the same name for the same counts, is refused by name instead of read.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import io
 import math
-import re
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
@@ -28,12 +31,14 @@ import numpy as np
 import torch
 
 from dqtcp.errors import CheckpointError
-from dqtcp.rundir.checkpoints import read, tensors
-from dqtcp.rundir.runs import REPLAY_FOLDER, atomic_write
+from dqtcp.files import atomic_write
+from dqtcp.rundir.checkpoints import parse, read_file, tensors
+from dqtcp.rundir.runs import CHUNK_NAME, REPLAY_FOLDER
 
 CHUNK_BYTES = 1 << 20
 """Target size of one chunk: a checkpoint rewrites a few of them, and a buffer has few enough files."""
-_CHUNK_NAME = re.compile(r"b\d+-\d{6}-\d+-\d+\.pt")
+CHUNK_LIMIT = 1 << 30
+"""Largest chunk file read (one row may be larger than CHUNK_BYTES)."""
 
 
 class Ring(Protocol):
@@ -68,9 +73,12 @@ class ReplayFiles:
             chunks are not written again.
     """
 
-    def __init__(self, run: Path, saved: Sequence[dict[str, Any]] | None = None) -> None:
+    def __init__(self, run: Path, saved: Sequence[dict[str, Any]] | None = None, verify: bool = True) -> None:
         self.folder = Path(run) / REPLAY_FOLDER
         self.saved = [m for m in saved or () if is_manifest(m)]
+        self.verify = verify
+        """Whether manifests must hold digests and every chunk must match its own (false only for
+        checkpoints from before digests)."""
 
     def save(self, buffers: Sequence[Ring]) -> list[dict[str, Any]]:
         """Write what changed in ``buffers`` since the last save, and their manifests for the checkpoint.
@@ -82,31 +90,47 @@ class ReplayFiles:
     def committed(self, manifests: Sequence[dict[str, Any]] | None) -> None:
         """The checkpoint on disk now names ``manifests`` (None: no replay): delete every other chunk."""
         self.saved = list(manifests or [])
-        if not self.saved:
-            shutil.rmtree(self.folder, ignore_errors=True)
+        if not self.folder.is_dir() or self.folder.is_symlink():
             return
         named = {name for m in self.saved for name in m["chunks"]}
         for path in self.folder.iterdir():
-            if path.name not in named:
+            if CHUNK_NAME.fullmatch(path.name) and path.name not in named:
                 path.unlink(missing_ok=True)
+        if not self.saved:
+            with contextlib.suppress(OSError):  # a folder that holds anything else stays
+                self.folder.rmdir()
 
     def load(self, manifest: dict[str, Any]) -> dict[str, Any]:
         """The buffer state a manifest names (the buffer's ``load_state_dict`` form), or a CheckpointError
         naming the chunk that is missing or damaged."""
         names = manifest.get("chunks")
-        if not isinstance(names, list) or not all(isinstance(n, str) and _CHUNK_NAME.fullmatch(n) for n in names):
+        if not isinstance(names, list) or not all(isinstance(n, str) and CHUNK_NAME.fullmatch(n) for n in names):
             raise CheckpointError(
                 f"checkpoint in {str(self.folder.parent)!r} names replay chunks that dqtcp never writes"
             )
+        digests = manifest.get("digests")
+        if self.verify and not (
+            isinstance(digests, list) and len(digests) == len(names) and all(isinstance(d, str) for d in digests)
+        ):
+            raise CheckpointError(
+                f"checkpoint in {str(self.folder.parent)!r} names replay chunks without their digests"
+            )
         parts: dict[str, list[torch.Tensor]] = {}
-        for name in names:
-            chunk = read(self.folder / name, "the checkpoint's replay chunk")
+        for c, name in enumerate(names):
+            path = self.folder / name
+            data = read_file(path, "the checkpoint's replay chunk", CHUNK_LIMIT)
+            if self.verify and hashlib.sha256(data).hexdigest() != digests[c]:  # type: ignore[index]
+                raise CheckpointError(
+                    f"replay chunk {str(path)!r} is not the one its checkpoint names (copied from another run, "
+                    "or changed), so the run was not resumed and nothing was changed"
+                )
+            chunk = parse(data, path, "the checkpoint's replay chunk")
             if not isinstance(chunk, dict) or not all(isinstance(v, torch.Tensor) for v in chunk.values()):
                 raise CheckpointError(f"replay chunk {str(self.folder / name)!r} is not one dqtcp wrote")
             for field, rows in chunk.items():
                 parts.setdefault(field, []).append(rows)
         fields = {field: torch.cat(rows).numpy() for field, rows in parts.items()}
-        counters = {k: v for k, v in manifest.items() if k not in ("chunks", "per_chunk", "rows")}
+        counters = {k: v for k, v in manifest.items() if k not in ("chunks", "digests", "per_chunk", "rows")}
         return {"fields": fields, **counters}
 
     def _save(self, key: str, buffer: Ring, previous: dict[str, Any] | None) -> dict[str, Any]:
@@ -117,17 +141,21 @@ class ReplayFiles:
         counters = buffer.counters()
         chunks = math.ceil(counters["filled"] / per_chunk)
         changed = _changed(previous, counters["added"], rows, per_chunk)
-        kept = previous["chunks"] if previous is not None and changed is not None else []
-        names = []
+        keep = previous is not None and changed is not None
+        kept = list(zip(previous["chunks"], previous["digests"])) if keep else []  # type: ignore[index]
+        names, digests = [], []
         for c in range(chunks):
             if c < len(kept) and c not in changed:  # type: ignore[operator]
-                names.append(kept[c])
+                names.append(kept[c][0])
+                digests.append(kept[c][1])
                 continue
             name = f"{key}-{c:06d}-{counters['added']}-{per_chunk}.pt"  # one name, one content
             part = slice(c * per_chunk, min((c + 1) * per_chunk, counters["filled"]))
-            atomic_write(self.folder / name, _serialised({k: a[part] for k, a in arrays.items()}))
+            data = _serialised({k: a[part] for k, a in arrays.items()})
+            atomic_write(self.folder / name, data)
             names.append(name)
-        return {**counters, "rows": rows, "per_chunk": per_chunk, "chunks": names}
+            digests.append(hashlib.sha256(data).hexdigest())
+        return {**counters, "rows": rows, "per_chunk": per_chunk, "chunks": names, "digests": digests}
 
 
 def is_manifest(state: Any) -> bool:
@@ -138,7 +166,12 @@ def is_manifest(state: Any) -> bool:
 
 def _changed(previous: dict[str, Any] | None, added: int, rows: int, per_chunk: int) -> set[int] | None:
     """The chunks holding rows added since ``previous`` was saved (None: every chunk)."""
-    if previous is None or previous.get("rows") != rows or previous.get("per_chunk") != per_chunk:
+    if (
+        previous is None
+        or previous.get("rows") != rows
+        or previous.get("per_chunk") != per_chunk
+        or not isinstance(previous.get("digests"), list)  # saved before digests: write every chunk once
+    ):
         return None
     count = added - int(previous["added"])
     if not 0 <= count < rows:

@@ -6,7 +6,7 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
     metrics.csv     one row per training episode
     eval.csv        one row per greedy evaluation during training
     checkpoint.pt   weights, and while training the whole state to resume from (dqtcp.rundir.checkpoints)
-    summary.json    the final evaluation, the oracle's optimum and the wall time
+    summary.json    the final evaluation, the wall time, the episodes run and what ended them
     provenance.json the dqtcp version and git commit, Python, torch and numpy, the command line, the seed
     visits.npy      how often a UAV stood on each cell during training, shape (W, H)
     reward.png      per-episode return, its moving average and the optimum (the paper's Fig. 5)
@@ -20,12 +20,13 @@ Every tool after training (``evaluate``, ``plot``, ...) reads only these files::
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
 import os
+import re
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -33,39 +34,15 @@ import numpy as np
 
 from dqtcp import config as config_mod
 from dqtcp.config import TASK_KEYS, RunConfig
-from dqtcp.errors import DqtcpError, RunError
-from dqtcp.rundir.lock import LOCK_NAME, WriterLock, writing
+from dqtcp.errors import CheckpointError, DqtcpError, RunError
+from dqtcp.files import FILE_MODE, TEMPORARY_PREFIX, FileRefused, atomic_save, atomic_write, read_bytes
+from dqtcp.rundir.lock import LOCK_NAME, WriterLock, held_elsewhere, writing
 from dqtcp.world import metrics
 from dqtcp.world.scenario import Scenario
 
 EPISODE_COLUMNS = ("episode", *metrics.EPISODE, "epsilon", "loss")
-TEMPORARY_PREFIX = ".tmp-"
 AGENT_COLUMNS = ("return", "blocked_moves", "epsilon", "loss")
 EVAL_COLUMNS = ("episode", "wall_time", *metrics.EVALUATION, "kept_from")
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-FILE_MODE = 0o666 & ~_umask()
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename, so no reader sees half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{TEMPORARY_PREFIX}{path.name}.")
-    try:
-        os.chmod(tmp, FILE_MODE)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 RUN_FILES = frozenset(
@@ -91,6 +68,9 @@ RUN_FILES = frozenset(
 REPLAY_FOLDER = "replay"
 RUN_FOLDERS = frozenset({"tb", REPLAY_FOLDER})
 """The folders dqtcp writes in a run folder: TensorBoard's events and the checkpoint's replay chunks."""
+CHUNK_NAME = re.compile(r"b\d+-\d{6}-\d+-\d+\.pt")
+"""The name of a replay chunk (dqtcp.rundir.replay_files): its buffer, chunk, rows added and rows per chunk."""
+EVENTS_PREFIX = "events.out.tfevents."
 
 
 PROVENANCE = "provenance.json"
@@ -138,8 +118,10 @@ def provenance(config: RunConfig) -> dict[str, Any]:
 def replace_run_folder(folder: Path) -> None:
     """Delete the run folder ``folder`` for ``--force``, or a RunError and nothing deleted.
 
-    Only a folder dqtcp wrote goes: it must hold a run's ``config.toml``, nothing but a run's own
-    files, and no live writer; and it is never the working directory or one above it.
+    Only a folder dqtcp wrote goes: nothing in it but a run's own files, no links, no live writer, and a
+    run's ``config.toml`` or else no checkpoint (a run that stopped before writing its config, or a
+    delete cut short). It is never the working directory or one above it. A link to a run folder stays,
+    with its folder emptied.
     """
     folder = Path(folder)
     if not folder.exists():
@@ -150,26 +132,75 @@ def replace_run_folder(folder: Path) -> None:
     if where == Path.cwd().resolve() or where in Path.cwd().resolve().parents:
         raise RunError(f"--force will not delete {str(folder)!r}: it is the working directory or holds it")
     WriterLock(folder).check()  # a RunError naming the PID while another process trains into it
-    strangers = sorted(
-        p.name
-        for p in folder.iterdir()
-        if not (p.name in RUN_FILES or p.name.startswith(TEMPORARY_PREFIX) or (p.name in RUN_FOLDERS and p.is_dir()))
-    )
-    if not (folder / "config.toml").is_file() or strangers:
+    strangers = _strangers(folder)
+    if strangers:
         shown = ", ".join(strangers[:5]) + (", ..." if len(strangers) > 5 else "")
-        why = f"it holds files a run does not write ({shown})" if strangers else "it has no config.toml"
         raise RunError(
-            f"--force deletes only a dqtcp run folder, and {str(folder)!r} is not one: {why}; nothing was deleted"
+            f"--force deletes only a dqtcp run folder, and {str(folder)!r} is not one: it holds files a run "
+            f"does not write ({shown}); nothing was deleted"
         )
-    try:
-        config_mod.load(folder / "config.toml")
-    except DqtcpError:
+    check_no_links(folder)
+    config = folder / "config.toml"
+    if config.is_file():
+        try:
+            config_mod.load(config)
+        except DqtcpError:
+            raise RunError(
+                f"--force deletes only a dqtcp run folder; {str(config)!r} is not a dqtcp config, "
+                "so nothing was deleted"
+            ) from None
+    elif (folder / "checkpoint.pt").exists():
         raise RunError(
-            f"--force deletes only a dqtcp run folder; {str(folder / 'config.toml')!r} is not a dqtcp config, "
-            "so nothing was deleted"
-        ) from None
+            f"--force deletes only a dqtcp run folder, and {str(folder)!r} holds a checkpoint but no "
+            "config.toml; nothing was deleted"
+        )
     with writing(folder):  # refuses while another process trains into it
-        shutil.rmtree(folder)
+        _clear(folder)
+
+
+def reusable(folder: Path) -> bool:
+    """Whether ``train --out`` may write into the existing ``folder`` as it is: a folder holding nothing
+    but dqtcp's lock and unfinished writes (what a run that failed at its start leaves), and no writer."""
+    folder = Path(folder)
+    if not folder.is_dir() or held_elsewhere(folder):
+        return False
+    return all(p.name == LOCK_NAME or (p.name.startswith(TEMPORARY_PREFIX) and p.is_file()) for p in folder.iterdir())
+
+
+def _strangers(folder: Path) -> list[str]:
+    """What in a run folder dqtcp did not write: names a run never writes, in it or in its folders."""
+    found = []
+    for path in sorted(folder.iterdir()):
+        name = path.name
+        if name.startswith(TEMPORARY_PREFIX) or (name in RUN_FILES and not path.is_dir()):
+            continue
+        if name in RUN_FOLDERS and path.is_dir() and not path.is_symlink():
+            ours = CHUNK_NAME.fullmatch if name == REPLAY_FOLDER else lambda n: n.startswith(EVENTS_PREFIX)
+            found += [
+                f"{name}/{p.name}"
+                for p in sorted(path.iterdir())
+                if not (p.is_file() and (ours(p.name) or p.name.startswith(TEMPORARY_PREFIX)))
+            ]
+        elif name not in RUN_FOLDERS:
+            found.append(name)
+    return found
+
+
+def _clear(folder: Path) -> None:
+    """Delete a run folder's files, its config second to last and its lock last, so that a delete cut
+    short leaves a folder that ``--force`` recognises and clears again."""
+    last = (folder / "config.toml", folder / LOCK_NAME)
+    for path in sorted(folder.iterdir()):
+        if path in last:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+    for path in last:
+        path.unlink(missing_ok=True)
+    if not folder.is_symlink():
+        folder.rmdir()
 
 
 def remove_temporaries(folder: Path) -> None:
@@ -179,38 +210,145 @@ def remove_temporaries(folder: Path) -> None:
             leftover.unlink(missing_ok=True)
 
 
+LOGS = ("metrics.csv", "eval.csv")
+"""The logs a run appends to; a checkpoint holds their lengths and digests at its moment."""
+
+
+class _Log:
+    """One CSV log of a run, appended row by row, with the SHA-256 of every byte written so far.
+
+    Opened without following a link: a log is cut back on resume, and that must never reach a user's file.
+    """
+
+    def __init__(self, path: Path, resume_at: int | None) -> None:
+        flags = os.O_WRONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        fd = os.open(path, flags | (os.O_TRUNC if resume_at is None else 0), FILE_MODE)
+        self._fh = os.fdopen(fd, "wb")
+        self._hash = hashlib.sha256()
+        if resume_at is not None:
+            self._fh.truncate(resume_at)
+            self._fh.seek(resume_at)
+            self._hash = _prefix_hash(path, resume_at)
+
+    def row(self, values: list[str]) -> None:
+        text = io.StringIO(newline="")
+        csv.writer(text).writerow(values)
+        data = text.getvalue().encode("utf-8")
+        self._fh.write(data)
+        self._hash.update(data)
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+    def sync(self) -> tuple[int, str]:
+        """Put the rows on disk; the log's length and digest."""
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        return self._fh.tell(), self._hash.hexdigest()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _prefix_hash(path: Path, length: int) -> Any:
+    """The SHA-256 of the first ``length`` bytes of ``path``, read without following a link."""
+    digest = hashlib.sha256()
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as fh:
+        left = length
+        while left > 0:
+            piece = fh.read(min(left, 1 << 24))
+            if not piece:
+                break
+            digest.update(piece)
+            left -= len(piece)
+    return digest
+
+
+def check_logs(folder: Path, files: dict[str, Any], digests: bool) -> None:
+    """A CheckpointError naming the first log of ``folder`` that is not, up to the checkpoint's length,
+    what the run wrote (shorter, or, when the checkpoint holds ``digests``, other bytes)."""
+    folder = Path(folder)
+    for name in LOGS:
+        path = folder / name
+        length = files.get(name)
+        have = path.stat().st_size if path.is_file() and not path.is_symlink() else -1
+        if not isinstance(length, int) or have < length:
+            raise CheckpointError(
+                f"{name} in {str(folder)!r} is shorter than its checkpoint says; it was changed by hand, "
+                "so the run was not resumed and nothing was changed"
+            )
+        if digests and _prefix_hash(path, length).hexdigest() != files.get("sha256", {}).get(name):
+            raise CheckpointError(
+                f"{name} in {str(folder)!r} is not the one its checkpoint was written with (its first "
+                f"{length} bytes differ: edited, or copied from another run), so the run was not resumed "
+                "and nothing was changed"
+            )
+
+
+def check_run_id(folder: Path, run_id: str | None) -> None:
+    """A CheckpointError if the checkpoint's run id is not the one in the folder's provenance.json."""
+    if run_id is None:  # a run begun before runs had ids
+        return
+    path = Path(folder) / PROVENANCE
+    try:
+        theirs = json.loads(read_bytes(path, 2**20)).get("run")
+    except (FileRefused, ValueError, AttributeError):
+        theirs = None
+    if theirs != run_id:
+        raise CheckpointError(
+            f"the checkpoint in {str(folder)!r} belongs to run {run_id}, and {PROVENANCE} "
+            + (f"to run {theirs}" if isinstance(theirs, str) else "names no run")
+            + ": its files come from different runs, so the run was not resumed and nothing was changed"
+        )
+
+
+def check_no_links(folder: Path) -> None:
+    """A RunError naming the first entry of a run folder that is a link: dqtcp cuts, rewrites and deletes
+    only files it made, and never through a link. (A link to a whole run folder is fine.)"""
+    folder = Path(folder)
+    entries = [folder / name for name in sorted(RUN_FILES | RUN_FOLDERS)]
+    for sub in sorted(RUN_FOLDERS):
+        inner = folder / sub
+        if inner.is_dir() and not inner.is_symlink():
+            entries += sorted(inner.iterdir())
+    for path in entries:
+        if path.is_symlink():
+            raise RunError(
+                f"{str(path)!r} is a link; dqtcp never writes, cuts or deletes through a link, so the run "
+                "folder was left as it was. Put the file itself there, or link the whole run folder instead"
+            )
+
+
 class RunWriter:
     """Writes a run folder while training goes on.
 
-    ``resume_from`` holds the metrics files' lengths saved in a checkpoint: the files are cut back to
-    them and appended to, so rows written after that checkpoint (and a half-written last row) go.
+    ``resume_from`` holds the logs' lengths saved in a checkpoint: the logs are cut back to them and
+    appended to, so rows written after that checkpoint (and a half-written last row) go. ``run_id`` is
+    written into a new run's provenance.json, and checkpoints carry it too.
     """
 
-    FILES = ("metrics.csv", "eval.csv")
+    FILES = LOGS
 
-    def __init__(self, folder: Path, config: RunConfig, resume_from: dict[str, int] | None = None) -> None:
+    def __init__(
+        self, folder: Path, config: RunConfig, resume_from: dict[str, Any] | None = None, run_id: str | None = None
+    ) -> None:
         self.folder = Path(folder)
         self.config = config
         self.folder.mkdir(parents=True, exist_ok=True)
         if resume_from is None:
             atomic_write(self.folder / "config.toml", config.to_toml().encode())
-            atomic_write(self.folder / PROVENANCE, (json.dumps(provenance(config), indent=2) + "\n").encode())
-        else:
-            for name in self.FILES:
-                with (self.folder / name).open("r+b") as fh:
-                    fh.truncate(int(resume_from[name]))
-        mode = "w" if resume_from is None else "a"
-        self._metrics = (self.folder / "metrics.csv").open(mode, newline="", encoding="utf-8")
-        self._metrics_csv = csv.writer(self._metrics)
-        self._eval = (self.folder / "eval.csv").open(mode, newline="", encoding="utf-8")
-        self._eval_csv = csv.writer(self._eval)
+            record = {"run": run_id, **provenance(config)}
+            atomic_write(self.folder / PROVENANCE, (json.dumps(record, indent=2) + "\n").encode())
+        self._metrics = _Log(self.folder / "metrics.csv", None if resume_from is None else resume_from["metrics.csv"])
+        self._eval = _Log(self.folder / "eval.csv", None if resume_from is None else resume_from["eval.csv"])
         # Over a distribution of tasks a row has as many UAV columns as the largest team, empty beyond its own.
         self.n_uavs = config.max_uavs
         self.task_columns = [f"task/{key}" for key in TASK_KEYS] if config.tasks.active else []
         if resume_from is None:
             per_uav = [f"uav_{i}/{c}" for i in range(self.n_uavs) for c in AGENT_COLUMNS]
-            self._metrics_csv.writerow([*EPISODE_COLUMNS, *self.task_columns, *per_uav])
-            self._eval_csv.writerow(EVAL_COLUMNS)
+            self._metrics.row([*EPISODE_COLUMNS, *self.task_columns, *per_uav])
+            self._eval.row(list(EVAL_COLUMNS))
         self._tb: Any = None
         if config.train.tensorboard:
             try:
@@ -245,7 +383,7 @@ class RunWriter:
             )
         ]
         drawn = [str(task.width if key == "size" else getattr(task, key)) if task else "" for key in TASK_KEYS]
-        self._metrics_csv.writerow(
+        self._metrics.row(
             [_fmt(values.get(c, math.nan)) for c in EPISODE_COLUMNS] + (drawn if self.task_columns else []) + own
         )
         if self._tb is not None:
@@ -256,7 +394,7 @@ class RunWriter:
 
     def evaluation(self, report: dict[str, float]) -> None:
         """Append one greedy evaluation."""
-        self._eval_csv.writerow([_fmt(report.get(c, math.nan)) for c in EVAL_COLUMNS])
+        self._eval.row([_fmt(report.get(c, math.nan)) for c in EVAL_COLUMNS])
         if self._tb is not None:
             for name in metrics.HEADLINE:
                 if name in report:
@@ -265,13 +403,11 @@ class RunWriter:
         self._eval.flush()
         self._metrics.flush()
 
-    def sync(self, episode: int) -> dict[str, int]:
-        """Put every row written so far on disk; the files' lengths, for a checkpoint to hold."""
-        lengths: dict[str, int] = {"episode": episode}
-        for name, fh in zip(self.FILES, (self._metrics, self._eval)):
-            fh.flush()
-            os.fsync(fh.fileno())
-            lengths[name] = os.fstat(fh.fileno()).st_size
+    def sync(self, episode: int) -> dict[str, Any]:
+        """Put every row written so far on disk; the logs' lengths and digests, for a checkpoint to hold."""
+        lengths: dict[str, Any] = {"episode": episode, "sha256": {}}
+        for name, log in zip(LOGS, (self._metrics, self._eval)):
+            lengths[name], lengths["sha256"][name] = log.sync()
         if self._tb is not None:
             self._tb.flush()
         return lengths
@@ -283,11 +419,24 @@ class RunWriter:
         if self._tb is not None:
             self._tb.close()
 
-    def finish(self, evaluations: list[dict[str, float]], wall_time: float, visits: np.ndarray) -> None:
-        """Close the logs and write the summary and the visit counts (the plots are drawn from these files)."""
+    def finish(
+        self,
+        evaluations: list[dict[str, float]],
+        wall_time: float,
+        visits: np.ndarray,
+        episodes: int,
+        ended_by: str = "episodes",
+    ) -> None:
+        """Close the logs and write the summary and the visit counts (the plots are drawn from these files).
+        The summary says how many episodes ran and what ended them (``episodes``, ``minutes`` or ``stop``)."""
         self.close()
-        np.save(self.folder / "visits.npy", visits)
-        summary: dict[str, Any] = {"wall_time": wall_time, "final": evaluations[-1] if evaluations else {}}
+        atomic_save(self.folder / "visits.npy", lambda fh: np.save(fh, visits))
+        summary: dict[str, Any] = {
+            "wall_time": wall_time,
+            "episodes": episodes,
+            "ended_by": ended_by,
+            "final": evaluations[-1] if evaluations else {},
+        }
         atomic_write(self.folder / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
 
 
@@ -313,10 +462,22 @@ def require_run(folder: Path) -> Path:
     return folder
 
 
+RUN_FILE_LIMIT = 4 * 2**30
+"""Largest log a tool reads from a run folder (bytes); a run's metrics.csv grows about 1 kB an episode."""
+
+
+def read_run_file(path: Path, limit: int = RUN_FILE_LIMIT) -> bytes:
+    """The bytes of a file in a run folder, or a RunError if it is not a regular file below ``limit``."""
+    try:
+        return read_bytes(path, limit)
+    except FileRefused as exc:
+        raise RunError(f"{str(path)!r} {exc.reason}") from None
+
+
 def read_csv(path: Path) -> dict[str, list[float]]:
     """A metrics CSV as columns of floats (empty cells are NaN). Only whole rows are read: a live run
     appends as it trains, and a reader must not take a half-written row for a number."""
-    text = Path(path).read_text(encoding="utf-8")
+    text = read_run_file(path).decode("utf-8", errors="replace")
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     rows = list(csv.DictReader(io.StringIO(text, newline="")))
