@@ -22,7 +22,7 @@ def test_pettingzoo_api_test_passes(scenario, overrides):
 
 
 def test_registered_with_pettingzoo():
-    env = pettingzoo.make("parallel", "dqtcp/TargetCoverage-v0", scenario="paper-kcov")
+    env = pettingzoo.make("parallel", "dqtcp/TeamCoverage-v1", scenario="paper-kcov")
     assert env.possible_agents == ["uav_0", "uav_1", "uav_2", "uav_3"]
 
 
@@ -56,7 +56,7 @@ def test_whole_episodes_stay_in_their_spaces_and_counts_match_a_recount():
                 assert env.observation_space(agent).contains(o), (agent, o)
             assert env.state_space.contains(env.state())
             actions = {a: int(rng.integers(6)) for a in env.agents}
-            obs, rewards, _, trunc, infos = env.step(actions)
+            obs, rewards, term, trunc, infos = env.step(actions)
             steps += 1
             info = infos["uav_0"]
             pos, targets = info["uav_positions"], info["target_positions"]
@@ -65,7 +65,7 @@ def test_whole_episodes_stay_in_their_spaces_and_counts_match_a_recount():
             d2 = ((pos[scanning, None, :] - targets[None]) ** 2).sum(-1)
             assert info["coverage_degree"].tolist() == (d2 <= 16).sum(0).tolist()
             assert len(set(rewards.values())) == 1  # team credit: everyone gets the team reward
-        assert steps == 30 and all(trunc.values())
+        assert steps == 30 and all(term.values()) and not any(trunc.values())
 
 
 def test_bad_actions_get_clear_errors():
@@ -77,3 +77,12 @@ def test_bad_actions_get_clear_errors():
         env.step({"uav_0": 0, "uav_1": 0, "uav_2": 0})
     with pytest.raises(DqtcpError, match="unknown agent"):
         env.step({"uav_0": 0, "uav_1": 0, "uav_2": 0, "uav_3": 0, "uav_9": 0})
+
+
+def test_the_step_limit_is_a_termination_never_a_truncation():
+    env = dqtcp.parallel_env("paper-kcov", max_steps=5)
+    env.reset(seed=0)
+    for step in range(5):
+        _, _, terminated, truncated, _ = env.step(dict.fromkeys(env.agents, 5))
+        assert all(terminated.values()) == (step == 4) and not any(truncated.values())
+    assert not env.agents

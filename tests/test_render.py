@@ -18,7 +18,7 @@ def pixel(frame, cell, height=20, inset=-6):
 
 
 def test_gym_frames_follow_the_uav_and_colour_targets_by_coverage():
-    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="rgb_array").unwrapped
+    env = gym.make("dqtcp/TargetCoverage-v1", render_mode="rgb_array").unwrapped
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (20 * PX + HEADER_PX, 20 * PX, 3) and frame.dtype == np.uint8
@@ -48,7 +48,7 @@ def test_parallel_frames_show_partial_and_k_coverage():
 
 
 def test_human_mode_runs_headless():
-    env = gym.make("dqtcp/TargetCoverage-v0", render_mode="human")
+    env = gym.make("dqtcp/TargetCoverage-v1", render_mode="human")
     env.reset(seed=0)
     env.step(0)
     assert env.render() is None
@@ -57,7 +57,7 @@ def test_human_mode_runs_headless():
 
 def test_unknown_render_mode_is_refused():
     with pytest.raises(dqtcp.DqtcpError, match="render_mode"), pytest.warns(UserWarning, match="render_mode"):
-        gym.make("dqtcp/TargetCoverage-v0", render_mode="ascii")
+        gym.make("dqtcp/TargetCoverage-v1", render_mode="ascii")
 
 
 @pytest.mark.parametrize("policy", ["placement", "random"])
@@ -167,3 +167,15 @@ def test_render_plays_the_teams_optimal_plan(tmp_path, capsys):
     out = tmp_path / "oracle.gif"
     assert main(["render", *small, "--policy", "oracle", "--out", str(out)]) == 0
     assert out.stat().st_size > 0 and "oracle policy" in capsys.readouterr().out
+
+
+def test_gifs_and_stills_need_no_pygame_and_a_live_window_says_how_to_get_it(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pygame", None)  # as on a plain install: import pygame fails
+    out = tmp_path / "x.gif"
+    assert main(["render", "--preset", "paper-kcov", "--policy", "random", "--out", str(out)]) == 0
+    assert Image.open(out).n_frames == 31
+    assert main(["render", "--preset", "paper-kcov", "--policy", "random", "--live"]) == 2
+    err = capsys.readouterr().err
+    assert "needs pygame" in err and "pip install pygame" in err and "dqtcp[render]'" not in err

@@ -14,7 +14,7 @@ import dqtcp  # noqa: F401  (registers the environment)
 from dqtcp.envs.vector_env import TargetCoverageVectorEnv
 from dqtcp.errors import DqtcpError
 
-ENV = "dqtcp/TargetCoverage-v0"
+ENV = "dqtcp/TargetCoverage-v1"
 
 
 def test_make_vec_builds_the_batched_env():
@@ -151,3 +151,23 @@ def test_a_cleanrl_style_dqn_loop_learns_paper_single_on_make_vec():
     score = (np.mean(returns[-160:]) - sc.no_coverage_return) / (optimal_return(sc) - sc.no_coverage_return)
     assert len(returns) == 2400 * 16 // 30
     assert score > 0.8, score
+
+
+def test_the_step_limit_is_a_termination_never_a_truncation():
+    envs = gym.make_vec(ENV, num_envs=3, vectorization_mode="vector_entry_point", max_steps=4)
+    envs.reset(seed=0)
+    for step in range(4):
+        _, _, terminated, truncated, _ = envs.step(np.full(3, 5))
+        assert terminated.all() == (step == 3) and not truncated.any()
+
+
+def test_a_list_of_seeds_seeds_the_batch_and_every_info_key_has_its_mask():
+    envs = gym.make_vec(ENV, num_envs=3, vectorization_mode="vector_entry_point", layout="random")
+    first, info = envs.reset(seed=[0, 1, 2])
+    again, _ = envs.reset(seed=[0, 1, 2])
+    other, _ = envs.reset(seed=[0, 1, 3])
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+    with pytest.raises(DqtcpError, match="one per environment"):
+        envs.reset(seed=[0, 1])
+    for key in [k for k in info if not k.startswith("_")]:
+        assert info[f"_{key}"].tolist() == [True] * 3, key

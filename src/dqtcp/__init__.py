@@ -1,9 +1,9 @@
 """dqtcp: deep Q-learning for target k-coverage by UAVs (DQTCP), with exact oracles to judge it.
 
-Importing the package registers the Gymnasium environment ``dqtcp/TargetCoverage-v0`` (one UAV; with
-``gymnasium.make_vec`` the batched :class:`~dqtcp.envs.vector_env.TargetCoverageVectorEnv`) and,
-with PettingZoo's registry, the parallel environment of the same id (n UAVs); ``dqtcp.parallel_env``
-builds the latter directly.
+Importing the package registers the Gymnasium environment ``dqtcp/TargetCoverage-v1`` (one UAV; with
+``gymnasium.make_vec`` the batched :class:`~dqtcp.envs.vector_env.TargetCoverageVectorEnv`) and, with
+PettingZoo's registry where it has one, the parallel environment of n UAVs, ``dqtcp/TeamCoverage-v1``;
+``dqtcp.parallel_env`` builds the latter directly.
 """
 
 from __future__ import annotations
@@ -21,12 +21,15 @@ if TYPE_CHECKING:
     from dqtcp.envs.pettingzoo_env import TargetCoverageParallelEnv
 
 
-ENV_ID = "dqtcp/TargetCoverage-v0"
-"""The id of both environments: Gymnasium's (one UAV) and PettingZoo's parallel registry (n UAVs)."""
+ENV_ID = "dqtcp/TargetCoverage-v1"
+"""The Gymnasium environment's id: one UAV (v0 reported the step limit as truncated)."""
+TEAM_ENV_ID = "dqtcp/TeamCoverage-v1"
+"""The PettingZoo parallel environment's id: n UAVs."""
 
 __all__ = [
     "ENV_ID",
     "PRESETS",
+    "TEAM_ENV_ID",
     "CheckpointError",
     "ConfigError",
     "DqtcpError",
@@ -45,8 +48,8 @@ if ENV_ID not in registry:
         vector_entry_point="dqtcp.envs.vector_env:TargetCoverageVectorEnv",
     )
 
-if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
-    pettingzoo.register("parallel", ENV_ID, entry_point="dqtcp.envs.pettingzoo_env:TargetCoverageParallelEnv")
+if hasattr(pettingzoo, "register") and TEAM_ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
+    pettingzoo.register("parallel", TEAM_ENV_ID, entry_point="dqtcp.envs.pettingzoo_env:TargetCoverageParallelEnv")
 
 
 def parallel_env(

@@ -29,6 +29,13 @@ def resolve_scenario(scenario: Scenario | str | None, **overrides: Any) -> Scena
         raise UnknownSettingError(exc.key, f"unexpected keyword argument {exc.key!r}: {exc.problem}") from None
 
 
+def episode_end(result: engine.StepResult) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """``terminated`` and ``truncated`` as the envs report them. The step limit is a termination: time left
+    is in the observation, so the state at the limit is terminal (Gymnasium's convention for time-aware
+    observations), and an outside learner must not bootstrap there, as dqtcp's own does not."""
+    return result.terminated | result.truncated, np.zeros_like(result.truncated)
+
+
 def step_info(world: engine.World, result: engine.StepResult | None, index: int = 0) -> dict[str, Any]:
     """What every step reports about environment ``index`` of ``world``, so users can see the world."""
     degree = world.degree[index].copy()
@@ -95,7 +102,9 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     The team reward of docs/semantics.md, in the scenario's units (between m * penalty and m * reward_k a step).
 
     ## Episode end
-    Truncated after ``max_steps`` steps; terminated early only with ``terminate_on_full_coverage``.
+    Terminated after ``max_steps`` steps, or earlier with ``terminate_on_full_coverage``; never truncated.
+    The time left is part of the observation, so the state at the limit is terminal (Gymnasium's
+    convention for time-aware observations): learners must not bootstrap there, and dqtcp's own does not.
 
     ## Info
     Every step: ``uav_positions`` (n, 2), ``target_positions`` (m, 2), ``coverage_degree`` (m,),
@@ -109,11 +118,13 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
     battery runs out elsewhere is lost; cells in ``no_fly`` / ``no_fly_rects`` block moves like walls.
 
     ## Arguments
-    ``gymnasium.make("dqtcp/TargetCoverage-v0", scenario="paper-single", render_mode=None, **overrides)``:
+    ``gymnasium.make("dqtcp/TargetCoverage-v1", scenario="paper-single", render_mode=None, **overrides)``:
     ``scenario`` is a :class:`~dqtcp.world.scenario.Scenario` or a preset name; overrides are scenario fields.
     With layout ``random`` the targets are drawn anew at every reset from the seeded generator.
 
     ## Version history
+    - v1: the step limit is reported as ``terminated``, not ``truncated``; the PettingZoo env of n UAVs has its
+      own id, ``dqtcp/TeamCoverage-v1``.
     - v0: first version (observation layout 1).
     """
 
@@ -126,7 +137,7 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         if self.scenario.n_uavs != 1:
             raise ConfigError(
                 "n_uavs",
-                f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env for several",
+                f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env (PettingZoo id dqtcp/TeamCoverage-v1) for several",
             )
         self._render = RenderSlot(render_mode, RENDER_FPS)
         self.render_mode = render_mode
@@ -164,7 +175,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         info = step_info(self._world, result)
         if self.render_mode == "human":
             self.render()
-        return obs, float(result.reward[0]), bool(result.terminated[0]), bool(result.truncated[0]), info
+        terminated, truncated = episode_end(result)
+        return obs, float(result.reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self) -> NDArray[np.uint8] | None:
         return self._render(self._world, self._last)

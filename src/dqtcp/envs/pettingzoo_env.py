@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -10,11 +11,16 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from dqtcp.envs.gym_env import check_seed, is_action, resolve_scenario, step_info
+from dqtcp.envs.gym_env import check_seed, episode_end, is_action, resolve_scenario, step_info
 from dqtcp.envs.render import RENDER_FPS, RENDER_MODES, RenderSlot
 from dqtcp.errors import DqtcpError
-from dqtcp.world import engine, observation
+from dqtcp.world import engine, metrics, observation
 from dqtcp.world.scenario import Scenario
+
+
+def episode_info(finished: dict[str, float] | None) -> dict[str, float]:
+    """The episode's metrics as flat info keys, NaN while it goes on (``finished`` is None)."""
+    return {f"episode_{name}": math.nan if finished is None else finished[name] for name in metrics.EPISODE}
 
 
 class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
@@ -28,16 +34,22 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
     ``state()`` is the global view: every UAV's cell and every target's cell and degree, scaled, and the
     time left. Every agent's ``info`` carries the world as in the Gymnasium environment
     (``uav_positions``, ``target_positions``, ``coverage_degree``, ``k_covered``, ``blocked_moves``).
-    All agents finish together: truncated at ``max_steps`` (or terminated by full coverage).
+    All agents finish together, terminated at ``max_steps`` (time left is observed, so the limit is
+    terminal) or earlier by full coverage; never truncated.
 
     ``dqtcp.parallel_env(scenario="paper-kcov", **overrides)`` builds one; ``scenario`` is a Scenario
-    or a preset name. At an episode's end ``info`` also holds the episode's ``metrics`` (a dict);
-    ``metrics_info=False`` leaves them out, so every step's info has the same keys and shapes, which is
-    what TorchRL's ``PettingZooWrapper`` needs.
+    or a preset name. Every step's ``info`` also holds the episode's metrics as flat numbers,
+    ``episode_return``, ``episode_k_coverage``, ... (one per name of :data:`dqtcp.world.metrics.EPISODE`),
+    NaN until the episode's last step: every step has the same keys and shapes, which is what TorchRL's
+    ``PettingZooWrapper`` and BenchMARL need. ``metrics_info=False`` leaves them out.
+
+    Version history: v1 (``dqtcp/TeamCoverage-v1``) reports the step limit as ``terminated`` and the
+    metrics as flat keys at every step; v0 shared the Gymnasium env's id, reported the limit as
+    ``truncated`` and held the metrics in a dict at the episode's end only.
     """
 
     metadata = {
-        "name": "dqtcp_target_coverage_v0",
+        "name": "dqtcp_team_coverage_v1",
         "render_modes": list(RENDER_MODES),
         "render_fps": RENDER_FPS,
         "is_parallelizable": True,
@@ -95,6 +107,8 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         self.agents = list(self.possible_agents)
         obs = observation.observe(self._world)[0]
         info = step_info(self._world, None)
+        if self.metrics_info:
+            info.update(episode_info(None))
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: info for a in self.agents}
 
     def step(
@@ -126,11 +140,13 @@ class TargetCoverageParallelEnv(ParallelEnv[str, NDArray[np.float32], int]):
         info = step_info(self._world, result)
         agents = self.agents
         rewards = {a: float(result.agent_rewards[0, i]) for i, a in enumerate(agents)}
-        terminated = dict.fromkeys(agents, bool(result.terminated[0]))
-        truncated = dict.fromkeys(agents, bool(result.truncated[0]))
+        ended, cut = episode_end(result)
+        terminated = dict.fromkeys(agents, bool(ended[0]))
+        truncated = dict.fromkeys(agents, bool(cut[0]))
         observations = {a: obs[i] for i, a in enumerate(agents)}
-        if not self.metrics_info:
-            info.pop("metrics", None)
+        ended = info.pop("metrics", None)
+        if self.metrics_info:
+            info.update(episode_info(ended))
         infos = {a: info for a in agents}
         if result.ended():
             self.agents = []

@@ -1,7 +1,8 @@
 """One renderer for every environment: the grid, targets by coverage degree, UAVs, sensing disks, trails.
 
-Frames are drawn with pygame on an off-screen surface, so ``rgb_array`` needs no display; ``human``
-opens a window. pygame is imported here only, when a renderer is made.
+Frames are drawn with Pillow (which matplotlib already brings), so ``rgb_array``, GIFs and PNG stills need
+nothing more than a plain install and no display. Only ``human`` mode and ``dqtcp render --live`` open a
+window, with pygame, imported here only when a window is first shown.
 """
 
 from __future__ import annotations
@@ -42,8 +43,23 @@ def _pygame() -> Any:
     try:
         import pygame
     except ImportError:
-        raise DqtcpError("rendering needs pygame: pip install 'dqtcp[render]' (or pip install pygame)") from None
+        raise DqtcpError(
+            f"a live window needs pygame: {INSTALL_RENDER} (GIFs and PNG stills need nothing more)"
+        ) from None
     return pygame
+
+
+INSTALL_RENDER = "pip install pygame>=2.5 (or, from a clone, pip install -e '.[render]' torch==2.13.0)"
+"""How to get pygame, in words that work from a clone and from a wheel (dqtcp is not on the index)."""
+
+
+def _font(size: int) -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow before 10.1 has one bitmap size
+        return ImageFont.load_default()
 
 
 def target_colour(degree: int, k: int) -> tuple[int, int, int]:
@@ -60,13 +76,10 @@ class Renderer:
     """
 
     def __init__(self, cell_px: int = 24, trail: int = 8) -> None:
-        pg = _pygame()
-        if not pg.font.get_init():
-            pg.font.init()
         self.cell_px = cell_px
         self.trail = trail
-        self.font = pg.font.Font(None, 20)
-        self.small = pg.font.Font(None, max(12, cell_px * 2 // 3))
+        self.font = _font(16)
+        self.small = _font(max(10, cell_px // 2))
         self.trails: list[deque[tuple[int, int]]] = []
         self._seen: tuple[int, int] | None = None
         self._window: Any = None
@@ -91,76 +104,80 @@ class Renderer:
 
     def draw(self, world: engine.World, index: int = 0, last: engine.StepResult | None = None) -> NDArray[np.uint8]:
         """An (H, W, 3) uint8 frame of environment ``index``; ``last`` says who sensed this step."""
-        pg = _pygame()
+        from PIL import Image, ImageDraw
+
         sc = world.scenario
         self._track(world, index)
         w, h = self.size(world)
         c = self.cell_px
-        surface = pg.Surface((w, h))
-        surface.fill(BACKGROUND)
+        image = Image.new("RGB", (w, h), BACKGROUND)
+        pen = ImageDraw.Draw(image)
         for x in range(sc.width + 1):
-            pg.draw.line(surface, GRID, (x * c, HEADER_PX), (x * c, h))
+            pen.line([(x * c, HEADER_PX), (x * c, h)], fill=GRID)
         for y in range(sc.height + 1):
-            pg.draw.line(surface, GRID, (0, HEADER_PX + y * c), (w, HEADER_PX + y * c))
+            pen.line([(0, HEADER_PX + y * c), (w, HEADER_PX + y * c)], fill=GRID)
         if sc.no_fly_mask is not None:
             for x, y in zip(*np.nonzero(sc.no_fly_mask)):
                 left, top = int(x) * c, HEADER_PX + (sc.height - 1 - int(y)) * c
-                pg.draw.rect(surface, NO_FLY, (left, top, c, c))
-                pg.draw.line(surface, NO_FLY_HATCH, (left, top + c - 1), (left + c - 1, top))
+                pen.rectangle([left, top, left + c - 1, top + c - 1], fill=NO_FLY)
+                pen.line([(left, top + c - 1), (left + c - 1, top)], fill=NO_FLY_HATCH)
         if sc.energy:
             for cell in sc.charger_cells:
                 x0, y0 = self._centre(cell, sc.height)
-                pg.draw.rect(surface, CHARGER, (x0 - c // 2 + 1, y0 - c // 2 + 1, c - 2, c - 2), width=2)
+                pen.rectangle(
+                    [x0 - c // 2 + 1, y0 - c // 2 + 1, x0 + c // 2 - 2, y0 + c // 2 - 2], outline=CHARGER, width=2
+                )
 
         sensing = last.sensing[index] if last is not None else np.zeros(sc.n_uavs, dtype=bool)
-        disks = pg.Surface((w, h), pg.SRCALPHA)
+        disks = Image.new("RGBA", (w, h), (0, 0, 0, 0))
+        veil = ImageDraw.Draw(disks)
         radius = round(sc.radius * c)
         for cell, senses in zip(world.uav_pos[index], sensing):
-            centre = self._centre(cell, sc.height)
+            x0, y0 = self._centre(cell, sc.height)
+            box = [x0 - radius, y0 - radius, x0 + radius, y0 + radius]
             if senses:
-                pg.draw.circle(disks, DISK_SCAN, centre, radius)
+                veil.ellipse(box, fill=DISK_SCAN)
             else:
-                pg.draw.circle(disks, (*DISK_IDLE, 110), centre, radius, width=1)
-        surface.blit(disks, (0, 0))
+                veil.ellipse(box, outline=(*DISK_IDLE, 110), width=1)
+        image = Image.alpha_composite(image.convert("RGBA"), disks).convert("RGB")
+        pen = ImageDraw.Draw(image)
 
         for i, trail in enumerate(self.trails):
-            colour = UAV_COLOURS[i % len(UAV_COLOURS)]
             points = [self._centre(cell, sc.height) for cell in trail]
             if len(points) > 1:
-                pg.draw.lines(surface, colour, False, points, width=max(1, c // 8))
+                pen.line(points, fill=UAV_COLOURS[i % len(UAV_COLOURS)], width=max(1, c // 8), joint="curve")
 
         for cell, degree in zip(world.target_pos[index], world.degree[index]):
             x0, y0 = self._centre(cell, sc.height)
             half = c // 3
-            pg.draw.rect(surface, target_colour(int(degree), sc.k), (x0 - half, y0 - half, 2 * half, 2 * half))
+            pen.rectangle([x0 - half, y0 - half, x0 + half - 1, y0 + half - 1], fill=target_colour(int(degree), sc.k))
             if sc.k > 1 and degree > 0:
-                label = self.small.render(str(int(degree)), True, (255, 255, 255))
-                surface.blit(label, label.get_rect(center=(x0, y0)))
+                pen.text((x0, y0), str(int(degree)), fill=(255, 255, 255), font=self.small, anchor="mm")
 
         for i, cell in enumerate(world.uav_pos[index]):
-            centre = self._centre(cell, sc.height)
+            x0, y0 = self._centre(cell, sc.height)
             lost = bool(world.lost[index, i])
-            pg.draw.circle(surface, LOST if lost else UAV_COLOURS[i % len(UAV_COLOURS)], centre, c // 2 - 2)
+            r = c // 2 - 2
+            pen.ellipse([x0 - r, y0 - r, x0 + r, y0 + r], fill=LOST if lost else UAV_COLOURS[i % len(UAV_COLOURS)])
             if sc.n_uavs > 1:
-                label = self.small.render("x" if lost else str(i), True, (255, 255, 255))
-                surface.blit(label, label.get_rect(center=centre))
+                pen.text((x0, y0), "x" if lost else str(i), fill=(255, 255, 255), font=self.small, anchor="mm")
             if sc.energy:
                 level = float(world.battery[index, i] / sc.battery)
-                left, top = centre[0] - c // 2 + 2, centre[1] - c // 2 - 1
-                pg.draw.rect(surface, (60, 60, 60), (left, top, c - 4, 3))
-                pg.draw.rect(
-                    surface, BATTERY_OK if level > 0.3 else BATTERY_LOW, (left, top, round((c - 4) * level), 3)
-                )
+                left, top = x0 - c // 2 + 2, y0 - c // 2 - 1
+                pen.rectangle([left, top, left + c - 5, top + 2], fill=(60, 60, 60))
+                if level > 0:
+                    fill = BATTERY_OK if level > 0.3 else BATTERY_LOW
+                    pen.rectangle([left, top, left + max(0, round((c - 4) * level) - 1), top + 2], fill=fill)
 
-        pg.draw.rect(surface, HEADER, (0, 0, w, HEADER_PX))
+        pen.rectangle([0, 0, w - 1, HEADER_PX - 1], fill=HEADER)
         text = (
             f"step {int(world.t[index])}/{sc.max_steps}   return {world.ep_return[index]:g}   "
             f"{sc.k}-coverage {100 * world.last_kcov[index]:.0f}%"
         )
         if sc.energy:
             text += f"   energy {world.ep_energy[index]:.0f}   lost {int(world.lost[index].sum())}"
-        surface.blit(self.font.render(text, True, HEADER_TEXT), (8, 8))
-        return np.ascontiguousarray(pg.surfarray.array3d(surface).transpose(1, 0, 2))
+        pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.font, anchor="lm")
+        return np.asarray(image, dtype=np.uint8).copy()
 
     def show(self, frame: NDArray[np.uint8], fps: float) -> None:
         """Put a frame in a window (opened on first use) and keep it at ``fps``."""

@@ -29,7 +29,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from dqtcp.envs.gym_env import resolve_scenario
+from dqtcp.envs.gym_env import episode_end, resolve_scenario
 from dqtcp.envs.vector_env import MAX_ENVS
 from dqtcp.errors import ConfigError
 from dqtcp.world import engine, observation
@@ -90,7 +90,7 @@ class TargetCoverageTorchEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         result = self.world.step(tensordict.get((GROUP, "action")).cpu().numpy())  # checked there, by name
-        self._terminated, self._truncated = result.terminated.copy(), result.truncated.copy()
+        self._terminated, self._truncated = episode_end(result)
         return self._out(torch.from_numpy(result.agent_rewards.astype(np.float32)).unsqueeze(-1))
 
     def _out(self, reward: torch.Tensor | None) -> TensorDictBase:

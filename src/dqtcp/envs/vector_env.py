@@ -1,6 +1,6 @@
 """The Gymnasium vector environment over the batched engine: N single-UAV worlds stepped in one call.
 
-``gymnasium.make_vec("dqtcp/TargetCoverage-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+``gymnasium.make_vec("dqtcp/TargetCoverage-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 builds it. Where Gymnasium's SyncVectorEnv steps N copies of the one-world env in a Python loop, this
 steps them together in numpy, which is what the engine was written for.
 
@@ -8,7 +8,17 @@ Autoreset is ``SAME_STEP``: an episode that ends in a step is reset in that same
 observation returned for it is the first of its next episode; its last observation is in
 ``info["final_obs"]`` and its last info (with the episode's ``metrics``) in ``info["final_info"]``, each
 with the ``_final_obs`` / ``_final_info`` mask Gymnasium uses. This is what the trainer does inside and
-what Stable-Baselines3's VecEnv expects; no step is spent on a reset.
+what Stable-Baselines3's VecEnv expects; no step is spent on a reset. Every info key ``key`` has its
+``_key`` mask, as Gymnasium's vector envs give them (all true: every world reports every key each step).
+
+Where it differs from ``gymnasium.make_vec(id, vectorization_mode="sync")``, which steps copies of the
+single env in a ``SyncVectorEnv``:
+
+- autoreset: ``sync`` resets an ended world on the *next* step (``NEXT_STEP``), this env in the same one;
+- seeds: ``reset(seed=s)`` seeds one generator for the whole batch, so world i's layouts are not those of
+  a single env seeded ``s + i``; a list of seeds (one per world) is folded into one seed for the batch,
+  so the same list gives the same layouts, not each world its own seed's;
+- ``render_mode`` is refused (render one ``TargetCoverageEnv``).
 """
 
 from __future__ import annotations
@@ -21,7 +31,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from dqtcp.envs.gym_env import check_seed, resolve_scenario
+from dqtcp.envs.gym_env import check_seed, episode_end, resolve_scenario
 from dqtcp.errors import ConfigError, DqtcpError
 from dqtcp.world import engine, observation
 from dqtcp.world.scenario import Scenario
@@ -50,7 +60,7 @@ class TargetCoverageVectorEnv(VectorEnv):
         if self.scenario.n_uavs != 1:
             raise ConfigError(
                 "n_uavs",
-                f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env for several",
+                f"the Gymnasium environment has one UAV, got {self.scenario.n_uavs}; use dqtcp.parallel_env (PettingZoo id dqtcp/TeamCoverage-v1) for several",
             )
         self.num_envs = num_envs
         low, high = observation.obs_bounds(self.scenario)
@@ -70,8 +80,13 @@ class TargetCoverageVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        if isinstance(seed, list):
-            raise DqtcpError("the batched environment takes one seed for all its worlds, not a list")
+        if isinstance(seed, list | tuple):
+            if len(seed) != self.num_envs:
+                raise DqtcpError(f"a list of seeds needs one per environment ({self.num_envs}), got {len(seed)}")
+            for one in seed:
+                check_seed(one)
+            given = [int(one) for one in seed if one is not None]
+            seed = int(np.random.SeedSequence(given).generate_state(1)[0]) if given else None
         check_seed(seed)
         super().reset(seed=seed)
         if self._world is None or seed is not None:
@@ -97,16 +112,12 @@ class TargetCoverageVectorEnv(VectorEnv):
         if done.any():
             info["final_obs"] = self._observe()
             info["_final_obs"] = done.copy()
-            info["final_info"] = {**self._info(result), "metrics": self._metrics(world)}
+            final = self._info(result)
+            info["final_info"] = {**final, "metrics": self._metrics(world), "_metrics": done.copy()}
             info["_final_info"] = done.copy()
             world.reset(done)
-        return (
-            self._observe(),
-            result.reward.astype(np.float64),
-            result.terminated.copy(),
-            result.truncated.copy(),
-            info,
-        )
+        terminated, truncated = episode_end(result)
+        return self._observe(), result.reward.astype(np.float64), terminated, truncated, info
 
     def _observe(self) -> NDArray[np.float32]:
         return observation.observe(self.world)[:, 0]
@@ -124,7 +135,8 @@ class TargetCoverageVectorEnv(VectorEnv):
         if self.scenario.energy:
             info["battery"] = world.battery.copy()
             info["lost"] = world.lost.copy()
-        return info
+        every = np.ones(self.num_envs, dtype=bool)
+        return {**info, **{f"_{key}": every for key in info}}  # every world reports every key
 
     @staticmethod
     def _metrics(world: engine.World) -> dict[str, NDArray[np.float64]]:
