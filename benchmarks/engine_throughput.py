@@ -78,7 +78,7 @@ def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
     entries = engine.TABLE_ENTRIES
     engine.TABLE_ENTRIES = entries if tables else 0
     try:
-        env = gym.make("dqtcp/TargetCoverage-v0", **overrides)
+        env = gym.make("dqtcp/TargetCoverage-v1", **overrides)
     finally:
         engine.TABLE_ENTRIES = entries
     env.reset(seed=0)

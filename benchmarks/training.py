@@ -17,8 +17,8 @@ both sides. Runs:
 
 Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3`` for the SB3 rows.
 
-    python -m benchmarks.training --workers 2
-    python -m benchmarks.training --seeds 1 --sb3-steps 20000
+    python -m benchmarks.training --workers 2                      # seeds 11-15, which no setting was tuned on
+    python -m benchmarks.training --seeds 0 1 --sb3-steps 20000
     python -m benchmarks.training --runners "dqtcp default" "SB3 DQN, RL Zoo settings"
 """
 
@@ -115,8 +115,8 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     torch.set_num_threads(1)
     scenario = dqtcp.preset("paper-single")
     optimum = oracle.optimal_return(scenario)
-    env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v0", scenario=scenario), lambda r: 0.01 * r)
-    probe = gym.make("dqtcp/TargetCoverage-v0", scenario=scenario)
+    env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v1", scenario=scenario), lambda r: 0.01 * r)
+    probe = gym.make("dqtcp/TargetCoverage-v1", scenario=scenario)
     marks: dict[float, tuple[float, float, float]] = {}
     clock = Stopwatch()
 
@@ -195,14 +195,20 @@ def _median(values: list[object]) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[11, 12, 13, 14, 15],
+        help="seeds to run (default 11-15: the recipes were tuned on seeds 0-4, so these test them)",
+    )
     p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPORT)
     p.add_argument("--runners", nargs="+", choices=[*OURS, *SB3], default=[*OURS, *SB3], metavar="RUNNER")
     args = p.parse_args()
     runners = args.runners
-    jobs = [(r, s, args.sb3_steps) for r in runners for s in range(args.seeds)]
+    jobs = [(r, s, args.sb3_steps) for r in runners for s in args.seeds]
     clock = Stopwatch()
     rows = run_jobs(
         one_run,
@@ -228,11 +234,14 @@ def main() -> None:
         )
     header = (
         "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
-        f"{args.seeds} seeds per runner, {args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
+        f"Seeds {', '.join(map(str, args.seeds))} per runner (dqtcp's recipe and RL Zoo's settings were tuned on "
+        "other seeds: dqtcp's on 0-4), "
+        f"{args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
         f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps (the RL Zoo one at its own 50,000). "
         f"Total {clock.wall:.0f} s. "
-        f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {args.seeds}`.\n\n"
-        + _against_tuned(rows)
+        f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`. "
+        "The env reports the step limit as terminated (time left is observed), so SB3 does not bootstrap "
+        "there, as dqtcp does not.\n\n" + _against_tuned(rows)
     )
     columns = ("runner", "seed", "env steps/s", "s to 0.99", "CPU-s to 0.99", "episodes to 0.99", "final score")
     per_run = [

@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from benchmarks.common import RESULTS, Rate, Stopwatch, best_rates, rates_table
 
-ENV = "dqtcp/TargetCoverage-v0"
+ENV = "dqtcp/TargetCoverage-v1"
 
 
 def rate(envs: gym.vector.VectorEnv, steps: int, rng: np.random.Generator) -> tuple[float, float]:

@@ -15,10 +15,10 @@ pytest.importorskip("benchmarl")
 def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_layouts(tmp_path):
     import torch
     from benchmarl.algorithms import IqlConfig
-    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.experiment import Experiment
     from benchmarl.models.mlp import MlpConfig
 
-    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
+    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask, experiment_config
     from dqtcp.judge.heldout import heldout_layouts, run
     from dqtcp.world.observation import obs_size
 
@@ -28,12 +28,18 @@ def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_
     assert env.batch_size == (6,)  # the engine's batch, so BenchMARL steps all its worlds in one call
     assert task.group_map(env) == {"uav": [f"uav_{i}" for i in range(4)]}
     assert task.observation_spec(env)["uav", "observation"].shape == (4, obs_size(task.scenario))
-    config = ExperimentConfig.get_from_yaml()
-    config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
-    config.save_folder, config.checkpoint_at_end = str(tmp_path), False
-    config.max_n_frames = 1200
-    config.off_policy_collected_frames_per_batch, config.off_policy_n_envs_per_worker = 1200, 4
-    config.off_policy_n_optimizer_steps, config.off_policy_memory_size = 10, 5000
+    config = experiment_config(  # the module docstring's default experiment, made small
+        evaluation=False,
+        create_json=False,
+        save_folder=str(tmp_path),
+        checkpoint_at_end=False,
+        max_n_frames=1200,
+        off_policy_collected_frames_per_batch=1200,
+        off_policy_n_envs_per_worker=4,
+        off_policy_n_optimizer_steps=10,
+        off_policy_memory_size=5000,
+    )
+    assert config.loggers == ["csv"]
     experiment = Experiment(
         task=task,
         algorithm_config=IqlConfig.get_from_yaml(),
@@ -44,6 +50,7 @@ def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_
     )
     experiment.run()
     assert experiment.total_frames == 1200
+    assert list(tmp_path.rglob("*.csv")), "the CSV logger wrote nothing"
     episodes = run(task.scenario, BenchmarlPolicy(experiment), heldout_layouts(task.scenario, 20, 2026))
     ratio = episodes.k_coverage_ratio
     assert ratio is not None and ratio.shape == (20,) and np.all((ratio >= 0) & (ratio <= 1))

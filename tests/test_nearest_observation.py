@@ -97,7 +97,7 @@ def test_the_team_env_passes_pettingzoos_checks_and_every_observation_lies_in_it
         if not env.agents:
             obs, _ = env.reset()
     single = gym.make(
-        "dqtcp/TargetCoverage-v0", **dataclasses.asdict(CROWDED.replace(n_uavs=1, k=1, observe_nearest=3))
+        "dqtcp/TargetCoverage-v1", **dataclasses.asdict(CROWDED.replace(n_uavs=1, k=1, observe_nearest=3))
     )
     check_env(single.unwrapped)
     assert single.observation_space.shape == (2 + 3 * TARGET_FEATURES + 1,)

@@ -5,16 +5,19 @@ BenchMARL (MAPPO, IPPO, QMIX, VDN, IQL and the rest) trains on TorchRL environme
 env (one group, ``uav``, of n agents; discrete actions), so BenchMARL steps its
 ``*_n_envs_per_worker`` worlds in one call, as it does VMAS, instead of one PettingZoo env at a time.
 It needs the ``benchmarl`` extra, which pins torchrl 0.11, so it lives in an environment of its own
-(``make benchmarl``): the ``torchrl`` extra pins 0.15.
+(``make benchmarl``, about 7.5 minutes to build here): the ``torchrl`` extra pins 0.15.
 
     from benchmarl.algorithms import MappoConfig
-    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.experiment import Experiment
     from benchmarl.models.mlp import MlpConfig
-    from dqtcp.experiments.benchmarl_task import DqtcpTask
+    from dqtcp.experiments.benchmarl_task import DqtcpTask, experiment_config
 
     task = DqtcpTask.of("paper-kcov", layout="random")
     Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=MlpConfig.get_from_yaml(),
-               critic_model_config=MlpConfig.get_from_yaml(), seed=0, config=ExperimentConfig.get_from_yaml()).run()
+               critic_model_config=MlpConfig.get_from_yaml(), seed=0, config=experiment_config()).run()
+
+``experiment_config()`` is BenchMARL's default experiment with its CSV logger instead of Weights & Biases
+(which BenchMARL does not install) and without VMAS's rendering.
 """
 
 from __future__ import annotations
@@ -32,6 +35,20 @@ from torchrl.envs import EnvBase
 from dqtcp.envs.gym_env import resolve_scenario
 from dqtcp.envs.torchrl_env import GROUP, TargetCoverageTorchEnv
 from dqtcp.world.scenario import Scenario
+
+
+def experiment_config(**changes: Any) -> Any:
+    """BenchMARL's default ``ExperimentConfig``, logging to CSV files in its save folder (its default,
+    wandb, is not installed with it) and rendering nothing; ``changes`` set any other field."""
+    from benchmarl.experiment import ExperimentConfig
+
+    config = ExperimentConfig.get_from_yaml()
+    config.loggers, config.render = ["csv"], False
+    for key, value in changes.items():
+        if not hasattr(config, key):
+            raise AttributeError(f"BenchMARL's ExperimentConfig has no field {key!r}")
+        setattr(config, key, value)
+    return config
 
 
 class DqtcpTask(TaskClass):

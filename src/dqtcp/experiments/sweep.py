@@ -360,7 +360,9 @@ def _run_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iterator
     try:
         import ray
     except ImportError:
-        raise DqtcpError("the ray backend needs Ray: pip install 'dqtcp[ray]'") from None
+        raise DqtcpError(
+            "the ray backend needs Ray: pip install 'ray>=2.9' (from a clone: pip install -e '.[ray]' torch==2.13.0)"
+        ) from None
     if not jobs:
         return
     started = not ray.is_initialized()

@@ -355,7 +355,8 @@ class RunWriter:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError:
                 raise DqtcpError(
-                    "train.tensorboard needs the tensorboard package: pip install 'dqtcp[tensorboard]'"
+                    "train.tensorboard needs the tensorboard package: pip install tensorboard (from a clone: "
+                    "pip install -e '.[tensorboard]' torch==2.13.0)"
                 ) from None
             # purge_step hides events a killed run logged after the checkpoint it resumes from.
             purge = int(resume_from["episode"]) + 1 if resume_from is not None else None
