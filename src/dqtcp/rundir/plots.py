@@ -40,23 +40,23 @@ def _final(folder: Path, key: str) -> float | None:
     return float(value) if value is not None else None
 
 
-def run_optimum(folder: Path) -> float | None:
+def run_optimum(folder: Path, solve: bool = True) -> float | None:
     """The oracle's optimal return for a run's layout (its mean over evaluations for random layouts):
-    its final evaluation's, or the oracle's while a fixed-layout run has no summary yet."""
+    its final evaluation's, or (with ``solve``) the oracle's while a fixed-layout run has no summary yet."""
     config = load_config(folder)
     if config.scenario.n_uavs != 1:
         return None
     saved = _final(folder, "optimum")
-    if saved is not None or config.scenario.layout == "random":
+    if saved is not None or config.scenario.layout == "random" or not solve:
         return saved
     return oracle.optimal_return(config.scenario)
 
 
-def run_k_max(folder: Path) -> float | None:
+def run_k_max(folder: Path, solve: bool = True) -> float | None:
     """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random):
-    its final evaluation's, or the oracle's while a fixed-layout run has no summary yet."""
+    its final evaluation's, or (with ``solve``) the oracle's while a fixed-layout run has no summary yet."""
     saved = _final(folder, "k_coverage_max")
-    if saved is not None:
+    if saved is not None or not solve:
         return saved
     scenario = load_config(folder).scenario
     return None if scenario.layout == "random" else oracle.best_placement(scenario, objective="k_coverage").k_fraction
@@ -87,13 +87,14 @@ def run_k_reachable(folder: Path) -> tuple[float, bool] | None:
     return value / max(1, sc.n_targets), plan.optimal
 
 
-def _k_lines(folders: list[Path], steps: int) -> list[tuple[float, str]]:
-    """Fig. 6's limits: the most any one step can k-cover, and the most a team reaches at the end."""
-    k_maxima = [run_k_max(f) for f in folders]
+def _k_lines(folders: list[Path], steps: int, solve: bool = True) -> list[tuple[float, str]]:
+    """Fig. 6's limits: the most any one step can k-cover, and (with ``solve``) the most a team reaches at
+    the end, which takes a program of its own."""
+    k_maxima = [run_k_max(f, solve) for f in folders]
     if any(k is None for k in k_maxima):
         return []
     static = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
-    reach = run_k_reachable(folders[0])  # plot averages runs of one setting, so of one layout
+    reach = run_k_reachable(folders[0]) if solve else None  # plot averages runs of one setting: one layout
     if reach is None:
         return [(static, f"oracle maximum at any one step ({static:.0f}%)")]
     value, proven = 100 * reach[0], reach[1]
@@ -128,11 +129,13 @@ def check_comparable(folders: list[Path], configs: list[RunConfig]) -> None:
         warnings.warn(f"runs share seeds ({sorted(seeds)}): the band over them understates the spread", stacklevel=2)
 
 
-def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
+def plot_runs(folders: list[Path], out: Path, fmt: str = "png", solve: bool = True) -> list[Path]:
     """Write ``reward``, ``kcoverage`` and ``heatmap`` figures for one run or several seeds into ``out``.
 
     One run: each episode, its moving average, the greedy evaluations and the oracle's line. Several
     runs: the mean of their moving averages with a 95% confidence band (Student's t over the runs).
+    Without ``solve`` the oracle lines are only those the runs recorded (the end of training draws these,
+    so no program runs that the user did not ask for); ``dqtcp plot`` solves for the rest.
     """
     import matplotlib
 
@@ -153,15 +156,15 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png") -> list[Path]:
     config = configs[0]
     several = len(folders) > 1
     title = f"{config.preset}, {len(folders)} runs" if several else f"{config.preset}, seed {config.train.seed}"
-    optima = [run_optimum(f) for f in folders]
+    optima = [run_optimum(f, solve) for f in folders]
     line = None
     if all(o is not None and math.isfinite(o) for o in optima):
         value = float(np.mean(optima))  # type: ignore[arg-type]
         line = (value, f"oracle optimum ({value:g})")
-    elif config.scenario.n_uavs > 1 and config.scenario.layout != "random":
+    elif solve and config.scenario.n_uavs > 1 and config.scenario.layout != "random":
         value = oracle.best_placement(config.scenario).step_reward * config.scenario.max_steps
         line = (value, f"bound: the best placement every step ({value:g})")
-    k_lines = _k_lines(folders, config.scenario.max_steps)
+    k_lines = _k_lines(folders, config.scenario.max_steps, solve)
     evals = _evaluations(folders)
     eval_x = np.asarray(evals.get("episode", []))
 
