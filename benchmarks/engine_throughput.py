@@ -73,14 +73,14 @@ def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
     import gymnasium as gym
 
     import dqtcp  # noqa: F401
-    from dqtcp.world import engine
+    from dqtcp.world import table
 
-    entries = engine.TABLE_ENTRIES
-    engine.TABLE_ENTRIES = entries if tables else 0
+    entries = table.TABLE_ENTRIES
+    table.TABLE_ENTRIES = entries if tables else 0
     try:
         env = gym.make("dqtcp/TargetCoverage-v1", **overrides)
     finally:
-        engine.TABLE_ENTRIES = entries
+        table.TABLE_ENTRIES = entries
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 6, size=ACTIONS_DRAWN).tolist()
     i = 0

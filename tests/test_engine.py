@@ -341,7 +341,7 @@ def _plain_step(world: World, actions: np.ndarray) -> dict[str, np.ndarray]:
     ],
     ids=["single", "kcov-difference", "always-fractional", "twenty-uavs", "battery-no-fly"],
 )
-@pytest.mark.parametrize("batch", [1, 300], ids=["one-world", "many-worlds"])  # both sides of engine.SLICES_FROM
+@pytest.mark.parametrize("batch", [1, 300], ids=["one-world", "many-worlds"])  # both sides of kernels.SLICES_FROM
 def test_step_equals_the_plain_formulas_bit_for_bit(scenario, batch):
     world = World(scenario, batch=batch, seed=5)
     rng = np.random.default_rng(1)
@@ -428,3 +428,28 @@ def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
     assert not engine.tabulates(Scenario(width=100, height=100, base=(50, 50)))  # a table too large to hold
     assert engine.tabulates(Scenario(width=90, height=90, base=(45, 45)))
     assert not World(Scenario(), batch=2).transitions()
+
+
+@pytest.mark.parametrize(
+    ("batch", "n"), [(3, 4), (700, 4), (700, 16), (50, 40)], ids=["plain", "uav-first", "uav-first-16", "sorted"]
+)
+def test_each_kernel_gives_the_plain_rules_numbers_bit_for_bit(batch, n):
+    from dqtcp.world import kernels, rules
+
+    rng = np.random.default_rng(3)
+    width = height = 12
+    no_fly = rng.random((width, height)) < 0.1
+    pos = np.stack([rng.permutation(width * height)[:n] for _ in range(batch)])
+    pos = np.stack([pos % width, pos // width], axis=-1)
+    actions = rng.integers(0, 6, size=(batch, n))
+    for got, want in zip(
+        kernels.move(pos, actions, width, height, no_fly), rules.move(pos, actions, width, height, no_fly)
+    ):
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+    targets = rng.integers(0, width, size=(batch, 7, 2))
+    sensing = rng.random((batch, n)) < 0.6
+    for got, want in zip(kernels.sensed(pos, sensing, targets, 9), rules.sensed(pos, sensing, targets, 9)):
+        np.testing.assert_array_equal(got, want)
+        assert got.dtype == want.dtype
+    mask = rng.random((batch, n)) < 0.5
+    np.testing.assert_array_equal(kernels.count(mask, -1), mask.sum(-1))

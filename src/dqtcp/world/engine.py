@@ -1,15 +1,15 @@
-"""The world engine: moves, sensing, coverage degree, rewards, episode ends and metrics (docs/semantics.md).
+"""The world engine: a batch of environments stepped together, with episode ends and metrics.
 
-This module is the only place where the rules of the world are written. It is plain numpy, vectorised
-over a batch of B environments: UAV cells are an int array of shape (B, n, 2), target cells (B, m, 2).
+The rules it applies (moves with blocking, sensing, coverage degree, rewards, energy) are written plainly
+in :mod:`dqtcp.world.rules`, as docs/semantics.md states them; this module steps B environments with
+them through their fast paths (:mod:`dqtcp.world.kernels`), and a batch of one through the table of its
+steps (:mod:`dqtcp.world.table`). UAV cells are an int array of shape (B, n, 2), target cells (B, m, 2).
 The Gymnasium and PettingZoo environments, the trainer and the oracles are thin layers over it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import fractions
-import math
 from typing import Any
 
 import numpy as np
@@ -17,164 +17,56 @@ from numpy.typing import NDArray
 
 from dqtcp.errors import DqtcpError
 from dqtcp.world import metrics as vocabulary
+from dqtcp.world.kernels import count, coverage, move, sensed
 from dqtcp.world.layouts import Pool, draw_targets, fixed_layout
+from dqtcp.world.rules import (
+    ACTIONS,
+    DOWN,
+    LEFT,
+    MOVES,
+    N_ACTIONS,
+    RIGHT,
+    SCAN,
+    STAY,
+    UP,
+    BoolArray,
+    FloatArray,
+    IntArray,
+    action_energy,
+    charger_mask,
+    radius_sq_cells,
+    sensing_mask,
+    target_rewards,
+)
 from dqtcp.world.scenario import Scenario
+from dqtcp.world.table import Transitions, tabulates
 
-ACTIONS = ("up", "down", "left", "right", "scan", "stay")
-"""Action names, in the paper's order; an action is its index here."""
-UP, DOWN, LEFT, RIGHT, SCAN, STAY = range(6)
-N_ACTIONS = len(ACTIONS)
-MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0], [0, 0]], dtype=np.int64)
-"""Cell offset (dx, dy) of each action; up is y + 1."""
-
-PAIRWISE_UP_TO = 16
-"""Up to this many UAVs, conflicts are found by comparing every pair (fastest for small n)."""
-
-SLICES_FROM = 4096
-"""From this many entries on, the step works in slices along short axes (a UAV's two coordinates, the
-n UAVs, the m targets) instead of reducing over them: numpy's loops over a short axis cost several
-times more per element than whole slices, while below this the fewer calls of one reduction are
-cheaper. Both ways give the same numbers (tests/test_engine.py checks them against the plain formulas)."""
-
-SHORT_AXIS = 16
-"""The longest axis :func:`count` sums slice by slice."""
-
-IntArray = NDArray[np.int64]
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-
-
-def radius_sq_cells(radius: float) -> int:
-    """The largest squared integer distance d2 with d2 <= radius ** 2 in exact arithmetic, so coverage is
-    an integer compare that no rounding can tip: with R = math.sqrt(13), a float a little below the true
-    root, a target at squared distance 13 is out of range. Capped at 2 ** 62, beyond any grid's reach."""
-    return min(math.floor(fractions.Fraction(radius) ** 2), 2**62)
-
-
-def move(
-    pos: IntArray, actions: IntArray, width: int, height: int, no_fly: BoolArray | None = None
-) -> tuple[IntArray, BoolArray]:
-    """Apply simultaneous moves with blocking; return the new cells and which moves were blocked.
-
-    A move is blocked when its destination lies outside the grid or in a no-fly cell (``no_fly``, a
-    (W, H) mask), is a cell another UAV holds now, or is the destination of another UAV's move this
-    step. So no two UAVs share a cell and none swap.
-    """
-    dest = pos + MOVES[actions]
-    moving = actions < SCAN
-    x, y = dest[..., 0], dest[..., 1]
-    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
-    if no_fly is not None:
-        inside &= ~no_fly[np.clip(x, 0, width - 1), np.clip(y, 0, height - 1)]
-    ok = moving & inside
-    n = pos.shape[-2]
-    if n > 1:
-        here = pos[..., 0] + width * pos[..., 1]
-        there = np.where(ok, x + width * y, -1)
-        if n <= PAIRWISE_UP_TO and ok.size * n < SLICES_FROM:
-            same = there[..., :, None] == there[..., None, :]
-            same &= ~np.eye(n, dtype=bool)
-            clash = (there[..., :, None] == here[..., None, :]).any(-1) | same.any(-1)
-        elif n <= PAIRWISE_UP_TO:
-            # Many environments: UAV-first (n, ...) planes, so each of the n compares runs along the batch.
-            here_first, there_first = _first(here).copy(), _first(there).copy()
-            clash_first = np.zeros(there_first.shape, dtype=bool)
-            for o in range(n):
-                clash_first |= there_first == here_first[o]
-                same = there_first == there_first[o]
-                same[o] = False
-                clash_first |= same
-            clash = _last(clash_first)
-        else:
-            # Many UAVs: sort-based membership, O(n log n) per environment instead of n^2 pairs.
-            offset = (np.arange(here.shape[0]) * (width * height))[:, None]
-            moving_to = np.where(ok, there + offset, -1)
-            targets, counts = np.unique(moving_to[ok], return_counts=True)
-            clash = np.isin(moving_to, here + offset) | np.isin(moving_to, targets[counts > 1])
-        ok &= ~clash  # onto a cell held now, or onto another move's destination
-    new_pos = pos + MOVES[np.where(ok, actions, SCAN)]  # a blocked or still UAV keeps its cell
-    return new_pos, moving & ~ok
-
-
-def _first(a: NDArray[Any]) -> NDArray[Any]:
-    """A view of ``a`` with its last axis first."""
-    return a.transpose(a.ndim - 1, *range(a.ndim - 1))
-
-
-def _last(a: NDArray[Any]) -> NDArray[Any]:
-    """A view of ``a`` with its first axis last (undoes :func:`_first`)."""
-    return a.transpose(*range(1, a.ndim), 0)
-
-
-def coverage(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> BoolArray:
-    """covers[..., i, j]: UAV i senses and target j lies within its radius (shape (..., n, m))."""
-    return sensed(pos, sensing, targets, radius_sq)[0]
-
-
-def sensed(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> tuple[BoolArray, IntArray]:
-    """Which UAV covers which target, (..., n, m), and each target's coverage degree, (..., m).
-
-    Large batches are worked UAV-first, as (n, m, ...) planes whose every operation runs along the
-    batch; their covers come back as a transposed view of those planes."""
-    n, m = pos.shape[-2], targets.shape[-2]
-    if pos.size * m < SLICES_FROM:
-        diff = pos[..., :, None, :] - targets[..., None, :, :]
-        covers = ((diff * diff).sum(-1) <= radius_sq) & sensing[..., :, None]
-        return covers, covers.sum(-2)
-    # Cells in [0, 2 ** 15) keep every squared distance within int32: half the memory to stream through.
-    small = min(int(pos.min()), int(targets.min())) >= 0 and max(int(pos.max()), int(targets.max())) < 2**15
-    exact = np.int32 if small else np.int64
-    squared: NDArray[Any] = np.zeros((n, m, *np.broadcast_shapes(pos.shape[:-2], targets.shape[:-2])), dtype=exact)
-    for axis in (0, 1):
-        uavs: NDArray[Any] = _first(pos[..., axis]).astype(exact, order="C")  # (n, ...), contiguous along the batch
-        cells: NDArray[Any] = _first(targets[..., axis]).astype(exact, order="C")  # (m, ...)
-        offset: NDArray[Any] = uavs[:, None] - cells[None]
-        squared += np.multiply(offset, offset, out=offset)
-    planes = (squared <= radius_sq) & _first(sensing).copy()[:, None]
-    return _last(_last(planes)), np.ascontiguousarray(_last(count(planes, 0)))
-
-
-def count(mask: BoolArray, axis: int) -> IntArray:
-    """How many entries of ``mask`` are true along ``axis``, as int64."""
-    length = mask.shape[axis]
-    if mask.size < SLICES_FROM or not 2 <= length <= SHORT_AXIS:
-        return mask.sum(axis)
-    lead: tuple[Any, ...] = (slice(None),) * (axis % mask.ndim)
-    total = mask[(*lead, 0)].astype(np.int64)
-    for i in range(1, length):
-        total += mask[(*lead, i)]
-    return total
-
-
-def target_rewards(degree: IntArray, scenario: Scenario) -> FloatArray:
-    """Reward of each target given its coverage degree: k-covered, partly covered, or uncovered."""
-    return np.where(
-        degree >= scenario.k,
-        scenario.reward_k,
-        np.where(degree >= 1, scenario.reward_partial, scenario.penalty_uncovered),
-    )
-
-
-def sensing_mask(actions: IntArray, scenario: Scenario) -> BoolArray:
-    """Which UAVs sense this step: those that scan, or all of them with ``sensing = 'always'``."""
-    if scenario.sensing == "always":
-        return np.ones(actions.shape, dtype=bool)
-    return actions == SCAN
-
-
-def charger_mask(scenario: Scenario) -> BoolArray:
-    """(W, H) mask of the charging cells."""
-    mask = np.zeros((scenario.width, scenario.height), dtype=bool)
-    for x, y in scenario.charger_cells:
-        mask[x, y] = True
-    return mask
-
-
-def action_energy(actions: IntArray, on_charger: BoolArray, scenario: Scenario) -> FloatArray:
-    """Energy each action costs: a move, hovering, or a scan; staying on a charging cell is landing,
-    which costs nothing. (Counted with or without batteries, so any policy's energy can be compared.)"""
-    costs = np.array([scenario.cost_move] * 4 + [scenario.cost_scan, scenario.cost_stay])
-    return np.where(on_charger & (actions == STAY), 0.0, costs[actions])
+__all__ = [  # the rules and kernels callers reach through the engine, beside its own names
+    "ACTIONS",
+    "DOWN",
+    "LEFT",
+    "METRICS",
+    "MOVES",
+    "N_ACTIONS",
+    "RIGHT",
+    "SCAN",
+    "STAY",
+    "UP",
+    "StepResult",
+    "Transitions",
+    "World",
+    "action_energy",
+    "charger_mask",
+    "count",
+    "coverage",
+    "move",
+    "optimality_score",
+    "radius_sq_cells",
+    "sensed",
+    "sensing_mask",
+    "tabulates",
+    "target_rewards",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -395,7 +287,7 @@ class World:
             if self._scratch is None:
                 entries = self.scenario.width * self.scenario.height * N_ACTIONS
                 self._scratch = World(self.scenario, batch=entries, seed=0)
-            self._table = Transitions.of(self._scratch, self.target_pos[0])
+            self._table = self._scratch._build_table(self.target_pos[0])
         return self._table
 
     @property
@@ -434,6 +326,34 @@ class World:
             truncated=np.array([not terminated and int(self.t[0]) >= self.scenario.max_steps]),
             energy=floats[:, 2:3],
             lost=flags[:, 3:4],
+        )
+
+    def _build_table(self, targets: IntArray) -> Transitions:
+        """Step this world (of W H N_ACTIONS environments of the same scenario) from every cell with every
+        action on ``targets`` (m, 2): the table of every step one UAV can take on that layout."""
+        sc = self.scenario
+        cells = np.arange(sc.width * sc.height)
+        self.uav_pos[:, 0, 0] = np.repeat(cells % sc.width, N_ACTIONS)
+        self.uav_pos[:, 0, 1] = np.repeat(cells // sc.width, N_ACTIONS)
+        self.target_pos[:] = targets
+        self.t[:] = 0
+        done = self.step(np.tile(np.arange(N_ACTIONS), len(cells))[:, None])
+        assert done.energy is not None and done.lost is not None
+        floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
+        flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
+        columns = (*floats.T, self.last_kcov, self.last_cov1, flags[:, 1], flags[:, 2])
+        return Transitions(
+            sc,
+            targets[None].astype(np.int64).tobytes(),
+            self.uav_pos.copy(),
+            np.broadcast_to(targets, self.target_pos.shape),
+            done.degree,
+            self.t.copy(),
+            np.zeros_like(self.battery),
+            self.radius_sq,
+            floats,
+            flags,
+            list(zip(*(column.tolist() for column in columns), strict=True)),
         )
 
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
@@ -480,85 +400,6 @@ class World:
         """Each UAV's share of the running episode, shape (B, n): its return under the credit scheme
         (the team return with team credit) and its blocked moves."""
         return {"return": self.ep_agent_return.copy(), "blocked_moves": self.ep_agent_blocked.astype(np.float64)}
-
-
-TABLE_ENTRIES = 1 << 18
-"""The most (cell, action, target) entries a table of steps holds: 12,000 for 20 x 20 cells and 5
-targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
-
-TABLE_PAYS_BELOW = 100
-"""With random layouts a table is built anew for every episode. One environment at a time it paid while
-(cells x actions) / steps per episode stayed below about 180 here: 1.5x to 2x faster at 80 (20 x 20,
-30 steps), even at 180, 1.4x slower at 320. Tables are built up to this ratio."""
-
-
-def tabulates(scenario: Scenario) -> bool:
-    """Whether a batch of one reads its steps from a table of the engine's own step (:class:`Transitions`).
-
-    One UAV without a battery: a step is then a function of the cell and the action on a given layout,
-    so a table over every (cell, action) holds every step the UAV can take. One environment at a time
-    makes some 90 numpy calls a step, each a few microseconds on arrays of one; a table read makes a dozen."""
-    cells = scenario.width * scenario.height
-    if scenario.n_uavs != 1 or scenario.energy or cells * N_ACTIONS * max(scenario.n_targets, 1) > TABLE_ENTRIES:
-        return False
-    return scenario.layout != "random" or cells * N_ACTIONS <= TABLE_PAYS_BELOW * scenario.max_steps
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Transitions:
-    """Every step one UAV can take on one layout, from :meth:`World.step` run once over every (cell,
-    action) pair: entry (x + W y) * N_ACTIONS + action holds the state after that step and its result.
-    It reads like a World after the step (``uav_pos``, ``target_pos``, ``degree``), so the
-    observation can tabulate from it too."""
-
-    scenario: Scenario
-    layout: bytes
-    """The target cells (1, m, 2) it was built for, as bytes."""
-    uav_pos: IntArray
-    target_pos: IntArray
-    degree: IntArray
-    t: IntArray
-    battery: FloatArray
-    radius_sq: int
-    floats: FloatArray
-    """(E, 3) the step's team reward, the UAV's own reward and its energy."""
-    flags: BoolArray
-    """(E, 4) whether it sensed, was blocked, ended the episode by full coverage, and was lost."""
-    rows: list[tuple[float, float, float, float, float, bool, bool]]
-    """Per entry as Python numbers: team reward, own reward, energy, k-coverage, 1-coverage, blocked, terminated."""
-
-    @property
-    def batch(self) -> int:
-        return len(self.uav_pos)
-
-    @classmethod
-    def of(cls, scratch: World, targets: IntArray) -> Transitions:
-        """Step ``scratch`` (a world of W H N_ACTIONS environments of the same scenario) from every cell
-        with every action on ``targets`` (m, 2)."""
-        sc = scratch.scenario
-        cells = np.arange(sc.width * sc.height)
-        scratch.uav_pos[:, 0, 0] = np.repeat(cells % sc.width, N_ACTIONS)
-        scratch.uav_pos[:, 0, 1] = np.repeat(cells // sc.width, N_ACTIONS)
-        scratch.target_pos[:] = targets
-        scratch.t[:] = 0
-        done = scratch.step(np.tile(np.arange(N_ACTIONS), len(cells))[:, None])
-        assert done.energy is not None and done.lost is not None
-        floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
-        flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
-        columns = (*floats.T, scratch.last_kcov, scratch.last_cov1, flags[:, 1], flags[:, 2])
-        return cls(
-            sc,
-            targets[None].astype(np.int64).tobytes(),
-            scratch.uav_pos.copy(),
-            np.broadcast_to(targets, scratch.target_pos.shape),
-            done.degree,
-            scratch.t.copy(),
-            np.zeros_like(scratch.battery),
-            scratch.radius_sq,
-            floats,
-            flags,
-            list(zip(*(column.tolist() for column in columns), strict=True)),
-        )
 
 
 def optimality_score(

@@ -43,8 +43,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.world.engine import Transitions, World
+from dqtcp.world.engine import World
 from dqtcp.world.scenario import Scenario
+from dqtcp.world.table import Transitions
 
 TARGET_FEATURES = 4
 """Features per target: its offset (x, y), the in-range flag and the coverage degree / n."""

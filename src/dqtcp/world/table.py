@@ -1,0 +1,63 @@
+"""The table of every step one UAV can take on one layout, which a world of one environment reads its steps from.
+
+One environment at a time, the engine's step makes some ninety numpy calls on arrays of one, each a few
+microseconds; read from a table built by the engine's own step over every (cell, action), a step makes a
+dozen, with the same numbers bit for bit (tests/test_engine.py checks it). The observation reads the
+same table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from dqtcp.world.rules import N_ACTIONS, BoolArray, FloatArray, IntArray
+from dqtcp.world.scenario import Scenario
+
+TABLE_ENTRIES = 1 << 18
+"""The most (cell, action, target) entries a table of steps holds: 12,000 for 20 x 20 cells and 5
+targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
+
+TABLE_PAYS_BELOW = 100
+"""With random layouts a table is built anew for every episode. One environment at a time it paid while
+(cells x actions) / steps per episode stayed below about 180 here: 1.5x to 2x faster at 80 (20 x 20,
+30 steps), even at 180, 1.4x slower at 320. Tables are built up to this ratio."""
+
+
+def tabulates(scenario: Scenario) -> bool:
+    """Whether a batch of one reads its steps from a table of the engine's own step (:class:`Transitions`).
+
+    One UAV without a battery: a step is then a function of the cell and the action on a given layout,
+    so a table over every (cell, action) holds every step the UAV can take. One environment at a time
+    makes some 90 numpy calls a step, each a few microseconds on arrays of one; a table read makes a dozen."""
+    cells = scenario.width * scenario.height
+    if scenario.n_uavs != 1 or scenario.energy or cells * N_ACTIONS * max(scenario.n_targets, 1) > TABLE_ENTRIES:
+        return False
+    return scenario.layout != "random" or cells * N_ACTIONS <= TABLE_PAYS_BELOW * scenario.max_steps
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Transitions:
+    """Every step one UAV can take on one layout, from the engine's step run once over every (cell,
+    action) pair (``World.transitions`` builds it): entry (x + W y) * N_ACTIONS + action holds the state after that step and its result.
+    It reads like a World after the step (``uav_pos``, ``target_pos``, ``degree``), so the
+    observation can tabulate from it too."""
+
+    scenario: Scenario
+    layout: bytes
+    """The target cells (1, m, 2) it was built for, as bytes."""
+    uav_pos: IntArray
+    target_pos: IntArray
+    degree: IntArray
+    t: IntArray
+    battery: FloatArray
+    radius_sq: int
+    floats: FloatArray
+    """(E, 3) the step's team reward, the UAV's own reward and its energy."""
+    flags: BoolArray
+    """(E, 4) whether it sensed, was blocked, ended the episode by full coverage, and was lost."""
+    rows: list[tuple[float, float, float, float, float, bool, bool]]
+    """Per entry as Python numbers: team reward, own reward, energy, k-coverage, 1-coverage, blocked, terminated."""
+
+    @property
+    def batch(self) -> int:
+        return len(self.uav_pos)
