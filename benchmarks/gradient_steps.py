@@ -96,7 +96,7 @@ def bare(cfg: RunConfig, steps: int) -> float:
     next_obs = torch.from_numpy(buffer.next_obs[: buffer.filled].reshape(n, -1).copy())
     actions = torch.from_numpy(buffer.actions[: buffer.filled].reshape(n).copy())
     rewards = torch.from_numpy(buffer.rewards[: buffer.filled].reshape(n).copy())
-    discount = torch.where(torch.from_numpy(buffer.no_bootstrap[: buffer.filled].reshape(n)), 0.0, ac.gamma)
+    discount = torch.where(torch.from_numpy(buffer.ends[: buffer.filled].reshape(n)), 0.0, ac.gamma)
     online = copy.deepcopy(agent.online)
     target = copy.deepcopy(online).requires_grad_(False)
     adam = torch.optim.Adam(online.parameters(), lr=ac.lr, fused=True)

@@ -6,7 +6,7 @@ from dqtcp.errors import ConfigError
 from dqtcp.learn.replay import NO_ADVICE, ReplayBuffer
 
 
-def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
+def filled(ends_at=(2,), rows=6) -> ReplayBuffer:
     buf = ReplayBuffer(capacity=rows, width=1, obs_shape=1)
     for t in range(rows):
         end = t in ends_at
@@ -16,7 +16,6 @@ def filled(ends_at=(2,), rows=6, no_bootstrap=True) -> ReplayBuffer:
             np.array([float(t + 1)]),
             np.array([[t + 0.5]], np.float32),
             np.array([end]),
-            np.array([end and no_bootstrap]),
         )
     return buf
 
@@ -41,9 +40,9 @@ def test_n_step_returns_stop_at_episode_ends():
     assert set(seen) == {0, 1, 2, 3}  # windows that run past the newest row wait
 
 
-def test_truncation_without_a_terminal_still_bootstraps():
-    seen = sample_all(filled(ends_at=(2,), no_bootstrap=False), n=1, gamma=0.5)
-    assert seen[2] == pytest.approx((3, 2.5, 0.5))
+def test_an_episode_end_never_bootstraps_and_the_next_step_does():
+    seen = sample_all(filled(ends_at=(2,)), n=1, gamma=0.5)
+    assert seen[2] == pytest.approx((3, 2.5, 0.0)) and seen[3] == pytest.approx((4, 3.5, 0.5))
 
 
 def test_ring_overwrites_the_oldest_rows():
@@ -55,7 +54,6 @@ def test_ring_overwrites_the_oldest_rows():
             np.array([0.0]),
             np.array([[t]], np.float32),
             np.array([False]),
-            np.array([False]),
         )
     assert set(sample_all(buf, n=1, gamma=0.9)) == {3, 4, 5, 6}
 
@@ -65,7 +63,7 @@ def test_advice_comes_with_its_samples_and_checkpoints_from_before_advice_load()
     for t in range(4):
         obs = np.array([[t], [10 + t]], np.float32)
         actions = np.array([1, 2], np.int64)
-        buf.add(obs, actions, np.zeros(2), obs, np.zeros(2, bool), np.zeros(2, bool), np.array([NO_ADVICE, 3 + t % 2]))
+        buf.add(obs, actions, np.zeros(2), obs, np.zeros(2, bool), np.array([NO_ADVICE, 3 + t % 2]))
     batch = buf.sample(64, np.random.default_rng(0), 1, 0.9)
     assert batch.advice is not None
     teacher = batch.obs[:, 0] >= 10  # the second column was the teacher's
@@ -126,7 +124,7 @@ def test_one_step_samples_are_the_windows_of_one_bit_for_bit():
     """n = 1 skips the n-step window; its batches must be the window's, so seeded runs do not move."""
     rng = np.random.default_rng(3)
     buf = ReplayBuffer(capacity=64, width=5, obs_shape=(2, 3), action_shape=(2,))
-    for _ in range(23):  # past the ring's end, with episodes ending and truncated at random
+    for _ in range(23):  # past the ring's end, with episodes ending at random
         ends = rng.random(5) < 0.3
         buf.add(
             rng.random((5, 2, 3), dtype=np.float32),
@@ -134,7 +132,6 @@ def test_one_step_samples_are_the_windows_of_one_bit_for_bit():
             rng.normal(size=5).astype(np.float32),
             rng.random((5, 2, 3), dtype=np.float32),
             ends,
-            ends & (rng.random(5) < 0.5),
             rng.integers(-1, 6, (5, 2)),
         )
     start, col = rng.integers(0, buf.rows, 300), rng.integers(0, 5, 300)

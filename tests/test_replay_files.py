@@ -24,7 +24,7 @@ def small_chunks(monkeypatch):
 def fill(buffer: ReplayBuffer, rows: int, rng: np.random.Generator) -> None:
     for _ in range(rows):
         obs = rng.random((4, 3), dtype=np.float32)
-        buffer.add(obs, rng.integers(0, 6, 4), rng.random(4), obs + 1, rng.random(4) < 0.1, rng.random(4) < 0.05)
+        buffer.add(obs, rng.integers(0, 6, 4), rng.random(4), obs + 1, rng.random(4) < 0.1)
 
 
 def same(a: dict, b: dict) -> bool:

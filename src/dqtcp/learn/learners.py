@@ -185,7 +185,6 @@ class IndependentLearner:
                 step.agent_rewards[:, i],
                 next_obs[:, i],
                 step.done,
-                step.done,
                 None if advice is None else advice[:, i],
             )
 
@@ -259,7 +258,6 @@ class SharedLearner:
             actions.ravel(),
             step.agent_rewards.ravel(),
             _per_uav(next_obs),
-            ends,
             ends,
             None if advice is None else advice.ravel(),
         )
@@ -348,7 +346,7 @@ class VDNLearner:
         next_obs: NDArray[np.float32],
         advice: NDArray[np.int64] | None = None,
     ) -> None:
-        self.buffer.add(obs, actions, step.reward, next_obs, step.done, step.done, advice)
+        self.buffer.add(obs, actions, step.reward, next_obs, step.done, advice)
 
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         ac = self.config.agent

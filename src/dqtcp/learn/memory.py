@@ -26,8 +26,8 @@ def rows_for(capacity: int, width: int) -> int:
 
 def replay_bytes(capacity: int, width: int, obs: tuple[int, ...], action: tuple[int, ...] = ()) -> int:
     """Bytes of a full replay buffer: two float32 observations, an int64 action and an int64 advice, a
-    float32 reward and two flags per transition."""
-    per_transition = 2 * 4 * int(np.prod(obs)) + 2 * 8 * int(np.prod(action)) + 4 + 2
+    float32 reward and the episode-end flag per transition."""
+    per_transition = 2 * 4 * int(np.prod(obs)) + 2 * 8 * int(np.prod(action)) + 4 + 1
     return rows_for(capacity, width) * width * per_transition
 
 

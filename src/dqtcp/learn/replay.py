@@ -2,8 +2,9 @@
 
 Transitions are stored as rows of B (one row per step of the vectorised engine), so each environment's
 steps lie in one column and an n-step return is a short walk down that column, stopped at the end of
-an episode. A ``no_bootstrap`` flag keeps "the episode ended here and its value is zero" apart from
-"the episode was cut here", as truncation is not termination in general.
+an episode. Every episode end is terminal: the time left is in the observation, so the state at the
+step limit is terminal too, and no return bootstraps past an end. (Buffers saved before 0.2.0 held a
+second flag, ``no_bootstrap``, always equal to ``ends``; loading one ignores it.)
 """
 
 from __future__ import annotations
@@ -61,7 +62,6 @@ class ReplayBuffer:
         self.actions = np.zeros((self.rows, width, *action_shape), dtype=np.int64)
         self.rewards = np.zeros((self.rows, width), dtype=np.float32)
         self.ends = np.zeros((self.rows, width), dtype=bool)
-        self.no_bootstrap = np.zeros((self.rows, width), dtype=bool)
         self.advice = np.full((self.rows, width, *action_shape), NO_ADVICE, dtype=np.int64)
         self.cursor = 0
         self.filled = 0
@@ -79,11 +79,10 @@ class ReplayBuffer:
         rewards: NDArray[np.floating],
         next_obs: NDArray[np.float32],
         ends: NDArray[np.bool_],
-        no_bootstrap: NDArray[np.bool_],
         advice: NDArray[np.int64] | None = None,
     ) -> None:
-        """Store one row: a step of every environment; ``ends`` marks episodes that ended on it and
-        ``advice`` holds a teacher's actions (NO_ADVICE where it gave none)."""
+        """Store one row: a step of every environment; ``ends`` marks episodes that ended on it (their
+        value there is zero) and ``advice`` holds a teacher's actions (NO_ADVICE where it gave none)."""
         i = self.cursor
         self.advice[i] = NO_ADVICE if advice is None else advice
         self._advised = self._advised or advice is not None
@@ -92,12 +91,11 @@ class ReplayBuffer:
         self.rewards[i] = rewards
         self.next_obs[i] = next_obs
         self.ends[i] = ends
-        self.no_bootstrap[i] = no_bootstrap
         self.cursor = (i + 1) % self.rows
         self.filled = min(self.filled + 1, self.rows)
         self.added += 1
 
-    FIELDS: ClassVar[tuple[str, ...]] = ("obs", "next_obs", "actions", "rewards", "ends", "no_bootstrap", "advice")
+    FIELDS: ClassVar[tuple[str, ...]] = ("obs", "next_obs", "actions", "rewards", "ends", "advice")
 
     def counters(self) -> dict[str, int]:
         """Where the ring stands: its state apart from the rows themselves."""
@@ -156,7 +154,7 @@ class ReplayBuffer:
         returns = (rewards * alive * powers).sum(1)
         length = alive.sum(1)
         last = rows[np.arange(size), length - 1]
-        discount = np.where(self.no_bootstrap[last, col], 0.0, gamma**length)
+        discount = np.where(self.ends[last, col], 0.0, gamma**length)
         return Batch(
             obs=torch.from_numpy(self.obs[rows[:, 0], col]),
             actions=torch.from_numpy(self.actions[rows[:, 0], col]),
@@ -168,7 +166,7 @@ class ReplayBuffer:
 
     def _one_step(self, rows: NDArray[np.int64], col: NDArray[np.int64], gamma: float) -> Batch:
         """The n = 1 case of :meth:`sample`, without the window: the same numbers, in a third of the time."""
-        discount = np.where(self.no_bootstrap[rows, col], np.float32(0.0), np.float32(gamma))
+        discount = np.where(self.ends[rows, col], np.float32(0.0), np.float32(gamma))
         return Batch(
             obs=torch.from_numpy(self.obs[rows, col]),
             actions=torch.from_numpy(self.actions[rows, col]),
