@@ -5,7 +5,7 @@ B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs (for n = 1
 layouts, a new one at every reset), beside one environment at a time through our Gymnasium
 environment (n = 1, on the fixed layout and on random layouts, reading its steps from tables and,
 interleaved with that, computing them) or our PettingZoo environment (n = 1 and 4), and beside the
-pure-Python reference implementation of the same rules (``tests/reference.py``). Writes
+pure-Python reference implementation of the same rules (``benchmarks/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
     python -m benchmarks.engine_throughput            # about half a minute
@@ -139,7 +139,7 @@ def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> Rate:
 
 
 def reference_rate(n: int, seconds: float) -> Rate:
-    from tests.reference import ReferenceWorld
+    from benchmarks.reference import ReferenceWorld
 
     from dqtcp.world.scenario import preset
 

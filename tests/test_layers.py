@@ -156,3 +156,17 @@ def test_no_two_modules_import_each_other() -> None:
 def test_the_cycle_check_finds_a_hidden_cycle() -> None:
     assert cycle_in({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert cycle_in({"a": {"b"}, "b": set()}) == []
+
+
+def test_benchmarks_never_import_the_tests():
+    """Tests may run a benchmark at a tiny budget; a benchmark never needs the test suite to run."""
+    root = Path(__file__).parents[1] / "benchmarks"
+    assert (root / "reference.py").is_file()
+    found = [
+        f"{path.name}:{node.lineno}"
+        for path in sorted(root.glob("*.py"))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if (isinstance(node, ast.Import) and any(a.name.split(".")[0] in ("tests", "conftest") for a in node.names))
+        or (isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in ("tests", "conftest"))
+    ]
+    assert found == [], found

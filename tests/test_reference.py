@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from tests.reference import ReferenceWorld
+from benchmarks.reference import ReferenceWorld
 
 from dqtcp.world.engine import World
 from dqtcp.world.scenario import Scenario

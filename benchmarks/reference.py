@@ -1,8 +1,9 @@
 """A straightforward pure-Python implementation of the world's rules, one environment at a time.
 
 It is what one would write without the vectorised engine: lists, loops and ifs. The throughput
-benchmark measures it as a reference point, and a test checks that it agrees with the engine step by
-step, so the two readings of docs/semantics.md keep each other honest.
+benchmark measures it as a reference point, and tests/test_reference.py checks that it agrees with the
+engine step by step, so the two readings of docs/semantics.md keep each other honest. It lives with the
+benchmarks so that imports run one way only: tests import benchmarks, never the other way.
 """
 
 from __future__ import annotations
