@@ -140,7 +140,6 @@ def pettingzoo_rate(seconds: float, scenario: str = "paper-kcov") -> Rate:
 
 def reference_rate(n: int, seconds: float) -> Rate:
     from benchmarks.reference import ReferenceWorld
-
     from dqtcp.world.scenario import preset
 
     sc = preset("paper-single" if n == 1 else "paper-kcov")
