@@ -71,10 +71,10 @@ class BatteryBlind:
         start, m = target_slice(scenario)
         self.policy, self.cut = policy, start + 4 * m
 
-    def act(self, obs: Any) -> Any:
+    def act(self, obs: Any, world: Any = None) -> Any:
         import numpy as np
 
-        return self.policy.act(np.concatenate([obs[..., : self.cut], obs[..., self.cut + 3 :]], axis=-1))
+        return self.policy.act(np.concatenate([obs[..., : self.cut], obs[..., self.cut + 3 :]], axis=-1), world)
 
 
 def measure(scenario: Any, policy: Any) -> dict[str, float]:

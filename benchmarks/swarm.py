@@ -47,9 +47,9 @@ class Timed:
         self.policy = policy
         self.cpu = 0.0
 
-    def act(self, obs: Any) -> Any:
+    def act(self, obs: Any, world: Any = None) -> Any:
         started = time.process_time()
-        out = self.policy.act(obs)
+        out = self.policy.act(obs, world)
         self.cpu += time.process_time() - started
         return out
 

@@ -288,11 +288,11 @@ class _WanderFirst:
     def __init__(self, policy, steps: int) -> None:
         self.policy, self.steps, self.t, self.rng = policy, steps, 0, np.random.default_rng(0)
 
-    def act(self, obs):
+    def act(self, obs, world=None):
         self.t += 1
         if self.t <= self.steps:
             return self.rng.integers(0, 4, size=obs.shape[:2])
-        return self.policy.act(obs)
+        return self.policy.act(obs, world)
 
 
 def test_the_rematching_teacher_labels_states_its_own_episodes_never_reach():

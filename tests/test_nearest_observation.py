@@ -103,20 +103,22 @@ def test_the_team_env_passes_pettingzoos_checks_and_every_observation_lies_in_it
     assert single.observation_space.shape == (2 + 3 * TARGET_FEATURES + 1,)
 
 
-def test_hand_written_policies_need_the_full_view_and_get_it():
+def test_hand_written_policies_read_the_worlds_view_whatever_the_observation_holds():
     sc = CROWDED.replace(observe_nearest=2, layout="fixed")
-    with pytest.raises(ValueError, match="full_view"):
-        PlacementPolicy(sc).act(observe(World(sc, batch=1)))
-    assert sc.full_view.observe_nearest == 0 and sc.full_view.replace(observe_nearest=2) == sc
-    assert run_episodes(sc.full_view, PlacementPolicy(sc.full_view), 1).summary()["k_coverage"] > 0
+    world = World(sc, batch=1)
+    with pytest.raises(ValueError, match=r"world\.view"):  # the observation alone does not hold the layout
+        PlacementPolicy(sc).act(observe(world))
+    full = sc.replace(observe_nearest=0)
+    assert (
+        PlacementPolicy(sc).act(observe(world), world.view()) == PlacementPolicy(full).act(observe(World(full)))
+    ).all()
+    assert run_episodes(sc, PlacementPolicy(sc), 1).summary() == run_episodes(full, PlacementPolicy(full), 1).summary()
 
 
 @pytest.mark.parametrize(
     "overrides, key",
     [
         (["scenario.observation=grid"], "observe_nearest.*vector observation"),
-        (["train.learner=assign"], "scenario.observe_nearest"),
-        (["train.teacher=placement"], "scenario.observe_nearest"),
         (["scenario.observe_nearest=-1"], "observe_nearest.*must be in"),
     ],
 )

@@ -9,7 +9,6 @@ from dqtcp.judge import heldout
 from dqtcp.policies.baselines import PlacementPolicy
 from dqtcp.policies.pilot import PlannedPilot, plan_ways
 from dqtcp.world import engine
-from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
 SCENARIOS = {
@@ -65,8 +64,7 @@ def test_the_planned_pilot_plans_again_after_a_detour() -> None:
     world = engine.World(sc, batch=4, seed=0)
     goals = np.stack([random_goals(sc, rng) for _ in range(4)])
     for t in range(sc.max_steps):
-        obs = observe(world)
-        actions = pilot.fly(obs, goals)
+        actions = pilot.fly(world.view(), goals)
         if 3 <= t < 6:
             actions = rng.integers(0, engine.N_ACTIONS, size=actions.shape)
         world.step(actions)
@@ -104,11 +102,10 @@ def test_a_fresh_planned_pilot_flies_on_exactly_where_a_plan_was_followed():
     goals = np.stack([random_goals(sc, np.random.default_rng(seed)) for seed in range(3)])
     first, world = PlannedPilot(sc), engine.World(sc, batch=3, seed=0)
     for t in range(sc.max_steps):
-        obs = observe(world)
         if t == 7:
             resumed = PlannedPilot(sc)
-        actions = first.fly(obs, goals)
+        actions = first.fly(world.view(), goals)
         if t >= 7:
-            assert (resumed.fly(obs, goals) == actions).all(), t
+            assert (resumed.fly(world.view(), goals) == actions).all(), t
         world.step(actions)
     assert (world.uav_pos == goals).all()

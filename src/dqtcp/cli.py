@@ -467,7 +467,7 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
     if args.symmetric_play is not None:
         raise DqtcpError("--symmetric-play is how a run's greedy policy plays; give a run folder")
     base = config_mod.load(args.config, preset=args.preset).scenario
-    scenario = config_mod.scenario_with(base, args.overrides, random_layouts).full_view  # baselines read the layout
+    scenario = config_mod.scenario_with(base, args.overrides, random_layouts)
     if args.policy == "placement":
         return scenario, PlacementPolicy(scenario, scenario.objective, pilot=args.pilot or "step"), False
     if args.pilot is not None:
@@ -648,8 +648,6 @@ def cmd_render(args: argparse.Namespace) -> int:
     else:
         cfg = _load(args)
     scenario = cfg.scenario.replace(layout="random") if args.layouts == "random" else cfg.scenario
-    if policy_name != "greedy":  # a baseline reads the whole layout from its observation
-        scenario = scenario.full_view
     if policy_name == "greedy":
         policy: Any = learner.policy()
     elif policy_name == "random":

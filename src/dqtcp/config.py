@@ -351,13 +351,6 @@ class RunConfig:
             )
         if self.tasks.active:
             _check_tasks(self)
-        if sc.observe_nearest:
-            require(
-                self.train.teacher == "none" and learner != "assign",
-                "scenario.observe_nearest",
-                "the placement teacher and the assign learner read the whole layout from the observation; "
-                "use observe_nearest = 0 with them",
-            )
         if learner == "assign":
             require(
                 self.train.teacher == "none",

@@ -267,7 +267,7 @@ def record(
                 renderer.show(frame, fps)
             if last is not None and last.done[0]:
                 break
-            last = world.step(policy.act(observe(world)))
+            last = world.step(policy.act(observe(world), world.view()))
     return frames
 
 

@@ -114,7 +114,7 @@ class BenchmarlPolicy:
         self.policy = experiment.policy
 
     @torch.no_grad()
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+    def act(self, obs: NDArray[np.float32], world: Any = None) -> NDArray[np.int64]:
         from tensordict import TensorDict
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 

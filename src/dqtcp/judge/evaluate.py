@@ -166,7 +166,7 @@ def run_episodes(
     pending = np.ones(episodes, dtype=bool)
     obs = observe(world)
     while pending.any():
-        result = world.step(policy.act(obs))
+        result = world.step(policy.act(obs, world.view()))
         ended = result.done & pending
         if ended.any():
             current = world.episode_metrics()

@@ -8,7 +8,8 @@ from numpy.typing import NDArray
 from dqtcp.judge.oracle import solve_single
 from dqtcp.judge.team_oracle import episode_optimum
 from dqtcp.world import engine
-from dqtcp.world.observation import decode
+from dqtcp.world.engine import WorldView
+from dqtcp.world.observation import view_of
 from dqtcp.world.scenario import Scenario
 
 
@@ -32,12 +33,11 @@ class OraclePolicy:
             self._plans[key] = actions.reshape(-1, self.scenario.n_uavs)
         return self._plans[key]
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        _, targets, left = decode(obs, self.scenario)
-        steps = self.scenario.max_steps
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
+        world = world if world is not None else view_of(obs, self.scenario)
         out = np.full((len(obs), self.scenario.n_uavs), engine.SCAN, dtype=np.int64)
-        for b, layout in enumerate(targets):
-            t = round((1.0 - left[b]) * steps)
+        for b, layout in enumerate(world.target_pos):
+            t = int(world.t[b])
             plan = self.plan(layout)
             if t < len(plan):
                 out[b] = plan[t]

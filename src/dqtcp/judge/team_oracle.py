@@ -291,11 +291,11 @@ def _read_plan(
 
 def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) -> NDArray[np.int64]:
     """The greedy placement baseline's joint actions on this layout (a feasible plan, if not a good one)."""
-    fixed = _pinned(scenario.full_view, layout)
+    fixed = _pinned(scenario, layout)
     world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
     plan = np.empty((scenario.max_steps, scenario.n_uavs), dtype=np.int64)
     for t in range(scenario.max_steps):
-        plan[t] = policy.act(observe(world))[0]
+        plan[t] = policy.act(observe(world), world.view())[0]
         world.step(plan[t][None, :])
     return plan
 

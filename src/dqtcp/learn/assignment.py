@@ -44,7 +44,8 @@ from dqtcp.policies.baselines import make_pilot
 from dqtcp.policies.pilot import CACHED_LAYOUTS, Pilot, grid_distances
 from dqtcp.policies.placement import cover_matrix
 from dqtcp.world import engine
-from dqtcp.world.observation import decode
+from dqtcp.world.engine import WorldView
+from dqtcp.world.observation import view_of
 from dqtcp.world.scenario import Scenario
 
 
@@ -328,9 +329,9 @@ class AssignmentPolicy:
         best = np.lexsort((travel, -np.round(covered * self.planner.scenario.n_targets)), axis=-1)[:, 0]
         return every[np.arange(b), best]
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        _, layouts, _ = decode(obs, self.planner.scenario)
-        return self.pilot.fly(obs, self.goals(layouts))
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
+        world = world if world is not None else view_of(obs, self.planner.scenario)
+        return self.pilot.fly(world, self.goals(world.target_pos))
 
 
 def _perturbed(
@@ -385,13 +386,14 @@ class AssignmentLearner:
         self.scale = _return_scale(self.config.agent, scenario)
 
     def act(
-        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
     ) -> tuple[NDArray[np.int64], list[float]]:
+        world = world if world is not None else view_of(obs, self.scenario)
         epsilon = linear_epsilon(self.config.agent, episode)
         starting = np.flatnonzero(~self.planned)
         n = self.scenario.n_uavs
         if len(starting):
-            _, layouts, _ = decode(obs[starting], self.scenario)
+            layouts = world.target_pos[starting]
             greedy = _greedy(self.online)
 
             def explore(features: NDArray[np.float32]) -> NDArray[np.int64]:
@@ -408,7 +410,7 @@ class AssignmentLearner:
             self.gains[starting, :n] = gains
             self.returns[starting] = 0.0
             self.planned[starting] = True
-        return self.pilot.fly(obs, self.goals[:, :n]), [epsilon] * self.n
+        return self.pilot.fly(world, self.goals[:, :n]), [epsilon] * self.n
 
     def store(
         self,

@@ -43,6 +43,7 @@ from dqtcp.learn.symmetry import MirroredQ, Symmetries
 from dqtcp.policies.protocol import GreedyPolicy, Policy, QFunction, index_shape, with_index
 from dqtcp.rundir.replay_files import Ring
 from dqtcp.world import engine
+from dqtcp.world.engine import WorldView
 from dqtcp.world.observation import VectorLayout, obs_shape
 from dqtcp.world.scenario import Scenario
 
@@ -59,9 +60,10 @@ class Learner(Protocol):
     """What the training loop needs of a learner."""
 
     def act(
-        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
     ) -> tuple[NDArray[np.int64], list[float]]:
-        """Exploring actions (B, n) and each UAV's exploration rate after ``episode`` episodes."""
+        """Exploring actions (B, n) and each UAV's exploration rate after ``episode`` episodes (``world``,
+        the worlds' view, is read by learners that plan from the layout; the others ignore it)."""
         ...
 
     def store(
@@ -160,7 +162,7 @@ class IndependentLearner:
         self.symmetries = [_symmetries(config.agent_for(i), sc) for i in range(sc.n_uavs)]
 
     def act(
-        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
     ) -> tuple[NDArray[np.int64], list[float]]:
         actions, epsilons = [], []
         for i, agent in enumerate(self.agents):
@@ -236,7 +238,7 @@ class SharedLearner:
         self.symmetries = _symmetries(config.agent, sc)
 
     def act(
-        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
         rates, epsilon = _rates(self.agent.config, episode, b)
@@ -327,7 +329,7 @@ class VDNLearner:
         self.updates = 0
 
     def act(
-        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator
+        self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
     ) -> tuple[NDArray[np.int64], list[float]]:
         b = obs.shape[0]
         greedy = GreedyPolicy([_Net(net) for net in self.online]).act(obs)

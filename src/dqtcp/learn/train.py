@@ -355,8 +355,9 @@ class Trainer:
             obs = observe(world)
             while result.episodes < tc.episodes:
                 episode = result.episodes
-                actions, epsilons = learner.act(obs, episode, self.act_rng)
-                advice = self._advice(obs, actions)
+                view = world.view()
+                actions, epsilons = learner.act(obs, episode, self.act_rng, view)
+                advice = self._advice(obs, actions, view)
                 step = world.step(actions)
                 if (
                     world.scenario.width == self.config.scenario.width
@@ -433,16 +434,18 @@ class Trainer:
             self.learner.task(scenario)
         return self.world
 
-    def _advice(self, obs: NDArray[np.float32], actions: NDArray[np.int64]) -> NDArray[np.int64] | None:
+    def _advice(
+        self, obs: NDArray[np.float32], actions: NDArray[np.int64], view: engine.WorldView
+    ) -> NDArray[np.int64] | None:
         """The teacher's actions (NO_ADVICE where it gives none), put in ``actions`` where it drives."""
         if self.teacher is None:
             return None
         teaching = self.loop.teaching
         advice = np.full_like(actions, NO_ADVICE)
         if self.config.train.teacher_advice:
-            advice[:] = self.teacher.act(obs)
+            advice[:] = self.teacher.act(obs, view)
         elif teaching.any():
-            advice[teaching] = self.teacher.act(obs[teaching])
+            advice[teaching] = self.teacher.act(obs[teaching], view.rows(teaching))
         actions[teaching] = advice[teaching]
         return advice
 

@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 from dqtcp.policies.pilot import CACHED_LAYOUTS, Pilot, PlannedPilot, StepPilot
 from dqtcp.policies.placement import best_placement, cover_matrix
 from dqtcp.world import engine
-from dqtcp.world.observation import decode
+from dqtcp.world.engine import WorldView
+from dqtcp.world.observation import view_of
 from dqtcp.world.scenario import Scenario
 
 
@@ -24,14 +25,14 @@ class RandomPolicy:
     def __init__(self, seed: int = 0) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
         return self.rng.integers(0, engine.N_ACTIONS, size=obs.shape[:2]).astype(np.int64)
 
 
 class ScanInPlacePolicy:
     """Every UAV scans where it starts: the best policy that never moves, often a trap for learners."""
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
         return np.full(obs.shape[:2], engine.SCAN, dtype=np.int64)
 
 
@@ -132,10 +133,11 @@ class PlacementPolicy:
                 out[i] = options[int(np.argmin(distance))]
         return out
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        own, targets, _ = decode(obs, self.scenario)
-        goals = np.stack([self.goals(t, own[b] if self.rematch else None) for b, t in enumerate(targets)])
-        return self.pilot.fly(obs, goals)
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
+        world = world if world is not None else view_of(obs, self.scenario)
+        own = world.uav_pos
+        goals = np.stack([self.goals(t, own[b] if self.rematch else None) for b, t in enumerate(world.target_pos)])
+        return self.pilot.fly(world, goals)
 
 
 PILOTS = ("step", "planned")

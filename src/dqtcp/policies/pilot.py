@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 
 from dqtcp.policies.placement import rewards_grow_with_coverage
 from dqtcp.world import engine
-from dqtcp.world.observation import GRID_CHANNELS, VectorLayout, decode
 from dqtcp.world.scenario import Scenario
 
 CACHED_LAYOUTS = 4096
@@ -26,8 +25,8 @@ CACHED_LAYOUTS = 4096
 class Pilot(Protocol):
     """Anything that flies each UAV to its goal cell and scans there."""
 
-    def fly(self, obs: NDArray[np.float32], goals: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Actions (B, n) that take each UAV towards its goal (B, n, 2), for observations (B, n, D)."""
+    def fly(self, world: engine.WorldView, goals: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Actions (B, n) that take each UAV of ``world`` towards its goal (B, n, 2)."""
         ...
 
     def distance(self, goal: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -48,13 +47,13 @@ class StepPilot:
         self._fields: dict[tuple[int, int], NDArray[np.int64]] = {}
         self._detours: dict[tuple[int, int, tuple[tuple[int, int], ...]], NDArray[np.int64]] = {}
 
-    def fly(self, obs: NDArray[np.float32], goals: NDArray[np.int64]) -> NDArray[np.int64]:
+    def fly(self, world: engine.WorldView, goals: NDArray[np.int64]) -> NDArray[np.int64]:
         """Actions (B, n) that take each UAV to its goal cell (B, n, 2) and scan there."""
         sc = self.scenario
-        own, _, _ = decode(obs, sc)
+        own = world.uav_pos
         placed = goals
         if sc.energy:
-            goals = self._recharge(goals, own, decode_battery(obs, sc) * sc.battery)
+            goals = self._recharge(goals, own, world.battery)
         homing = (goals != placed).any(-1)
         delta = goals - own
         actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
@@ -84,7 +83,7 @@ class StepPilot:
                 held.add((b, *(own[b, i] + engine.MOVES[free[0]]).tolist()))
         if sc.energy:
             home = engine.charger_mask(sc)[own[..., 0], own[..., 1]] & (goals == own).all(-1)
-            actions[home & (decode_battery(obs, sc) < 1.0)] = engine.STAY
+            actions[home & (world.battery < sc.battery)] = engine.STAY
         return actions
 
     def _recharge(
@@ -210,16 +209,6 @@ def grid_distances(
     return dist
 
 
-def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.float64]:
-    """Each UAV's battery as a share of its capacity (B, n), read from its observation."""
-    if scenario.observation == "grid":
-        return obs[:, :, GRID_CHANNELS + 1, 0, 0].astype(np.float64)
-    battery = VectorLayout.of(scenario).battery
-    if battery is None:
-        raise ValueError("the scenario has no battery")
-    return obs[:, :, battery].astype(np.float64)
-
-
 class PlannedPilot:
     """Plans every UAV's whole way at once, so that no move it makes is blocked (prioritised planning).
 
@@ -243,14 +232,14 @@ class PlannedPilot:
     def distance(self, goal: NDArray[np.int64]) -> NDArray[np.int64]:
         return self.steps.distance(goal)
 
-    def fly(self, obs: NDArray[np.float32], goals: NDArray[np.int64]) -> NDArray[np.int64]:
+    def fly(self, world: engine.WorldView, goals: NDArray[np.int64]) -> NDArray[np.int64]:
         sc = self.scenario
         if sc.energy:
-            return self.steps.fly(obs, goals)
-        own, _, left = decode(obs, sc)
+            return self.steps.fly(world, goals)
+        own = world.uav_pos
         actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
         for b in range(len(own)):
-            t = min(sc.max_steps - 1, max(0, round((1.0 - float(left[b])) * sc.max_steps)))
+            t = min(sc.max_steps - 1, max(0, int(world.t[b])))
             cells = self.cells(own[b], goals[b], t)
             actions[b] = self._actions(cells[0], cells[1], goals[b])
         return actions

@@ -1,6 +1,10 @@
 """Policies share one protocol: a batch of observations (B, n, D) in, actions (B, n) out.
 
-Learned agents, baselines and oracles all answer it, so evaluation never asks what it runs.
+Learned agents, baselines and oracles all answer it, so evaluation never asks what it runs. Beside the
+observations a policy is handed the world's read-only view (:class:`~dqtcp.world.engine.WorldView`:
+cells, targets, step, batteries): learned policies ignore it, hand-written ones and pilots read it
+instead of decoding floats back into cells. Called with observations alone, those decode a view from
+them.
 """
 
 from __future__ import annotations
@@ -11,12 +15,14 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from dqtcp.world.engine import WorldView
+
 
 class Policy(Protocol):
     """Anything that picks every UAV's action in every environment of a batch."""
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
-        """Actions (B, n) for observations (B, n, D)."""
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
+        """Actions (B, n) for observations (B, n, D) of the worlds ``world`` shows."""
         ...
 
 
@@ -33,7 +39,7 @@ class GreedyPolicy:
         self.q_functions = list(q_functions)
         self.index_features = index_features
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int64]:
+    def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
         if self.index_features:
             obs = with_index(obs)
         return np.stack([q.q_values(obs[:, i]).argmax(-1) for i, q in enumerate(self.q_functions)], axis=1).astype(

@@ -55,6 +55,7 @@ __all__ = [  # the rules and kernels callers reach through the engine, beside it
     "StepResult",
     "Transitions",
     "World",
+    "WorldView",
     "action_energy",
     "charger_mask",
     "count",
@@ -101,6 +102,29 @@ class StepResult:
         """Whether environment ``index``'s episode is over: :attr:`done` for one environment, without
         building the whole (B,) array (a step read from a table costs a few of those)."""
         return bool(self.terminated[index] or self.truncated[index])
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldView:
+    """What a hand-written policy or a pilot reads of a batch of worlds, read-only, beside the observations:
+    every UAV's cell (B, n, 2), the target cells (B, m, 2), the step (B,) and the batteries (B, n; zeros
+    without them). Learned policies see the observations alone. A view is valid until the next step."""
+
+    scenario: Scenario
+    uav_pos: IntArray
+    target_pos: IntArray
+    t: IntArray
+    battery: FloatArray
+
+    def rows(self, mask: BoolArray) -> WorldView:
+        """The view of the environments where ``mask`` is true."""
+        return WorldView(self.scenario, self.uav_pos[mask], self.target_pos[mask], self.t[mask], self.battery[mask])
+
+
+def _read_only(array: NDArray[Any]) -> NDArray[Any]:
+    out = array.view()
+    out.flags.writeable = False
+    return out
 
 
 METRICS = vocabulary.EPISODE
@@ -174,6 +198,16 @@ class World:
         "ep_energy",
     )
     """The arrays that, with the generator, are the whole state of the batch."""
+
+    def view(self) -> WorldView:
+        """The batch's state as hand-written policies and pilots read it (read-only, until the next step)."""
+        return WorldView(
+            self.scenario,
+            _read_only(self.uav_pos),
+            _read_only(self.target_pos),
+            _read_only(self.t),
+            _read_only(self.battery),
+        )
 
     def state_dict(self) -> dict[str, Any]:
         """Copies of every array and the generator's state, so a run can go on exactly from here."""

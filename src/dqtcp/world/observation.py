@@ -43,7 +43,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.world.engine import World
+from dqtcp.world.engine import World, WorldView
 from dqtcp.world.scenario import Scenario
 from dqtcp.world.table import Transitions
 
@@ -467,7 +467,7 @@ def decode(
     if scenario.observe_nearest:
         raise ValueError(
             "an observation of the nearest UAVs and targets does not hold the whole layout; give a hand-written "
-            "policy the scenario's full_view"
+            "policy the world's view beside it: policy.act(obs, world.view())"
         )
     if scenario.observation == "grid":
         b, n = obs.shape[:2]
@@ -483,3 +483,24 @@ def decode(
     per_target = layout.per_target(obs[:, 0])
     targets = own[:, 0, None, :] + np.rint(per_target[..., 0:2] * scale).astype(np.int64)
     return own, targets, obs[:, 0, layout.time].astype(np.float64)
+
+
+def decode_battery(obs: NDArray[np.float32], scenario: Scenario) -> NDArray[np.float64]:
+    """Each UAV's battery as a share of its capacity (B, n), read from its observation."""
+    if scenario.observation == "grid":
+        return obs[:, :, GRID_CHANNELS + 1, 0, 0].astype(np.float64)
+    battery = VectorLayout.of(scenario).battery
+    if battery is None:
+        raise ValueError("the scenario has no battery")
+    return obs[:, :, battery].astype(np.float64)
+
+
+def view_of(obs: NDArray[np.float32], scenario: Scenario) -> WorldView:
+    """The view of the world a batch of observations holds, for callers that have the observations alone
+    (``policy.act(obs)``): the cells, the step from the time left, the batteries from their shares. The
+    engine's own :meth:`~dqtcp.world.engine.World.view` is exact and also reads observations of the
+    nearest UAVs and targets, which do not hold the whole layout."""
+    own, targets, left = decode(obs, scenario)
+    t = np.clip(np.rint((1.0 - left) * scenario.max_steps), 0, scenario.max_steps).astype(np.int64)
+    battery = decode_battery(obs, scenario) * scenario.battery if scenario.energy else np.zeros(own.shape[:2])
+    return WorldView(scenario, own, targets, t, battery)

@@ -273,12 +273,6 @@ class Scenario:
             "this world's; use the grid observation, which shows them",
         )
 
-    @property
-    def full_view(self) -> Scenario:
-        """The same world with every UAV and target in the observation: for hand-written policies, which read
-        the whole layout from it (the observation changes nothing in the world)."""
-        return self.replace(observe_nearest=0) if self.observe_nearest else self
-
     def replace(self, **changes: Any) -> Scenario:
         """A copy with ``changes`` applied and checked."""
         return from_mapping(changes, base=self)
