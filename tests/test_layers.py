@@ -170,3 +170,15 @@ def test_benchmarks_never_import_the_tests():
         or (isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in ("tests", "conftest"))
     ]
     assert found == [], found
+
+
+def test_run_folders_never_import_the_judge() -> None:
+    """A run folder's files and figures hold what the run recorded; solving for more is the judge's, on request."""
+    found = [
+        f"{module}:{line} imports {target}"
+        for module, path in modules()
+        if layer_of(module) == "rundir"
+        for line, target in imported(ast.parse(path.read_text(encoding="utf-8")))
+        if layer_of(target) == "judge"
+    ]
+    assert found == [], found

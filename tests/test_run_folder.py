@@ -190,11 +190,12 @@ def test_readers_of_a_live_run_take_its_whole_rows_only(run_dir, tmp_path, capsy
 
 def test_the_plots_oracle_lines_are_the_runs_own_or_the_oracles_before_it_has_a_summary(run_dir, monkeypatch):
     """The oracle lines of a run's plots come from its summary (no second solve at the end of every
-    run) and, while a fixed-layout run has none yet, from the oracle: the same values."""
+    run) and, while a fixed-layout run has none yet, from the oracle on request: the same values."""
     import json
 
     from dqtcp.judge import oracle
-    from dqtcp.rundir.plots import run_k_max, run_optimum
+    from dqtcp.judge.plot_lines import solved_values
+    from dqtcp.rundir.plots import recorded
     from dqtcp.rundir.runs import load_config
 
     final = json.loads((run_dir / "summary.json").read_text())["final"]
@@ -203,9 +204,11 @@ def test_the_plots_oracle_lines_are_the_runs_own_or_the_oracles_before_it_has_a_
     with monkeypatch.context() as patch:
         for name in ("optimal_return", "best_placement"):
             patch.setattr(oracle, name, lambda *a, **k: pytest.fail("solved again"))
-        assert run_optimum(run_dir) == final["optimum"]
-        assert run_k_max(run_dir) == final["k_coverage_max"]
+        assert recorded([run_dir], "optimum") == final["optimum"]
+        assert recorded([run_dir], "k_coverage_max") == final["k_coverage_max"]
+        assert not {"optimum", "k_max"} & set(solved_values(scenario, {"optimum", "k_coverage_max"}))
     (run_dir / "summary.json").unlink()
-    assert run_optimum(run_dir) == final["optimum"]
-    assert run_k_max(run_dir) == pytest.approx(oracle.best_placement(scenario, objective="k_coverage").k_fraction)
-    assert run_k_max(run_dir) == pytest.approx(final["k_coverage_max"])
+    assert recorded([run_dir], "optimum") is None
+    solved = solved_values(scenario)
+    assert solved["optimum"] == final["optimum"]
+    assert solved["k_max"] == pytest.approx(final["k_coverage_max"])

@@ -679,14 +679,16 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from dqtcp.rundir.plots import plot_runs
-    from dqtcp.rundir.runs import require_run
+    from dqtcp.judge.plot_lines import solved_values
+    from dqtcp.rundir.plots import plot_runs, recorded
+    from dqtcp.rundir.runs import load_config, require_run
 
     folders = [require_run(f) for f in args.runs]
     out = args.out or (folders[0] if len(folders) == 1 else Path("plots"))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        paths = plot_runs(folders, out, args.format)
+        have = {key for key in ("optimum", "k_coverage_max") if recorded(folders, key) is not None}
+        paths = plot_runs(folders, out, args.format, solved=solved_values(load_config(folders[0]).scenario, have))
     for warning in caught:
         _say(f"dqtcp: warning: {warning.message}")
     for path in paths:

@@ -415,7 +415,7 @@ class Trainer:
             self.folder.writer.finish(
                 result.evaluations, result.wall_time, self.loop.visits, result.episodes, result.ended_by
             )
-            plot_runs([out], out, solve=False)  # the lines the run recorded; `dqtcp plot` solves for more
+            plot_runs([out], out)  # the lines the run recorded; `dqtcp plot` solves for more
             checkpoints.save(
                 out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
             )

@@ -7,7 +7,7 @@ import io
 import json
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 from dqtcp.config import RunConfig
 from dqtcp.errors import RunError
 from dqtcp.files import atomic_save
-from dqtcp.judge import oracle
 from dqtcp.rundir.runs import load_config, read_csv, read_run_file
 from dqtcp.world.layouts import fixed_layout
 
@@ -40,64 +39,38 @@ def _final(folder: Path, key: str) -> float | None:
     return float(value) if value is not None else None
 
 
-def run_optimum(folder: Path, solve: bool = True) -> float | None:
-    """The oracle's optimal return for a run's layout (its mean over evaluations for random layouts):
-    its final evaluation's, or (with ``solve``) the oracle's while a fixed-layout run has no summary yet."""
-    config = load_config(folder)
-    if config.scenario.n_uavs != 1:
+def recorded(folders: list[Path], key: str) -> float | None:
+    """The mean over runs of ``key`` of their final evaluations (None unless every run recorded it)."""
+    values = [_final(f, key) for f in folders]
+    if any(v is None or not math.isfinite(v) for v in values):
         return None
-    saved = _final(folder, "optimum")
-    if saved is not None or config.scenario.layout == "random" or not solve:
-        return saved
-    return oracle.optimal_return(config.scenario)
+    return float(np.mean(values))  # type: ignore[arg-type]
 
 
-def run_k_max(folder: Path, solve: bool = True) -> float | None:
-    """The largest fraction of targets the run's UAVs can k-cover at once (mean over layouts if random):
-    its final evaluation's, or (with ``solve``) the oracle's while a fixed-layout run has no summary yet."""
-    saved = _final(folder, "k_coverage_max")
-    if saved is not None or not solve:
-        return saved
-    scenario = load_config(folder).scenario
-    return None if scenario.layout == "random" else oracle.best_placement(scenario, objective="k_coverage").k_fraction
+def _reward_line(folders: list[Path], solved: Mapping[str, float | bool]) -> tuple[float, str] | None:
+    optimum = recorded(folders, "optimum") if load_config(folders[0]).scenario.n_uavs == 1 else None
+    if optimum is None and "optimum" in solved:
+        optimum = float(solved["optimum"])
+    if optimum is not None:
+        return optimum, f"oracle optimum ({optimum:g})"
+    if "bound" in solved:
+        value = float(solved["bound"])
+        return value, f"bound: the best placement every step ({value:g})"
+    return None
 
 
-REACH_SECONDS = 10.0
-"""The time the k-coverage program gets in ``plot`` (the shortcut of
-:func:`dqtcp.judge.team_oracle.reachable_k_covered` answers most layouts at once)."""
-
-
-def run_k_reachable(folder: Path) -> tuple[float, bool] | None:
-    """The largest fraction of targets any team can k-cover at the last step of a run's episodes, travel
-    included, and whether that is proven (else it is the solver's bound); only for one fixed layout
-    without batteries, where the team episode program applies."""
-    from dqtcp.judge.team_oracle import reachable_k_covered
-
-    sc = load_config(folder).scenario
-    if (
-        sc.layout == "random"
-        or sc.battery > 0
-        or sc.energy_cost != 0
-        or sc.terminate_on_full_coverage
-        or not oracle.rewards_grow_with_coverage(sc)
-    ):
-        return None
-    plan = reachable_k_covered(sc, time_limit=REACH_SECONDS)
-    value = plan.value if plan.optimal else plan.bound
-    return value / max(1, sc.n_targets), plan.optimal
-
-
-def _k_lines(folders: list[Path], steps: int, solve: bool = True) -> list[tuple[float, str]]:
-    """Fig. 6's limits: the most any one step can k-cover, and (with ``solve``) the most a team reaches at
+def _k_lines(folders: list[Path], steps: int, solved: Mapping[str, float | bool]) -> list[tuple[float, str]]:
+    """Fig. 6's limits: the most any one step can k-cover, and (when solved) the most a team reaches at
     the end, which takes a program of its own."""
-    k_maxima = [run_k_max(f, solve) for f in folders]
-    if any(k is None for k in k_maxima):
+    k_max = recorded(folders, "k_coverage_max")
+    if k_max is None and "k_max" in solved:
+        k_max = float(solved["k_max"])
+    if k_max is None:
         return []
-    static = 100 * float(np.mean(k_maxima))  # type: ignore[arg-type]
-    reach = run_k_reachable(folders[0]) if solve else None  # plot averages runs of one setting: one layout
-    if reach is None:
+    static = 100 * k_max
+    if "reachable" not in solved:
         return [(static, f"oracle maximum at any one step ({static:.0f}%)")]
-    value, proven = 100 * reach[0], reach[1]
+    value, proven = 100 * float(solved["reachable"]), bool(solved["reachable_proven"])
     if proven and abs(value - static) < 1e-9:
         return [(static, f"oracle maximum, reachable at step {steps} ({static:.0f}%)")]
     reached = (
@@ -129,13 +102,16 @@ def check_comparable(folders: list[Path], configs: list[RunConfig]) -> None:
         warnings.warn(f"runs share seeds ({sorted(seeds)}): the band over them understates the spread", stacklevel=2)
 
 
-def plot_runs(folders: list[Path], out: Path, fmt: str = "png", solve: bool = True) -> list[Path]:
+def plot_runs(
+    folders: list[Path], out: Path, fmt: str = "png", solved: Mapping[str, float | bool] | None = None
+) -> list[Path]:
     """Write ``reward``, ``kcoverage`` and ``heatmap`` figures for one run or several seeds into ``out``.
 
     One run: each episode, its moving average, the greedy evaluations and the oracle's line. Several
     runs: the mean of their moving averages with a 95% confidence band (Student's t over the runs).
-    Without ``solve`` the oracle lines are only those the runs recorded (the end of training draws these,
-    so no program runs that the user did not ask for); ``dqtcp plot`` solves for the rest.
+    The oracle lines are those the runs recorded, and ``solved`` adds what the oracle solved for where
+    they did not (:func:`dqtcp.judge.plot_lines.solved_values`, which ``dqtcp plot`` passes; the end of
+    training passes none, so no program runs that the user did not ask for).
     """
     import matplotlib
 
@@ -156,15 +132,9 @@ def plot_runs(folders: list[Path], out: Path, fmt: str = "png", solve: bool = Tr
     config = configs[0]
     several = len(folders) > 1
     title = f"{config.preset}, {len(folders)} runs" if several else f"{config.preset}, seed {config.train.seed}"
-    optima = [run_optimum(f, solve) for f in folders]
-    line = None
-    if all(o is not None and math.isfinite(o) for o in optima):
-        value = float(np.mean(optima))  # type: ignore[arg-type]
-        line = (value, f"oracle optimum ({value:g})")
-    elif solve and config.scenario.n_uavs > 1 and config.scenario.layout != "random":
-        value = oracle.best_placement(config.scenario).step_reward * config.scenario.max_steps
-        line = (value, f"bound: the best placement every step ({value:g})")
-    k_lines = _k_lines(folders, config.scenario.max_steps, solve)
+    solved = solved or {}
+    line = _reward_line(folders, solved)
+    k_lines = _k_lines(folders, config.scenario.max_steps, solved)
     evals = _evaluations(folders)
     eval_x = np.asarray(evals.get("episode", []))
 
