@@ -5,7 +5,7 @@ from PIL import Image
 
 import dqtcp
 from dqtcp.cli import main
-from dqtcp.envs.render import HEADER_PX, TARGET_K, TARGET_NONE, TARGET_PARTIAL, UAV_COLOURS
+from dqtcp.envs.render import HEADER_PX, LEGEND_ROW_PX, TARGET_K, TARGET_NONE, TARGET_PARTIAL, UAV_COLOURS
 from dqtcp.world import engine
 
 PX = 24
@@ -21,7 +21,7 @@ def test_gym_frames_follow_the_uav_and_colour_targets_by_coverage():
     env = gym.make("dqtcp/TargetCoverage-v1", render_mode="rgb_array").unwrapped
     env.reset(seed=0)
     frame = env.render()
-    assert frame.shape == (20 * PX + HEADER_PX, 20 * PX, 3) and frame.dtype == np.uint8
+    assert frame.shape == (HEADER_PX + 20 * PX + LEGEND_ROW_PX, 20 * PX, 3) and frame.dtype == np.uint8
     assert pixel(frame, (10, 10)) == UAV_COLOURS[0]
     assert pixel(frame, (9, 6)) == TARGET_NONE  # 4.1 from the base: out of range
     env.step(engine.DOWN)
@@ -65,7 +65,7 @@ def test_render_command_writes_a_gif_with_every_step(policy, tmp_path):
     out = tmp_path / "ep.gif"
     assert main(["render", "--preset", "paper-kcov", "--policy", policy, "--episodes", "2", "--out", str(out)]) == 0
     gif = Image.open(out)
-    assert gif.n_frames == 2 * 31 and gif.size == (20 * PX, 20 * PX + HEADER_PX)
+    assert gif.n_frames == 2 * 31 and gif.size == (20 * PX, HEADER_PX + 20 * PX + 2 * LEGEND_ROW_PX)
 
 
 def test_render_oracle_policy_earns_the_optimum(tmp_path, capsys):
@@ -130,7 +130,7 @@ def test_a_team_plot_draws_the_placement_bound_and_render_writes_a_still(tmp_pat
     assert "oracle maximum, reachable at step 30 (100%)" in (tmp_path / "plots" / "kcoverage.svg").read_text()
     still = tmp_path / "end.png"
     assert main(["render", str(run), "--frame", "30", "--out", str(still)]) == 0
-    assert Image.open(still).size == (20 * PX, 20 * PX + HEADER_PX)
+    assert Image.open(still).size == (20 * PX, HEADER_PX + 20 * PX + 2 * LEGEND_ROW_PX)
     capsys.readouterr()
     assert main(["render", str(run), "--frame", "31", "--out", str(still)]) == 2
     assert "frames 0 to 30" in capsys.readouterr().err
@@ -179,3 +179,23 @@ def test_gifs_and_stills_need_no_pygame_and_a_live_window_says_how_to_get_it(tmp
     assert main(["render", "--preset", "paper-kcov", "--policy", "random", "--live"]) == 2
     err = capsys.readouterr().err
     assert "needs pygame" in err and "pip install pygame" in err and "dqtcp[render]'" not in err
+
+
+def test_a_frame_has_a_legend_that_tells_targets_uavs_and_digits_apart():
+    from dqtcp.envs.render import Renderer
+
+    sc = dqtcp.preset("paper-kcov")
+    renderer = Renderer()
+    words = [key[2] for row in renderer._legend_rows(sc, 20 * PX) for key in row]
+    assert words == [
+        "2-covered",
+        "covered by 1 UAV",
+        "not covered",
+        "UAV (its number)",
+        "sensing range",
+        "digit on a target: UAVs covering it",
+    ]
+    frame = renderer.draw(engine.World(sc, batch=1, seed=0))
+    legend = frame[HEADER_PX + 20 * PX :].reshape(-1, 3)
+    for colour in (TARGET_K, TARGET_PARTIAL, TARGET_NONE, UAV_COLOURS[0]):
+        assert (legend == colour).all(-1).any(), colour

@@ -36,6 +36,8 @@ BATTERY_LOW = (210, 60, 50)
 LOST = (110, 110, 110)
 UAV_COLOURS = ((30, 70, 170), (150, 40, 150), (10, 130, 140), (120, 80, 30), (60, 60, 60), (190, 60, 110))
 HEADER_PX = 30
+LEGEND_ROW_PX = 18
+"""Height of one row of the legend under the grid."""
 
 
 def _pygame() -> Any:
@@ -86,8 +88,40 @@ class Renderer:
         self._clock: Any = None
 
     def size(self, world: engine.World) -> tuple[int, int]:
-        """Frame width and height in pixels."""
-        return world.scenario.width * self.cell_px, world.scenario.height * self.cell_px + HEADER_PX
+        """Frame width and height in pixels: the header, the grid and the legend's rows."""
+        width = world.scenario.width * self.cell_px
+        rows = len(self._legend_rows(world.scenario, width))
+        return width, HEADER_PX + world.scenario.height * self.cell_px + rows * LEGEND_ROW_PX
+
+    def _legend(self, sc: Any) -> list[tuple[str, tuple[int, ...], str]]:
+        """(shape, colour, words) of each key: targets by coverage, UAVs, sensing disks, what digits mean."""
+        keys: list[tuple[str, tuple[int, ...], str]] = [
+            ("square", TARGET_K, f"{sc.k}-covered"),
+            ("square", TARGET_PARTIAL, "covered by 1 UAV" if sc.k == 2 else f"covered by 1 to {sc.k - 1} UAVs")
+            if sc.k > 1
+            else ("", (), ""),
+            ("square", TARGET_NONE, "not covered"),
+            ("disk", UAV_COLOURS[0], "UAV (its number)" if sc.n_uavs > 1 else "UAV"),
+            ("ring", DISK_SCAN[:3], "sensing range"),
+        ]
+        if sc.k > 1:
+            keys.append(("text", (60, 60, 60), "digit on a target: UAVs covering it"))
+        if sc.energy:
+            keys.append(("charger", CHARGER, "charging cell"))
+        return [key for key in keys if key[0]]
+
+    def _legend_rows(self, sc: Any, width: int) -> list[list[tuple[str, tuple[int, ...], str]]]:
+        """The legend's keys laid out in rows that fit ``width``."""
+        rows: list[list[tuple[str, tuple[int, ...], str]]] = [[]]
+        used = 6
+        for key in self._legend(sc):
+            span = 14 + int(self.small.getlength(key[2])) + 12
+            if rows[-1] and used + span > width:
+                rows.append([])
+                used = 6
+            rows[-1].append(key)
+            used += span
+        return rows
 
     def _centre(self, cell: NDArray[np.int64] | tuple[int, int], height: int) -> tuple[int, int]:
         c = self.cell_px
@@ -177,6 +211,21 @@ class Renderer:
         if sc.energy:
             text += f"   energy {world.ep_energy[index]:.0f}   lost {int(world.lost[index].sum())}"
         pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.font, anchor="lm")
+        top = HEADER_PX + sc.height * c
+        for r, row in enumerate(self._legend_rows(sc, w)):
+            x, y = 6, top + r * LEGEND_ROW_PX + LEGEND_ROW_PX // 2
+            for shape, colour, words in row:
+                box = [x, y - 5, x + 9, y + 4]
+                if shape == "square":
+                    pen.rectangle(box, fill=colour)
+                elif shape == "disk":
+                    pen.ellipse(box, fill=colour)
+                elif shape == "ring":
+                    pen.ellipse(box, outline=colour, width=2)
+                elif shape == "charger":
+                    pen.rectangle(box, outline=colour, width=2)
+                pen.text((x + 14, y), words, fill=(60, 60, 60), font=self.small, anchor="lm")
+                x += 14 + int(self.small.getlength(words)) + 12
         return np.asarray(image, dtype=np.uint8).copy()
 
     def show(self, frame: NDArray[np.uint8], fps: float) -> None:
