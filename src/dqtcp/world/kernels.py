@@ -36,13 +36,7 @@ def move(
     n = pos.shape[-2]
     if n == 1 or (n <= PAIRWISE_UP_TO and actions.size * n < SLICES_FROM):
         return rules.move(pos, actions, width, height, no_fly)
-    dest = pos + MOVES[actions]
-    moving = actions < SCAN
-    x, y = dest[..., 0], dest[..., 1]
-    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
-    if no_fly is not None:
-        inside &= ~no_fly[np.clip(x, 0, width - 1), np.clip(y, 0, height - 1)]
-    ok = moving & inside
+    moving, ok, x, y = rules.open_moves(pos, actions, width, height, no_fly)
     here = pos[..., 0] + width * pos[..., 1]
     there = np.where(ok, x + width * y, -1)
     if n <= PAIRWISE_UP_TO:

@@ -44,13 +44,7 @@ def move(
     (W, H) mask), is a cell another UAV holds now, or is the destination of another UAV's move this
     step. So no two UAVs share a cell and none swap.
     """
-    dest = pos + MOVES[actions]
-    moving = actions < SCAN
-    x, y = dest[..., 0], dest[..., 1]
-    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
-    if no_fly is not None:
-        inside &= ~no_fly[np.clip(x, 0, width - 1), np.clip(y, 0, height - 1)]
-    ok = moving & inside
+    moving, ok, x, y = open_moves(pos, actions, width, height, no_fly)
     n = pos.shape[-2]
     if n > 1:
         here = pos[..., 0] + width * pos[..., 1]
@@ -60,6 +54,20 @@ def move(
         ok &= ~(onto_held | shared.any(-1))
     new_pos = pos + MOVES[np.where(ok, actions, SCAN)]  # a blocked or still UAV keeps its cell
     return new_pos, moving & ~ok
+
+
+def open_moves(
+    pos: IntArray, actions: IntArray, width: int, height: int, no_fly: BoolArray | None = None
+) -> tuple[BoolArray, BoolArray, IntArray, IntArray]:
+    """Which UAVs move, which of those moves stay in the grid and out of no-fly cells (before any conflict
+    with another UAV), and the destination's x and y."""
+    dest = pos + MOVES[actions]
+    moving = actions < SCAN
+    x, y = dest[..., 0], dest[..., 1]
+    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+    if no_fly is not None:
+        inside &= ~no_fly[np.clip(x, 0, width - 1), np.clip(y, 0, height - 1)]
+    return moving, moving & inside, x, y
 
 
 def sensed(pos: IntArray, sensing: BoolArray, targets: IntArray, radius_sq: int) -> tuple[BoolArray, IntArray]:
