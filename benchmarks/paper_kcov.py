@@ -7,7 +7,7 @@ k-coverable fraction, 100% here), the final k-coverage at the last step and aver
 and the wall time. Writes ``benchmarks/results/paper_kcov.md``.
 
     python -m benchmarks.paper_kcov --workers 2
-    python -m benchmarks.paper_kcov --seeds 2 --learners vdn --episodes 1000
+    python -m benchmarks.paper_kcov --seeds 11 12 --learners vdn --episodes 1000
 """
 
 from __future__ import annotations
@@ -101,13 +101,13 @@ def _median(values: list[float | None]) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--seeds", type=int, nargs="+", default=list(range(5)), help="seeds to run (default 0-4)")
     p.add_argument("--episodes", type=int, default=3000)
     p.add_argument("--learners", nargs="*", default=list(LEARNERS), choices=list(LEARNERS))
     p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
     p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
-    jobs = [(learner, seed, args.episodes) for learner in args.learners for seed in range(args.seeds)]
+    jobs = [(learner, seed, args.episodes) for learner in args.learners for seed in args.seeds]
     clock = Stopwatch()
     rows = run_jobs(
         one_run,
@@ -145,11 +145,11 @@ def main() -> None:
     ]
     header = (
         "# paper-kcov: k-coverage achievement (k = 2, n = 4) against the oracle's maximum\n\n"
-        f"{args.episodes} training episodes per run, {args.seeds} seeds, {args.workers} run(s) at once on {mp.cpu_count()} cores, "
+        f"{args.episodes} training episodes per run, seeds {', '.join(map(str, args.seeds))}, {args.workers} run(s) at once on {mp.cpu_count()} cores, "
         f"one torch thread each; settings per learner in `benchmarks/paper_kcov.py`. Total {clock.wall:.0f} s. "
         "Episodes to a threshold are medians over seeds; the other columns are means ± the half-width of "
         "their 95% Student-t interval over seeds. "
-        f"Command: `python -m benchmarks.paper_kcov --workers {args.workers}`."
+        f"Command: `python -m benchmarks.paper_kcov --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`."
     )
     columns = ("learner", "seed", "episodes to 80%", "episodes to 95%", "kept / oracle", "last / oracle", "return", "s")
     write_report(args.out, header, "\n".join(lines), columns, per_seed)

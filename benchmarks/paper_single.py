@@ -6,7 +6,7 @@ score >= 0.99 (episodes and wall time) and the final score. Writes a Markdown ta
 ``benchmarks/results/paper_single.md`` and prints it.
 
     python -m benchmarks.paper_single                  # default agent on 10 seeds + ablations on 5
-    python -m benchmarks.paper_single --seeds 3 --variants default --workers 2
+    python -m benchmarks.paper_single --seeds 11 12 13 --variants default --workers 2
 """
 
 from __future__ import annotations
@@ -80,12 +80,19 @@ def _seconds(value: object) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seeds", type=int, default=10, help="seeds of the default variant (ablations use half)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=list(range(10)),
+        help="seeds of the default variant (ablations run the first half); the recipe was tuned on 0-4",
+    )
     p.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
     p.add_argument("--out", type=Path, default=REPORT)
     args = p.parse_args()
-    jobs = [(v, s) for v in args.variants for s in range(args.seeds if v == "default" else max(1, args.seeds // 2))]
+    half = args.seeds[: max(1, len(args.seeds) // 2)]
+    jobs = [(v, s) for v in args.variants for s in (args.seeds if v == "default" else half)]
     clock = Stopwatch()
     rows = run_jobs(
         one_run,
@@ -98,7 +105,8 @@ def main() -> None:
         f"# paper-single: episodes and seconds until the greedy policy scores >= 0.99\n\n"
         f"Machine: {platform.processor() or platform.machine()}, {mp.cpu_count()} cores; one torch thread per run, "
         f"{args.workers} run(s) at once; 600 training episodes per run (8 environments), greedy evaluation every 20 episodes. "
-        f"Total {clock.wall:.0f} s. Command: `python -m benchmarks.paper_single --workers {args.workers}`.\n\n"
+        f"Total {clock.wall:.0f} s. Seeds {', '.join(map(str, args.seeds))} (the recipe was tuned on 0-4). "
+        f"Command: `python -m benchmarks.paper_single --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`.\n\n"
     )
     per_seed = [
         (r["variant"], r["seed"], r["episodes_to_099"], _seconds(r["seconds_to_099"]), f"{r['final']:.3f}")
