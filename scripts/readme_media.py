@@ -13,8 +13,11 @@ from pathlib import Path
 
 from dqtcp import config
 from dqtcp.envs import render
+from dqtcp.judge.plot_lines import solved_values
 from dqtcp.learn.train import load_learner, train
 from dqtcp.policies.baselines import PlacementPolicy
+from dqtcp.rundir.plots import plot_runs, recorded
+from dqtcp.rundir.runs import load_config
 from dqtcp.world.engine import World
 from dqtcp.world.scenario import preset
 
@@ -31,6 +34,9 @@ def main() -> None:
         shutil.rmtree(folder, ignore_errors=True)
     train(config.build(preset="paper-single"), out=single)
     train(config.load(ROOT / "examples" / "paper-kcov.toml"), out=kcov)
+    for folder in (single, kcov):  # as `dqtcp plot` draws them: with the lines that need a program
+        have = {key for key in ("optimum", "k_coverage_max") if recorded([folder], key) is not None}
+        plot_runs([folder], folder, solved=solved_values(load_config(folder).scenario, have))
     shutil.copy(single / "reward.png", DOCS / "reward.png")
     shutil.copy(kcov / "kcoverage.png", DOCS / "kcoverage.png")
     shutil.copy(kcov / "heatmap.png", DOCS / "heatmap.png")

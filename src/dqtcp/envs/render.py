@@ -82,6 +82,7 @@ class Renderer:
         self.trail = trail
         self.font = _font(16)
         self.small = _font(max(10, cell_px // 2))
+        self.legend_font = _font(12)
         self.trails: list[deque[tuple[int, int]]] = []
         self._seen: tuple[int, int] | None = None
         self._window: Any = None
@@ -115,7 +116,7 @@ class Renderer:
         rows: list[list[tuple[str, tuple[int, ...], str]]] = [[]]
         used = 6
         for key in self._legend(sc):
-            span = 14 + int(self.small.getlength(key[2])) + 12
+            span = 14 + int(self.legend_font.getlength(key[2])) + 12
             if rows[-1] and used + span > width:
                 rows.append([])
                 used = 6
@@ -204,13 +205,21 @@ class Renderer:
                     pen.rectangle([left, top, left + max(0, round((c - 4) * level) - 1), top + 2], fill=fill)
 
         pen.rectangle([0, 0, w - 1, HEADER_PX - 1], fill=HEADER)
-        text = (
+        parts = [
             f"step {int(world.t[index])}/{sc.max_steps}   return {world.ep_return[index]:g}   "
             f"{sc.k}-coverage {100 * world.last_kcov[index]:.0f}%"
-        )
+        ]
         if sc.energy:
-            text += f"   energy {world.ep_energy[index]:.0f}   lost {int(world.lost[index].sum())}"
-        pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.font, anchor="lm")
+            parts.append(f"energy {world.ep_energy[index]:.0f}   lost {int(world.lost[index].sum())}")
+        text = "   ".join(parts)
+        if self.font.getlength(text) <= w - 16:
+            pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.font, anchor="lm")
+        elif self.legend_font.getlength(text) <= w - 16 or len(parts) == 1:  # a narrow grid: a smaller font
+            pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.legend_font, anchor="lm")
+        else:  # narrower still: two lines
+            for row, part in enumerate(parts):
+                y = HEADER_PX // 4 + 1 + row * (HEADER_PX // 2)
+                pen.text((8, y), part, fill=HEADER_TEXT, font=self.legend_font, anchor="lm")
         top = HEADER_PX + sc.height * c
         for r, row in enumerate(self._legend_rows(sc, w)):
             x, y = 6, top + r * LEGEND_ROW_PX + LEGEND_ROW_PX // 2
@@ -224,8 +233,8 @@ class Renderer:
                     pen.ellipse(box, outline=colour, width=2)
                 elif shape == "charger":
                     pen.rectangle(box, outline=colour, width=2)
-                pen.text((x + 14, y), words, fill=(60, 60, 60), font=self.small, anchor="lm")
-                x += 14 + int(self.small.getlength(words)) + 12
+                pen.text((x + 14, y), words, fill=(60, 60, 60), font=self.legend_font, anchor="lm")
+                x += 14 + int(self.legend_font.getlength(words)) + 12
         return np.asarray(image, dtype=np.uint8).copy()
 
     def show(self, frame: NDArray[np.uint8], fps: float) -> None:
