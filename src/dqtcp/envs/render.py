@@ -217,8 +217,8 @@ class Renderer:
         elif self.legend_font.getlength(text) <= w - 16 or len(parts) == 1:  # a narrow grid: a smaller font
             pen.text((8, HEADER_PX // 2), text, fill=HEADER_TEXT, font=self.legend_font, anchor="lm")
         else:  # narrower still: two lines
-            for row, part in enumerate(parts):
-                y = HEADER_PX // 4 + 1 + row * (HEADER_PX // 2)
+            for line, part in enumerate(parts):
+                y = HEADER_PX // 4 + 1 + line * (HEADER_PX // 2)
                 pen.text((8, y), part, fill=HEADER_TEXT, font=self.legend_font, anchor="lm")
         top = HEADER_PX + sc.height * c
         for r, row in enumerate(self._legend_rows(sc, w)):
