@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 from pathlib import Path
 from typing import Any
@@ -208,7 +209,8 @@ def main() -> None:
     p.add_argument("--runners", nargs="+", choices=[*OURS, *SB3], default=[*OURS, *SB3], metavar="RUNNER")
     args = p.parse_args()
     runners = args.runners
-    jobs = [(r, s, args.sb3_steps) for r in runners for s in args.seeds]
+    # Interleaved, seed by seed, so that a change in the machine's load falls on every runner alike.
+    jobs = [(r, s, args.sb3_steps) for s in args.seeds for r in runners]
     clock = Stopwatch()
     rows = run_jobs(
         one_run,
@@ -238,7 +240,9 @@ def main() -> None:
         "other seeds: dqtcp's on 0-4), "
         f"{args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
         f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps (the RL Zoo one at its own 50,000). "
-        f"Total {clock.wall:.0f} s. "
+        f"Total {clock.wall:.0f} s, "
+        f"the runners interleaved seed by seed; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
+        "when it ended. "
         f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`. "
         "The env reports the step limit as terminated (time left is observed), so SB3 does not bootstrap "
         "there, as dqtcp does not.\n\n" + _against_tuned(rows)

@@ -11,13 +11,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from dqtcp import config
+from dqtcp import cli, config
 from dqtcp.envs import render
-from dqtcp.judge.plot_lines import solved_values
 from dqtcp.learn.train import load_learner, train
 from dqtcp.policies.baselines import PlacementPolicy
-from dqtcp.rundir.plots import plot_runs, recorded
-from dqtcp.rundir.runs import load_config
 from dqtcp.world.engine import World
 from dqtcp.world.scenario import preset
 
@@ -35,8 +32,7 @@ def main() -> None:
     train(config.build(preset="paper-single"), out=single)
     train(config.load(ROOT / "examples" / "paper-kcov.toml"), out=kcov)
     for folder in (single, kcov):  # as `dqtcp plot` draws them: with the lines that need a program
-        have = {key for key in ("optimum", "k_coverage_max") if recorded([folder], key) is not None}
-        plot_runs([folder], folder, solved=solved_values(load_config(folder).scenario, have))
+        assert cli.main(["plot", str(folder)]) == 0
     shutil.copy(single / "reward.png", DOCS / "reward.png")
     shutil.copy(kcov / "kcoverage.png", DOCS / "kcoverage.png")
     shutil.copy(kcov / "heatmap.png", DOCS / "heatmap.png")

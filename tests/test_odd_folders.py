@@ -341,21 +341,21 @@ def test_a_non_ascii_folder_on_an_ascii_terminal_is_saved_and_reported(tmp_path,
 
 
 @pytest.mark.parametrize(
-    "argv",
+    ("argv", "named"),
     [
-        [*TRAIN, "--out", "runs/a\0b"],
-        ["evaluate", "runs/a\0b"],
-        ["train", "--config", "x\0.toml"],
-        ["sweep", "examples/sweep-radius.toml", "--workers", "0"],
+        ([*TRAIN, "--out", "runs/a\0b"], "--out: 'runs/a\\x00b' holds a NUL character"),
+        (["evaluate", "runs/a\0b"], "run: 'runs/a\\x00b' holds a NUL character"),
+        (["train", "--config", "x\0.toml"], "--config: 'x\\x00.toml' holds a NUL character"),
+        (["sweep", "examples/sweep-radius.toml", "--workers", "0"], "--workers: must be in [1, 4,096], got 0"),
     ],
     ids=["NUL in --out", "NUL in a run folder", "NUL in --config", "sweep --workers 0"],
 )
-def test_arguments_no_system_can_take_are_refused_by_the_parser(argv, capsys):
+def test_arguments_no_system_can_take_are_refused_by_the_parser(argv, named, capsys):
     with pytest.raises(SystemExit) as exit:
         main(argv)
     assert exit.value.code == 2
     err = capsys.readouterr().err
-    assert ("NUL" in err or "must be in [1" in err) and "Traceback" not in err, err
+    assert named in err and "Traceback" not in err, err
 
 
 def test_envs_name_the_argument_they_refuse():

@@ -110,10 +110,9 @@ class TargetCoverageVectorEnv(VectorEnv):
         info = self._info(result)
         done = result.done
         if done.any():
+            info["final_info"] = {**info, "metrics": self._metrics(world), "_metrics": done.copy()}
             info["final_obs"] = self._observe()
             info["_final_obs"] = done.copy()
-            final = self._info(result)
-            info["final_info"] = {**final, "metrics": self._metrics(world), "_metrics": done.copy()}
             info["_final_info"] = done.copy()
             world.reset(done)
         terminated, truncated = episode_end(result)
