@@ -45,7 +45,7 @@ def train_one(job: tuple[str, bool, int, str]) -> dict[str, Any]:
     import torch
 
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     torch.set_num_threads(1)
     cfg = config.load(EXAMPLES / f"{name}.toml", overrides=[f"train.seed={seed}"])

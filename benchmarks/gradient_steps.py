@@ -41,9 +41,10 @@ import torch
 from benchmarks.common import RESULTS
 from dqtcp import config
 from dqtcp.config import RunConfig
+from dqtcp.experiments.training import train
 from dqtcp.learn.dqn import DQNAgent
 from dqtcp.learn.learners import IndependentLearner
-from dqtcp.learn.train import new_learner, train
+from dqtcp.learn.train import new_learner
 from dqtcp.rundir import checkpoints
 from dqtcp.world import engine
 from dqtcp.world.observation import observe

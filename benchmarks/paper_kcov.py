@@ -43,7 +43,7 @@ REPORT = RESULTS / "paper_kcov.md"
 
 def one_run(job: tuple[str, int, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     learner, seed, episodes = job
     overrides = [

@@ -32,7 +32,7 @@ REPORT = RESULTS / "paper_single.md"
 
 def one_run(job: tuple[str, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     variant, seed = job
     cfg = config.build(

@@ -48,8 +48,8 @@ def train_one(job: tuple[str, int, str]) -> dict[str, Any]:
     import torch
 
     from dqtcp import config
+    from dqtcp.experiments.training import train
     from dqtcp.judge import heldout
-    from dqtcp.learn.train import train
 
     torch.set_num_threads(1)
     cfg = config.load(Path(path), overrides=[f"train.seed={seed}"])

@@ -52,8 +52,8 @@ def train_for(job: tuple[str, float, int, str, int]) -> dict[str, Any]:
     import torch
 
     from dqtcp import config
+    from dqtcp.experiments.training import train
     from dqtcp.judge import heldout
-    from dqtcp.learn.train import train
     from dqtcp.policies.baselines import RandomPolicy, ScanInPlacePolicy
 
     torch.set_num_threads(1)

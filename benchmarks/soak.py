@@ -31,7 +31,7 @@ def rss_mb() -> float:
 def soak(episodes: int, folder: Path) -> tuple[list[tuple[int, float]], float]:
     """(episode, RSS MB) samples of one long run, and its wall time."""
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     cfg = config.build(
         overrides=[
@@ -57,7 +57,7 @@ def soak(episodes: int, folder: Path) -> tuple[list[tuple[int, float]], float]:
 def checkpoint_cost(folder: Path) -> tuple[float, float]:
     """Wall time of the default paper-single run with its checkpoints, and with one at the end only."""
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     times = []
     for every in (100, 0):

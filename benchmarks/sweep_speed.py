@@ -38,7 +38,7 @@ def ray_start_stop() -> float:
 def measure(episodes: int, root: Path) -> dict[str, object]:
     """Wall times of the serial loop and of both 2-worker sweeps, and whether the backends agree."""
     from dqtcp.experiments import sweep
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     path = root / f"speed{episodes}.toml"
     path.write_text(SWEEP.format(episodes=episodes))

@@ -51,7 +51,7 @@ OURS = {
 
 def ours(job: tuple[str, int, int]) -> dict[str, object]:
     from dqtcp import config
-    from dqtcp.learn.train import train
+    from dqtcp.experiments.training import train
 
     name, seed, _ = job
     cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from dqtcp import cli, config
 from dqtcp.envs import render
-from dqtcp.learn.train import load_learner, train
+from dqtcp.experiments.training import load_learner, train
 from dqtcp.policies.baselines import PlacementPolicy
 from dqtcp.world.engine import World
 from dqtcp.world.scenario import preset

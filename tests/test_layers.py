@@ -172,12 +172,14 @@ def test_benchmarks_never_import_the_tests():
     assert found == [], found
 
 
-def test_run_folders_never_import_the_judge() -> None:
-    """A run folder's files and figures hold what the run recorded; solving for more is the judge's, on request."""
+@pytest.mark.parametrize("layer", ["rundir", "learn"])
+def test_training_and_run_folders_never_import_the_judge(layer: str) -> None:
+    """Training learns from the world alone and a run folder holds what the run recorded: the judge's
+    oracles come in from above (experiments.training), or on request (dqtcp plot)."""
     found = [
         f"{module}:{line} imports {target}"
         for module, path in modules()
-        if layer_of(module) == "rundir"
+        if layer_of(module) == layer
         for line, target in imported(ast.parse(path.read_text(encoding="utf-8")))
         if layer_of(target) == "judge"
     ]

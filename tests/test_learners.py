@@ -7,9 +7,9 @@ from tests.learning import gradient_steps
 
 from dqtcp import config
 from dqtcp.errors import ConfigError
+from dqtcp.experiments.training import train
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.learn.learners import make_learner
-from dqtcp.learn.train import train
 from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.world import engine
 from dqtcp.world.observation import observe

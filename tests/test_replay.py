@@ -85,7 +85,7 @@ def test_demonstration_loss_is_the_teachers_shortfall_against_a_margin():
     import torch
 
     from dqtcp import config
-    from dqtcp.learn.dqn import demonstration_loss
+    from dqtcp.learn.qlearning import demonstration_loss
 
     agent = config.build(overrides=["agent.demo_margin=0.5", "agent.demo_weight=2"]).agent
     q = torch.tensor([[1.0, 3.0, 0.0], [1.0, 0.0, 0.2], [5.0, 0.0, 0.0]])

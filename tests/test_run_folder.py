@@ -10,7 +10,7 @@ import pytest
 from dqtcp import config
 from dqtcp.cli import main
 from dqtcp.errors import RunError
-from dqtcp.learn.train import resume, train
+from dqtcp.experiments.training import resume, train
 from dqtcp.rundir.lock import WriterLock, held_elsewhere
 from test_cli import SMALL
 

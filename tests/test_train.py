@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from dqtcp import config
+from dqtcp.experiments.training import train
 from dqtcp.judge.evaluate import run_episodes
-from dqtcp.learn.train import train
 from dqtcp.policies.baselines import RandomPolicy, ScanInPlacePolicy
 
 QUICK = ["train.episodes=240", "agent.epsilon_decay_episodes=120", "train.learning_starts=300", "train.eval_every=16"]

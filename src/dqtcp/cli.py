@@ -333,8 +333,8 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> config_mod.Run
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from dqtcp.experiments.training import resume, train
     from dqtcp.learn.memory import check_memory
-    from dqtcp.learn.train import resume, train
     from dqtcp.rundir.runs import remove_temporaries, replace_run_folder, reusable
 
     if args.resume is not None:

@@ -215,7 +215,7 @@ def run_trial(folder: str, config_toml: str) -> dict[str, Any]:
 
     Returns the outcome as plain data; a failure is written to the folder's ``error.txt`` as well.
     """
-    from dqtcp.learn.train import resume, train
+    from dqtcp.experiments.training import resume, train
 
     path = Path(folder)
     path.mkdir(parents=True, exist_ok=True)

@@ -9,14 +9,13 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.errors import DqtcpError
 from dqtcp.judge import oracle
 from dqtcp.judge.team_oracle import TeamPlan, episode_optimum, reachable_k_covered
 from dqtcp.policies.protocol import Policy
+from dqtcp.policies.rollout import play
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.metrics import TEAM, mean_interval
-from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
 
@@ -149,31 +148,16 @@ def run_episodes(
     team_oracle: float | None = None,
     progress: bool = False,
 ) -> Episodes:
-    """Run ``episodes`` episodes of ``policy`` side by side.
+    """Run ``episodes`` episodes of ``policy`` side by side (:func:`dqtcp.policies.rollout.play`), and
+    judge them: each layout's optimum, where an oracle applies, beside what was played.
 
     With a random layout, each episode's targets come from ``seed`` and ``pool`` ('heldout': only
     layouts training never meets); ``layouts`` (E, m, 2) gives each episode's targets instead.
     ``team_oracle`` (several UAVs): also solve each layout's team episode optima, at most that many
     seconds per program (minutes per layout at the paper's size; kept per layout).
     """
-    world = engine.World(scenario, batch=episodes, seed=seed, pool=pool)
-    if layouts is not None:
-        if layouts.shape != world.target_pos.shape:
-            raise DqtcpError(f"expected {episodes} layouts of {scenario.n_targets} targets, got shape {layouts.shape}")
-        world.target_pos[:] = layouts
-    layouts = world.target_pos.copy()
-    metrics = {name: np.zeros(episodes) for name in engine.METRICS}
-    pending = np.ones(episodes, dtype=bool)
-    obs = observe(world)
-    while pending.any():
-        result = world.step(policy.act(obs, world.view()))
-        ended = result.done & pending
-        if ended.any():
-            current = world.episode_metrics()
-            for name in engine.METRICS:
-                metrics[name][ended] = current[name][ended]
-            pending &= ~ended
-        obs = observe(world)
+    played = play(scenario, policy, episodes, seed=seed, pool=pool, layouts=layouts)
+    layouts, metrics = played.layouts, played.metrics
     optimum = k_max = None
     if with_oracle:
         if scenario.n_uavs == 1:
@@ -211,3 +195,9 @@ def _team_plan(scenario: Scenario, layout: bytes, objective: str, time_limit: fl
 def _most_k_covered(scenario: Scenario, layout: bytes, time_limit: float) -> TeamPlan:
     """A layout's reachable end k-coverage and a plan reaching it, kept like the episode optimum."""
     return reachable_k_covered(scenario, _layout(scenario, layout), time_limit=time_limit)
+
+
+def judged_summary(scenario: Scenario, policy: Policy, episodes: int, seed: int, pool: Pool) -> dict[str, float]:
+    """The judge's :class:`~dqtcp.policies.rollout.Evaluator`: the means of :func:`run_episodes`, with
+    the oracle's optimum and the scores against it."""
+    return run_episodes(scenario, policy, episodes, seed=seed, pool=pool).summary()

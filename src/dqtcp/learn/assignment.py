@@ -18,7 +18,6 @@ size zero-shot.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections.abc import Callable
 from typing import Any
@@ -30,16 +29,9 @@ from torch import nn
 
 from dqtcp.config import AgentConfig, RunConfig
 from dqtcp.learn.decisions import FEATURES, DecisionReplay, candidate_cap
-from dqtcp.learn.dqn import (
-    chosen,
-    learning_rate,
-    linear_epsilon,
-    next_values,
-    sync_targets,
-    td_loss,
-)
+from dqtcp.learn.dqn import learning_rate, linear_epsilon
 from dqtcp.learn.networks import Layers
-from dqtcp.learn.optimizer import Adam, gradient_step
+from dqtcp.learn.qlearning import QLearning, TDBatch
 from dqtcp.policies.baselines import make_pilot
 from dqtcp.policies.pilot import CACHED_LAYOUTS, Pilot, grid_distances
 from dqtcp.policies.placement import cover_matrix
@@ -357,10 +349,9 @@ class AssignmentLearner:
         cap = candidate_cap(sc.replace(n_targets=config.tasks.span("n_targets", sc)[1]))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = CandidateQNetwork(ac.hidden[0])
-        self.target = copy.deepcopy(self.online)
-        self.target.requires_grad_(False)
-        self.optimizer = Adam(self.online.parameters(), ac.lr)
+            online = CandidateQNetwork(ac.hidden[0])
+        self.core = QLearning([online], ac)
+        self.online, self.optimizer = online, self.core.optimizer
         self.cap = cap
         self.replay = DecisionReplay(tc.buffer_size, cap)
         b = tc.num_envs
@@ -370,7 +361,6 @@ class AssignmentLearner:
         self.choices = np.full((b, self.n), -1, dtype=np.int64)
         self.returns = np.zeros(b, dtype=np.float64)
         self.gains = np.zeros((b, self.n), dtype=np.float32)
-        self.updates = 0
         self._tasks: dict[Scenario, tuple[Planner, Pilot]] = {}
         self.task(sc)
 
@@ -436,15 +426,15 @@ class AssignmentLearner:
         total = 0.0
         for _ in range(tc.updates_per_step):
             rows, following = self.replay.sample(ac.batch_size, rng)
-            x, x_next = _trimmed(self.replay.features[rows]), _trimmed(self.replay.features[following])
-            last = torch.from_numpy(self.replay.last[rows])
-            target = torch.from_numpy(self.replay.rewards[rows])
-            value = next_values(self.online, self.target, x_next, ac.double)
-            target = target + torch.where(last, 0.0, value)
-            q = chosen(self.online(x), torch.from_numpy(self.replay.actions[rows]))
-            total += gradient_step(self.optimizer, td_loss(q, target, ac.loss), ac.grad_clip)
-            self.updates += 1
-            sync_targets([self.online], [self.target], ac, self.updates)
+            total += self.core.td_step(
+                TDBatch(
+                    obs=[_trimmed(self.replay.features[rows])],
+                    actions=[torch.from_numpy(self.replay.actions[rows])],
+                    next_obs=[_trimmed(self.replay.features[following])],
+                    returns=torch.from_numpy(self.replay.rewards[rows]),
+                    discount=torch.from_numpy(~self.replay.last[rows]).float(),  # the plan's last: no successor
+                )
+            )
         return [total / max(1, tc.updates_per_step)] * self.n
 
     def policy(self) -> AssignmentPolicy:
@@ -456,12 +446,13 @@ class AssignmentLearner:
     def replays(self) -> list[DecisionReplay]:
         return [self.replay]
 
+    @property
+    def updates(self) -> int:
+        return self.core.updates
+
     def state_dict(self) -> dict[str, Any]:
         return {
-            "online": self.online.state_dict(),
-            "target": self.target.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "updates": self.updates,
+            **self.core.state_dict(single=True),
             "episodes": {
                 "planned": self.planned.copy(),
                 "goals": self.goals.copy(),
@@ -473,13 +464,10 @@ class AssignmentLearner:
         }
 
     def load_weights(self, state: dict[str, Any]) -> None:
-        self.online.load_state_dict(state["online"])
+        self.core.load_weights(state)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.online.load_state_dict(state["online"])
-        self.target.load_state_dict(state["target"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.updates = int(state["updates"])
+        self.core.load_state_dict(state)
         for name, value in state["episodes"].items():
             have = getattr(self, name)
             value = np.asarray(value)

@@ -1,25 +1,19 @@
-"""A DQN agent: Q-network, target network, epsilon-greedy acting, and the TD update.
+"""A DQN agent: how it explores (epsilon-greedy, its schedules) and acts, over the one Q-learning core.
 
-The update is written once, as small functions (the bootstrapped value of the next state, the TD loss,
-the gradient step, the target sync) that :class:`DQNAgent` calls for one network and the VDN learner
-sums over the team's. The networks live in :mod:`dqtcp.learn.networks`, replay in
-:mod:`dqtcp.learn.replay`, the loop that feeds them in :mod:`dqtcp.learn.train`.
+The TD update lives in :mod:`dqtcp.learn.qlearning`, the networks in :mod:`dqtcp.learn.networks`, replay
+in :mod:`dqtcp.learn.replay`, the loop that feeds them in :mod:`dqtcp.learn.train`.
 """
 
 from __future__ import annotations
 
-import copy
-from collections.abc import Sequence
-
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from torch import nn
 
 from dqtcp.config import AgentConfig
 from dqtcp.learn.networks import TargetFeatures, network_for
-from dqtcp.learn.optimizer import Adam, gradient_step
-from dqtcp.learn.replay import NO_ADVICE, Batch
+from dqtcp.learn.qlearning import QLearning, TDBatch
+from dqtcp.learn.replay import Batch
 
 
 def _linear(start: float, end: float, episode: float, over: int) -> float:
@@ -60,58 +54,8 @@ def epsilon_ladder(epsilon: float, count: int, spread: float) -> NDArray[np.floa
     return epsilon ** (1.0 + spread * np.arange(count) / (count - 1))
 
 
-def sync_targets(online: Sequence[nn.Module], target: Sequence[nn.Module], config: AgentConfig, updates: int) -> None:
-    """Polyak-average the target networks, or copy them every ``target_update`` steps when tau = 1."""
-    if config.tau < 1.0:
-        with torch.no_grad():
-            for net, tgt in zip(online, target):
-                for p_t, p in zip(tgt.parameters(), net.parameters()):
-                    p_t.lerp_(p, config.tau)
-    elif updates % config.target_update == 0:
-        for net, tgt in zip(online, target):
-            tgt.load_state_dict(net.state_dict())
-
-
-@torch.no_grad()
-def next_values(online: nn.Module, target: nn.Module, next_obs: torch.Tensor, double: bool) -> torch.Tensor:
-    """The value the TD target bootstraps from: max over a' of the target network's Q(s', a'), or, with
-    Double DQN, the target network's value of the action the online network picks."""
-    next_q = target(next_obs)
-    if double:
-        best = online(next_obs).argmax(-1, keepdim=True)
-        return next_q.gather(1, best).squeeze(1)
-    return next_q.max(-1).values
-
-
-def chosen(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """Q(s, a) of the actions taken, from all the actions' values."""
-    return q_all.gather(1, actions[:, None]).squeeze(1)
-
-
-def td_loss(q: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
-    """The paper's squared TD error, or Huber's (``agent.loss``)."""
-    return nn.functional.smooth_l1_loss(q, target) if kind == "huber" else nn.functional.mse_loss(q, target)
-
-
-def demonstration_loss(q_all: torch.Tensor, advice: torch.Tensor | None, config: AgentConfig) -> torch.Tensor:
-    """DQfD's large-margin loss (Hester et al. 2018) on the transitions a teacher labelled (``advice``,
-    (B,), NO_ADVICE elsewhere): the teacher's action must be worth ``demo_margin`` more than any other,
-    or pay the shortfall. It pulls the greedy policy to the teacher's where TD learning has not yet
-    learned better, and vanishes where it has."""
-    if advice is None or config.demo_weight == 0:
-        return q_all.new_zeros(())
-    rows = advice != NO_ADVICE
-    if not bool(rows.any()):
-        return q_all.new_zeros(())
-    q, actions = q_all[rows], advice[rows]
-    margins = torch.full_like(q, config.demo_margin).scatter(1, actions[:, None], 0.0)
-    chosen = q.gather(1, actions[:, None]).squeeze(1)
-    shortfall = (q + margins).max(-1).values - chosen
-    return config.demo_weight * shortfall.sum() / q_all.shape[0]
-
-
 class DQNAgent:
-    """One DQN learner with its own parameters.
+    """One DQN learner with its own parameters: a Q-learning core over one network, and how it acts.
 
     Args:
         obs_shape: shape of one observation, (D,) or (C, W, H).
@@ -135,11 +79,14 @@ class DQNAgent:
         self.reward_scale = reward_scale
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.online = network_for(config, obs_shape, n_actions, targets)
-        self.target = copy.deepcopy(self.online)
-        self.target.requires_grad_(False)
-        self.optimizer = Adam(self.online.parameters(), config.lr)
-        self.updates = 0
+            online = network_for(config, obs_shape, n_actions, targets)
+        self.core = QLearning([online], config)
+        self.online, self.target = self.core.online[0], self.core.target[0]
+        self.optimizer = self.core.optimizer
+
+    @property
+    def updates(self) -> int:
+        return self.core.updates
 
     @torch.no_grad()
     def q_values(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -154,28 +101,21 @@ class DQNAgent:
 
     def update(self, batch: Batch) -> float:
         """One gradient step on the TD error of ``batch``; returns the loss."""
-        cfg = self.config
-        bootstrap = next_values(self.online, self.target, batch.next_obs, cfg.double)
-        target = batch.returns * self.reward_scale + batch.discount * bootstrap
-        q_all = self.online(batch.obs)
-        loss = td_loss(chosen(q_all, batch.actions), target, cfg.loss) + demonstration_loss(q_all, batch.advice, cfg)
-        value = gradient_step(self.optimizer, loss, cfg.grad_clip)
-        self.updates += 1
-        sync_targets([self.online], [self.target], cfg, self.updates)
-        return value
+        return self.core.td_step(
+            TDBatch(
+                obs=[batch.obs],
+                actions=[batch.actions],
+                next_obs=[batch.next_obs],
+                returns=batch.returns * self.reward_scale,
+                discount=batch.discount,
+                advice=None if batch.advice is None else [batch.advice],
+            )
+        )
 
     def state_dict(self) -> dict[str, object]:
         """Tensors and plain containers only, so checkpoints load with ``weights_only=True``."""
-        return {
-            "online": self.online.state_dict(),
-            "target": self.target.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "updates": self.updates,
-        }
+        return self.core.state_dict(single=True)
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         """Restore what :meth:`state_dict` saved."""
-        self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
-        self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
-        self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
-        self.updates = int(state["updates"])  # type: ignore[call-overload]
+        self.core.load_state_dict(state)

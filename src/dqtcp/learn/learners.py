@@ -12,7 +12,6 @@ Each answers the same small protocol, so the training loop never asks which one 
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -23,21 +22,10 @@ from torch import nn
 
 from dqtcp.config import SET_NETWORKS, AgentConfig, RunConfig
 from dqtcp.learn.assignment import AssignmentLearner
-from dqtcp.learn.dqn import (
-    DQNAgent,
-    chosen,
-    demonstration_loss,
-    epsilon_greedy,
-    epsilon_ladder,
-    learning_rate,
-    linear_epsilon,
-    next_values,
-    sync_targets,
-    td_loss,
-)
+from dqtcp.learn.dqn import DQNAgent, epsilon_greedy, epsilon_ladder, learning_rate, linear_epsilon
 from dqtcp.learn.memory import replay_layout
 from dqtcp.learn.networks import TargetFeatures, network_for
-from dqtcp.learn.optimizer import Adam, gradient_step
+from dqtcp.learn.qlearning import QLearning, TDBatch
 from dqtcp.learn.replay import Batch, ReplayBuffer
 from dqtcp.learn.symmetry import MirroredQ, Symmetries
 from dqtcp.policies.protocol import GreedyPolicy, Policy, QFunction, index_shape, with_index
@@ -81,6 +69,10 @@ class Learner(Protocol):
     def update(self, rng: np.random.Generator, episode: int) -> list[float] | None:
         """Gradient steps at the learning rate of ``episode`` episodes; each UAV's loss, or None before
         learning starts."""
+        ...
+
+    def task(self, scenario: Scenario) -> None:
+        """Act and learn on ``scenario`` from now on: a task of the run's distribution (``[tasks]``)."""
         ...
 
     def policy(self) -> Policy:
@@ -137,11 +129,24 @@ def _greedy(net: nn.Module, agent: AgentConfig, scenario: Scenario) -> QFunction
     return MirroredQ(net, Symmetries.of(scenario)) if agent.symmetric_play else _Net(net)
 
 
+class _OneScenario:
+    """The task of a learner whose networks are shaped by its scenario: that scenario alone (the config
+    refuses ``[tasks]`` for these learners)."""
+
+    config: RunConfig
+
+    def task(self, scenario: Scenario) -> None:
+        if scenario != self.config.scenario:
+            raise ValueError(
+                f"the {self.config.train.learner} learner plays its own scenario only; tasks need 'assign'"
+            )
+
+
 def _ready(buffer: ReplayBuffer, config: RunConfig, agent: AgentConfig) -> bool:
     return len(buffer) >= max(config.train.learning_starts, agent.batch_size) and buffer.filled >= agent.n_step
 
 
-class IndependentLearner:
+class IndependentLearner(_OneScenario):
     """One DQN per UAV, each with its own learning parameters, replay and reward."""
 
     def __init__(self, config: RunConfig, seed: int) -> None:
@@ -215,10 +220,10 @@ class IndependentLearner:
         _load_list(self.agents, state, "agents")
 
     def load_weights(self, state: dict[str, Any]) -> None:
-        _load_online([a.online for a in self.agents], [a["online"] for a in state["agents"]])
+        _load_online(self.agents, state)
 
 
-class SharedLearner:
+class SharedLearner(_OneScenario):
     """One DQN for every UAV; each UAV's one-hot index is part of its input."""
 
     def __init__(self, config: RunConfig, seed: int) -> None:
@@ -286,7 +291,7 @@ class SharedLearner:
         _load_list([self.agent], state, "agents")
 
     def load_weights(self, state: dict[str, Any]) -> None:
-        _load_online([self.agent.online], [a["online"] for a in state["agents"]])
+        _load_online([self.agent], state)
 
 
 class _Net:
@@ -300,7 +305,7 @@ class _Net:
         return self.net(torch.as_tensor(obs)).numpy()
 
 
-class VDNLearner:
+class VDNLearner(_OneScenario):
     """Per-UAV Q-networks trained jointly: sum_i Q_i(o_i, a_i) fits the team's TD target.
 
     Each UAV explores with its own epsilon schedule; the joint update (learning rate, discount, batch,
@@ -312,21 +317,20 @@ class VDNLearner:
         self.config = config
         self.n = sc.n_uavs
         self.scale = _reward_scale(config)
-        self.online: list[nn.Module] = []
+        online: list[nn.Module] = []
         with torch.random.fork_rng(devices=[]):
             for i in range(self.n):
                 torch.manual_seed(seed + i)
-                self.online.append(network_for(ac, obs_shape(sc), engine.N_ACTIONS, _targets(ac, sc)))
-        self.target = copy.deepcopy(self.online)
-        for net in self.target:
-            net.requires_grad_(False)
-        self.nets = list(zip(self.online, self.target))
-        self.params = [p for net in self.online for p in net.parameters()]
-        self.optimizer = Adam(self.params, ac.lr)
+                online.append(network_for(ac, obs_shape(sc), engine.N_ACTIONS, _targets(ac, sc)))
+        self.core = QLearning(online, ac)
+        self.online, self.optimizer = self.core.online, self.core.optimizer
         (spec,) = replay_layout(config)
         self.buffer = ReplayBuffer(*spec)
         self.symmetries = _symmetries(ac, sc)
-        self.updates = 0
+
+    @property
+    def updates(self) -> int:
+        return self.core.updates
 
     def act(
         self, obs: NDArray[np.float32], episode: int, rng: np.random.Generator, world: WorldView | None = None
@@ -358,17 +362,17 @@ class VDNLearner:
         total = 0.0
         for _ in range(self.config.train.updates_per_step):
             batch = _sample(self.buffer, ac, self.symmetries, rng)
-            obs, next_obs = batch.obs, batch.next_obs
-            bootstrap = sum(next_values(on, tg, next_obs[:, i], ac.double) for i, (on, tg) in enumerate(self.nets))
-            target = batch.returns * self.scale + batch.discount * bootstrap
-            q_all = [net(obs[:, i]) for i, net in enumerate(self.online)]
-            q_total = sum(chosen(q, batch.actions[:, i]) for i, q in enumerate(q_all))
-            loss = td_loss(q_total, target, ac.loss)  # type: ignore[arg-type]
-            for i, q in enumerate(q_all):  # each UAV's own network learns the teacher's choice for it
-                loss = loss + demonstration_loss(q, None if batch.advice is None else batch.advice[:, i], ac)
-            total += gradient_step(self.optimizer, loss, ac.grad_clip)
-            self.updates += 1
-            sync_targets(self.online, self.target, ac, self.updates)
+            advice = batch.advice
+            total += self.core.td_step(
+                TDBatch(
+                    obs=[batch.obs[:, i] for i in range(self.n)],
+                    actions=[batch.actions[:, i] for i in range(self.n)],
+                    next_obs=[batch.next_obs[:, i] for i in range(self.n)],
+                    returns=batch.returns * self.scale,
+                    discount=batch.discount,
+                    advice=None if advice is None else [advice[:, i] for i in range(self.n)],  # each UAV's own
+                )
+            )
         return [total / max(1, self.config.train.updates_per_step)] * self.n
 
     def policy(self) -> GreedyPolicy:
@@ -378,24 +382,13 @@ class VDNLearner:
         return [self.buffer]
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "online": [net.state_dict() for net in self.online],
-            "target": [net.state_dict() for net in self.target],
-            "optimizer": self.optimizer.state_dict(),
-            "updates": self.updates,
-        }
+        return self.core.state_dict()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        for nets, key in ((self.online, "online"), (self.target, "target")):
-            if len(state[key]) != len(nets):
-                raise ValueError(f"checkpoint holds {len(state[key])} networks, the config {len(nets)}")
-            for net, s in zip(nets, state[key]):
-                net.load_state_dict(s)
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.updates = int(state["updates"])
+        self.core.load_state_dict(state)
 
     def load_weights(self, state: dict[str, Any]) -> None:
-        _load_online(self.online, state["online"])
+        self.core.load_weights(state)
 
 
 def _per_uav(obs: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -412,11 +405,12 @@ def _load_list(agents: Sequence[DQNAgent], state: dict[str, Any], key: str) -> N
         agent.load_state_dict(s)
 
 
-def _load_online(nets: Sequence[nn.Module], states: Sequence[dict[str, Any]]) -> None:
-    if len(states) != len(nets):
-        raise ValueError(f"the run has {len(states)} networks, one for each of its UAVs; this team needs {len(nets)}")
-    for net, s in zip(nets, states):
-        net.load_state_dict(s)
+def _load_online(agents: Sequence[DQNAgent], state: dict[str, Any]) -> None:
+    states = state["agents"]
+    if len(states) != len(agents):
+        raise ValueError(f"the run has {len(states)} networks, one for each of its UAVs; this team needs {len(agents)}")
+    for agent, s in zip(agents, states):
+        agent.core.load_weights(s)
 
 
 def make_learner(config: RunConfig, seed: int) -> Learner:

@@ -24,12 +24,12 @@ from numpy.typing import NDArray
 
 from dqtcp.config import PilotName, RunConfig, TaskConfig, draw_task, task
 from dqtcp.errors import CheckpointError, ConfigError, RunError, TrainingDiverged, TrainingInterrupted
-from dqtcp.judge.evaluate import run_episodes
-from dqtcp.learn.assignment import AssignmentLearner
 from dqtcp.learn.learners import Learner, make_learner
 from dqtcp.learn.memory import check_memory
 from dqtcp.learn.replay import NO_ADVICE
+from dqtcp.policies import rollout
 from dqtcp.policies.baselines import PlacementPolicy
+from dqtcp.policies.rollout import Evaluator
 from dqtcp.rundir import checkpoints
 from dqtcp.rundir.lock import WriterLock, writing
 from dqtcp.rundir.plots import plot_runs
@@ -208,16 +208,18 @@ def train(
     out: Path | None = None,
     progress: bool = True,
     stop: Callable[[TrainResult], bool] | None = None,
+    evaluate: Evaluator = rollout.summary,
 ) -> TrainResult:
     """Train the configured learner on ``config``; write a run folder to ``out`` when given.
 
     ``stop`` is asked after every greedy evaluation and ends training early when it returns true
-    (benchmarks use it to time how long a run takes to reach a quality).
+    (benchmarks use it to time how long a run takes to reach a quality). ``evaluate`` scores those
+    evaluations: the plain means here; :func:`dqtcp.experiments.training.train` adds the judge's.
     """
-    return Trainer(config, out).run(progress, stop)
+    return Trainer(config, out, evaluate).run(progress, stop)
 
 
-def resume(out: Path, progress: bool = True) -> TrainResult:
+def resume(out: Path, progress: bool = True, evaluate: Evaluator = rollout.summary) -> TrainResult:
     """Go on with the run in ``out`` from its last checkpoint, exactly as if it had never stopped.
 
     A run killed before its first checkpoint starts again from the beginning. The checkpoint is read
@@ -235,7 +237,7 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
             )
         with writing(out) as lock:
             remove_temporaries(out)
-            trainer = Trainer(config, None)
+            trainer = Trainer(config, None, evaluate)
             trainer.attach(out, None, lock)
             return trainer.run(progress)
     payload = checkpoints.load(path)
@@ -251,7 +253,7 @@ def resume(out: Path, progress: bool = True) -> TrainResult:
         check_run_id(out, training.get("run") if isinstance(training.get("run"), str) else None)
     files = training.get("files", {})
     check_logs(out, files if isinstance(files, dict) else {}, digests=tied)
-    trainer = Trainer(config, None)
+    trainer = Trainer(config, None, evaluate)
     replay_files = ReplayFiles(out, saved=training.get("replay"), verify=tied)
     try:
         trainer.load_state_dict(payload["state"], training, replay_files)
@@ -283,10 +285,11 @@ class Trainer:
     is what makes a resumed run the same, episode for episode and weight for weight.
     """
 
-    def __init__(self, config: RunConfig, out: Path | None) -> None:
+    def __init__(self, config: RunConfig, out: Path | None, evaluate: Evaluator = rollout.summary) -> None:
         sc, tc = config.scenario, config.train
         torch.set_num_threads(tc.threads)
         self.config = config
+        self.evaluate = evaluate
         self.seed = seeds(tc.seed)
         self.act_rng = np.random.default_rng(self.seed["act"])
         self.replay_rng = np.random.default_rng(self.seed["replay"])
@@ -430,8 +433,7 @@ class Trainer:
             scenario = task(self.config, values)
         self.task = values
         self.world = engine.World(scenario, batch=self.config.train.num_envs, seed=int(self.task_rng.integers(2**62)))
-        if isinstance(self.learner, AssignmentLearner):  # the config allows tasks for it alone
-            self.learner.task(scenario)
+        self.learner.task(scenario)
         return self.world
 
     def _advice(
@@ -486,7 +488,7 @@ class Trainer:
     def _evaluate(self, start: float) -> None:
         tc, result = self.config.train, self.result
         self.loop.next_eval = _next(result.episodes, tc.eval_every, tc.episodes)
-        report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
+        report = evaluate_greedy(self.config, self.learner, self.seed["eval"], self.evaluate)
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start)
         result.evaluations.append(report)
         if self.folder is not None:
@@ -498,7 +500,7 @@ class Trainer:
         assert self.loop.best is not None
         result = self.result
         self.learner.load_state_dict(self.loop.best[1])
-        report = evaluate_greedy(self.config, self.learner, self.seed["eval"])
+        report = evaluate_greedy(self.config, self.learner, self.seed["eval"], self.evaluate)
         kept = next(e["episode"] for e in reversed(result.evaluations) if _merit(self.config, e) == self.loop.best[0])
         report.update(episode=float(result.episodes), wall_time=time.perf_counter() - start, kept_from=kept)
         result.evaluations.append(report)
@@ -610,13 +612,14 @@ def _merit(config: RunConfig, report: dict[str, float]) -> tuple[float, ...]:
     return (report["return"],)
 
 
-def evaluate_greedy(config: RunConfig, learner: Learner, seed: int) -> dict[str, float]:
+def evaluate_greedy(
+    config: RunConfig, learner: Learner, seed: int, evaluate: Evaluator = rollout.summary
+) -> dict[str, float]:
     """Mean metrics of the learner's greedy policy over ``train.eval_episodes`` episodes (on held-out
     layouts when training draws random ones, so the curve shows generalisation, not memory)."""
     sc = config.scenario
     pool: Pool = "heldout" if sc.layout == "random" and sc.holdout > 0 else "train"
-    episodes = run_episodes(sc, learner.policy(), config.train.eval_episodes, seed=seed, pool=pool)
-    return episodes.summary()
+    return evaluate(sc, learner.policy(), config.train.eval_episodes, seed, pool)
 
 
 class _Quiet:
