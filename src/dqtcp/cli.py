@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 from dqtcp import config as config_mod
 from dqtcp import settings
 from dqtcp.errors import ConfigError, DqtcpError, RunError, TrainingInterrupted
-from dqtcp.files import atomic_write
 from dqtcp.version import __version__
 from dqtcp.world import metrics
 from dqtcp.world.scenario import PRESET_NOTES, PRESETS
@@ -407,7 +406,7 @@ def _report(result: TrainResult, out: Path) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from dqtcp.judge.evaluate import run_episodes
+    from dqtcp.judge import reports
     from dqtcp.learn.memory import check_play_memory
 
     scenario, policy, symmetric = _evaluated(args)
@@ -417,14 +416,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.layouts == "heldout" or args.layouts_file is not None:
         return _evaluate_layouts(args, scenario, policy, symmetric)
     scenario = scenario.replace(layout="random") if args.layouts == "random" else scenario
-    episodes = run_episodes(
-        scenario, policy, args.episodes, seed=args.seed, team_oracle=_team_limit(args), progress=True
-    )
-    summary, spread = episodes.summary(), episodes.spread()
+    summary, spread = reports.episodes_report(scenario, policy, args.episodes, args.seed, _team_limit(args))
     if args.json:
         report = {
             "run": _played(args),
-            "scenario": _shape(scenario),
+            "scenario": reports.shape(scenario),
             "layouts": args.layouts,
             "seed": args.seed,
             "symmetric_play": symmetric,
@@ -475,11 +471,6 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
     return scenario, ScanInPlacePolicy() if args.policy == "scan" else RandomPolicy(args.seed), False
 
 
-def _shape(scenario: Any) -> dict[str, int]:
-    """The settings that say which task was played, for JSON reports."""
-    return {key: getattr(scenario, key) for key in ("n_uavs", "k", "n_targets", "width", "height", "max_steps")}
-
-
 def _played(args: argparse.Namespace) -> str:
     """What was evaluated, for reports: the run folder or the baseline."""
     return str(args.run) if args.run is not None else f"policy:{args.policy}"
@@ -489,9 +480,6 @@ def _name(args: argparse.Namespace, symmetric: bool) -> str:
     if args.run is None:
         return f"{args.policy} baseline"
     return f"{_greedy_name(symmetric)} of {args.run}"
-
-
-TEAM_COLUMNS = ("episode_optimum", "k_coverage_reachable")
 
 
 def _team_limit(args: argparse.Namespace) -> float | None:
@@ -504,39 +492,22 @@ def _greedy_name(symmetric: bool) -> str:
 
 
 def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symmetric: bool) -> int:
-    from dqtcp.judge import heldout
+    from dqtcp.judge import heldout, reports
 
     if args.layouts_file is not None:
         layouts, source = heldout.read_layouts(args.layouts_file, scenario), str(args.layouts_file)
     else:
         layouts, source = heldout.heldout_layouts(scenario, args.episodes, args.seed), f"held-out seed {args.seed}"
-    episodes = heldout.run(scenario, policy, layouts, seed=args.seed, team_oracle=_team_limit(args), progress=True)
-    name, values = heldout.scores(episodes)
-    summary: dict[str, Any] = {"score": name, **heldout.summarize(values)}
-    summary.update({k: v for k, v in episodes.summary().items() if k in metrics.TEAM})
-    means, spread = episodes.summary(), episodes.spread()["ci95"]
-    summary.update({k: {"mean": means[k], "ci95": spread[k]} for k in ("k_coverage_ratio", "return") if k in means})
-    out = args.out or args.run or Path(".")
-    title = f"{args.run.name if args.run is not None else args.policy}: {len(values)} layouts ({source})"
-    plot = heldout.histogram(values, name, Path(out) / "heldout.png", title)
-    team = episodes.team
-    extra = [] if team is None else [team.optimum, team.k_max]
-    rows = [
-        ",".join(["layout", name, "return", "k_coverage", *TEAM_COLUMNS[: len(extra)], "targets"]),
-        *(
-            ",".join([str(i), *(f"{float(v):.6g}" for v in row[:-1]), " ".join(f"{x}:{y}" for x, y in row[-1])])
-            for i, row in enumerate(
-                zip(values, episodes.metrics["return"], episodes.metrics["k_coverage"], *extra, layouts)
-            )
-        ),
-    ]
-    atomic_write(Path(out) / "heldout.csv", ("\n".join(rows) + "\n").encode())
+    out = Path(args.out or args.run or Path("."))
+    title = f"{args.run.name if args.run is not None else args.policy}: {len(layouts)} layouts ({source})"
+    summary = reports.layouts_report(scenario, policy, layouts, args.seed, out, title, _team_limit(args))
+    files = {key: summary.pop(key) for key in ("histogram", "per_layout")}
     if args.json:
         print(
             _json(
                 {
                     "run": _played(args),
-                    "scenario": _shape(scenario),
+                    "scenario": reports.shape(scenario),
                     "source": source,
                     "seed": args.seed,
                     "symmetric_play": symmetric,
@@ -547,37 +518,20 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symm
     else:
         _print_table(
             {k: v for k, v in summary.items() if k != "score" and not isinstance(v, dict)},
-            f"{name} of the {_name(args, symmetric)} on {len(values)} layouts ({source})",
+            f"{summary['score']} of the {_name(args, symmetric)} on {len(layouts)} layouts ({source})",
         )
-        print(f"histogram: {plot}  per layout: {Path(out) / 'heldout.csv'}")
+        print(f"histogram: {files['histogram']}  per layout: {files['per_layout']}")
     return 0
 
 
 def cmd_oracle(args: argparse.Namespace) -> int:
-    from dqtcp.judge import oracle
+    from dqtcp.judge import reports
     from dqtcp.world import engine
 
     cfg = _load(args)
     sc = cfg.scenario
-    placement = oracle.best_placement(sc, time_limit=args.time_limit)
-    most = oracle.best_placement(sc, objective="k_coverage", time_limit=args.time_limit)
-    report: dict[str, Any] = {
-        "preset": cfg.preset,
-        "placement": placement.to_dict(),
-        "k_coverage_max": most.k_fraction,
-        "k_coverage_placement": most.to_dict(),
-        "return_bound": (placement.step_reward if placement.bound is None else placement.bound) * sc.max_steps,
-        "bounds_only": sc.energy and not (sc.n_uavs == 1 and oracle.tracks_battery(sc)),
-    }
-    if sc.n_uavs == 1:
-        report["single"] = oracle.solve_single(sc).to_dict()
-    elif args.episode:
-        from dqtcp.judge import team_oracle
-
-        report["episode"] = team_oracle.episode_optimum(sc, time_limit=args.time_limit).to_dict()
-        report["episode_k_coverage"] = team_oracle.episode_optimum(
-            sc, objective="k_coverage", time_limit=args.time_limit
-        ).to_dict()
+    report: dict[str, Any] = {"preset": cfg.preset, **reports.oracle_report(sc, args.time_limit, args.episode)}
+    placement, most = report["placement"], report["k_coverage_placement"]
     if args.json:
         print(_json(report))
         return 0
@@ -585,18 +539,18 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         plan = report["single"]
         print(f"optimal return: {plan['value']:g} (never sensing: {sc.no_coverage_return:g})")
         print("plan: " + " ".join(_runs_of(plan["actions"])))
-    cells = " ".join(f"({x},{y})" for x, y in placement.cells)
+    cells = " ".join(f"({x},{y})" for x, y in placement["cells"])
     unproven = (
         ""
-        if placement.optimal
-        else f" (best found in {args.time_limit:g} s; no placement earns over {placement.bound:g})"
+        if placement["optimal"]
+        else f" (best found in {args.time_limit:g} s; no placement earns over {placement['bound']:g})"
     )
     print(
-        f"best static placement of {sc.n_uavs} UAV(s), all sensing: {cells}, team reward {placement.step_reward:g} per step{unproven}"
+        f"best static placement of {sc.n_uavs} UAV(s), all sensing: {cells}, team reward {placement['step_reward']:g} per step{unproven}"
     )
-    unproven = "" if most.optimal else f" (best found in {args.time_limit:g} s; at most {most.bound:g})"
+    unproven = "" if most["optimal"] else f" (best found in {args.time_limit:g} s; at most {most['bound']:g})"
     print(
-        f"largest fraction of targets {sc.k}-covered at once: {most.k_fraction:.0%} ({most.k_covered} of {sc.n_targets}){unproven}"
+        f"largest fraction of targets {sc.k}-covered at once: {most['k_fraction']:.0%} ({most['k_covered']} of {sc.n_targets}){unproven}"
     )
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
     if "episode" in report:
