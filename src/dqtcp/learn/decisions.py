@@ -11,7 +11,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.rundir.replay_files import added_before, whole_state
+from dqtcp.rundir import migrations
+from dqtcp.rundir.replay_files import whole_state
 from dqtcp.world.scenario import Scenario
 
 FEATURES = 17
@@ -82,6 +83,7 @@ class DecisionReplay:
         filled, cursor = int(state["filled"]), int(state["cursor"])
         if not (0 <= filled <= self.capacity and 0 <= cursor < self.capacity):
             raise ValueError(f"decision replay holds {filled} rows at cursor {cursor}; this one has {self.capacity}")
+        state = migrations.replay_state(state, self.capacity)
         for name in self.FIELDS:
             value, target = np.asarray(state["fields"][name]), getattr(self, name)
             if value.shape != (filled, *target.shape[1:]):
@@ -90,4 +92,4 @@ class DecisionReplay:
                 )
             target[:filled] = value
         self.cursor, self.filled, self.chains = cursor, filled, int(state["chains"])
-        self.added = int(state.get("added", added_before(filled, cursor, self.capacity)))
+        self.added = int(state["added"])

@@ -17,7 +17,8 @@ import torch
 from numpy.typing import NDArray
 
 from dqtcp.learn.memory import rows_for
-from dqtcp.rundir.replay_files import added_before, whole_state
+from dqtcp.rundir import migrations
+from dqtcp.rundir.replay_files import whole_state
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,11 +111,8 @@ class ReplayBuffer:
         filled, cursor = int(state["filled"]), int(state["cursor"])
         if not (0 <= filled <= self.rows and 0 <= cursor < self.rows):
             raise ValueError(f"replay state holds {filled} rows at cursor {cursor}; this buffer has {self.rows} rows")
-        fields = dict(state["fields"])
-        if "advice" not in fields:  # saved before advice: a flag for the transitions a teacher drove, or none
-            expert = np.asarray(fields.get("expert", np.zeros(np.shape(fields["rewards"]), dtype=bool)))
-            actions = np.asarray(fields["actions"])
-            fields["advice"] = np.where(expert.reshape(expert.shape + (1,) * (actions.ndim - 2)), actions, NO_ADVICE)
+        state = migrations.replay_state(state, self.rows, NO_ADVICE)
+        fields = state["fields"]
         for name in self.FIELDS:
             value = np.asarray(fields[name])
             target = getattr(self, name)
@@ -125,7 +123,7 @@ class ReplayBuffer:
             target[:filled] = value
             target[filled:] = NO_ADVICE if name == "advice" else 0
         self.filled, self.cursor = filled, cursor
-        self.added = int(state.get("added", added_before(filled, cursor, self.rows)))
+        self.added = int(state["added"])
         self._advised = bool((self.advice[:filled] != NO_ADVICE).any())
 
     def sample(self, size: int, rng: np.random.Generator, n_step: int, gamma: float) -> Batch:

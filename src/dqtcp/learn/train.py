@@ -116,9 +116,8 @@ class LoopState:
         self.losses = losses
         self.elapsed = float(loop["elapsed"])
         best = training["best"]
-        if best is not None:  # checkpoints before objective 'k_coverage' kept the return alone
-            merit = best["merit"] if "merit" in best else [best["return"]]
-            self.best = (tuple(float(v) for v in merit), best["state"])
+        if best is not None:
+            self.best = (tuple(float(v) for v in best["merit"]), best["state"])
         visits = np.asarray(training["visits"])
         if visits.shape != self.visits.shape:
             raise ValueError(f"checkpoint's visit counts have shape {visits.shape}, the grid {self.visits.shape}")
@@ -349,67 +348,62 @@ class Trainer:
                 self.folder.lock.release()
 
     def _run(self, progress: bool, stop: Callable[[TrainResult], bool] | None) -> TrainResult:
-        tc, learner, world, result = self.config.train, self.learner, self.world, self.result
+        tc, learner, result = self.config.train, self.learner, self.result
         bar = _progress(tc.episodes, progress, initial=result.episodes)
-        start = time.perf_counter() - self.loop.elapsed
-        interrupted = _Interrupt()
-        budget = 60.0 * tc.minutes
+        clock = _Clock(time.perf_counter() - self.loop.elapsed, 60.0 * tc.minutes, _Interrupt())
+        callbacks = self._callbacks(clock, stop)
         try:
-            obs = observe(world)
+            obs = observe(self.world)
             while result.episodes < tc.episodes:
                 episode = result.episodes
-                view = world.view()
+                view = self.world.view()
                 actions, epsilons = learner.act(obs, episode, self.act_rng, view)
-                advice = self._advice(obs, actions, view)
-                step = world.step(actions)
-                if (
-                    world.scenario.width == self.config.scenario.width
-                    and world.scenario.height == self.config.scenario.height
-                ):
-                    np.add.at(self.loop.visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
-                next_obs = observe(world)
+                advice = next((a for a in (c.on_actions(obs, actions, view) for c in callbacks) if a is not None), None)
+                step = self.world.step(actions)
+                for callback in callbacks:
+                    callback.on_step()
+                next_obs = observe(self.world)
                 learner.store(obs, actions, step, next_obs, advice)
-
                 if step.done.any():
                     self._log_episodes(step.done, epsilons)
-                    world.reset(step.done)
-                    self._draw_teaching(step.done)
-                    if self.task is not None and step.done.all():  # a round ends together: the next task
-                        world = self._new_task()
-                    next_obs = observe(world)
+                    self.world.reset(step.done)
+                    for callback in callbacks:
+                        callback.on_episodes_end(step.done)
+                    next_obs = observe(self.world)
                     bar.update(int(step.done.sum()))
                     bar.set_postfix(ret=f"{np.mean(self.loop.recent):.0f}", eps=f"{epsilons[0]:.2f}", refresh=False)
                 obs = next_obs
-
                 losses = learner.update(self.replay_rng, episode)
                 if losses is not None:
                     self._check_finite(losses)
                     self.loop.losses = losses
-
-                # Only when episodes end, so that a budgeted run stops at an episode count a rerun can name.
-                out_of_time = budget > 0 and step.done.any() and time.perf_counter() - start >= budget
-                if result.episodes >= self.loop.next_eval or result.episodes >= tc.episodes or out_of_time:
-                    self._evaluate(start)
-                    stopping = stop is not None and stop(result)
-                    if out_of_time or stopping:
-                        result.ended_by = "minutes" if out_of_time else "stop"
-                        break
-                if result.episodes >= self.loop.next_checkpoint or interrupted:
-                    if result.episodes >= self.loop.next_checkpoint:
-                        self.loop.next_checkpoint = _next(result.episodes, tc.checkpoint_every, tc.episodes)
-                    self.loop.elapsed = time.perf_counter() - start
-                    self._checkpoint()
-                    if interrupted:
-                        where = f"; go on with: dqtcp train --resume {self.folder.path}" if self.folder else ""
-                        raise TrainingInterrupted(f"interrupted at episode {result.episodes}{where}")
+                ended_by = next((e for e in (c.on_update_end(bool(step.done.any())) for c in callbacks) if e), None)
+                if ended_by is not None:
+                    result.ended_by = ended_by
+                    break
         except BaseException:
             if self.folder is not None:
                 self.folder.writer.close()
             raise
         finally:
-            interrupted.restore()
+            clock.interrupted.restore()
             bar.close()
+        self._finish(clock.start)
+        return result
 
+    def _callbacks(self, clock: _Clock, stop: Callable[[TrainResult], bool] | None) -> list[Callback]:
+        """What hangs on this run's loop, in the order it is told of each moment (the random streams
+        are each drawn by one callback, so the order keeps a resumed run the same)."""
+        found: list[Callback] = [Visits(self)]
+        if self.teacher is not None:
+            found.append(Teaching(self))
+        if self.task is not None:
+            found.append(Tasks(self))
+        return [*found, Evaluations(self, clock, stop), Checkpoints(self, clock)]
+
+    def _finish(self, start: float) -> None:
+        """After the last episode: the best weights back, the folder's summary, plots and final checkpoint."""
+        tc, result = self.config.train, self.result
         if self.loop.best is not None:
             self._restore_best(start)
         result.wall_time = time.perf_counter() - start
@@ -420,10 +414,9 @@ class Trainer:
             )
             plot_runs([out], out)  # the lines the run recorded; `dqtcp plot` solves for more
             checkpoints.save(
-                out / checkpoints.NAME, self.config.to_toml(), tc.learner, learner.state_dict(), training=None
+                out / checkpoints.NAME, self.config.to_toml(), tc.learner, self.learner.state_dict(), training=None
             )
             self.folder.replay.committed(None)
-        return result
 
     def _new_task(self, values: dict[str, int] | None = None) -> engine.World:
         """A world of B environments on the next task of the distribution (or on the task ``values``)."""
@@ -573,10 +566,120 @@ class Trainer:
         self.replay_rng.bit_generator.state = rngs["replay"]
         if self.task is not None:
             self.task_rng.bit_generator.state = rngs["tasks"]
-        if "teacher" in rngs:  # checkpoints from before teachers have neither
+        if rngs["teacher"] is not None:  # None: a checkpoint from before teachers, with no teaching flags
             self.teacher_rng.bit_generator.state = rngs["teacher"]
             self.loop.teaching = np.asarray(training["loop"]["teaching"], dtype=bool).copy()
         torch.set_rng_state(rngs["torch"])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Clock:
+    """When the run (re)started on the wall clock, its budget in seconds (0: none) and the Ctrl-C flag."""
+
+    start: float
+    budget: float
+    interrupted: _Interrupt
+
+    def out_of_time(self) -> bool:
+        return self.budget > 0 and time.perf_counter() - self.start >= self.budget
+
+
+class Callback:
+    """Something that hangs on the training loop, in Stable-Baselines3's manner: told of each moment of
+    the loop, it keeps its state in the trainer's :class:`LoopState` (so checkpoints hold it) and draws
+    only its own random stream."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        self.trainer = trainer
+
+    def on_actions(
+        self, obs: NDArray[np.float32], actions: NDArray[np.int64], view: engine.WorldView
+    ) -> NDArray[np.int64] | None:
+        """Before the step: may change ``actions`` in place, and return advice for the replay (one
+        callback at most advises)."""
+        return None
+
+    def on_step(self) -> None:
+        """After the world stepped."""
+
+    def on_episodes_end(self, done: NDArray[np.bool_]) -> None:
+        """After the ``done`` episodes were logged and their worlds reset."""
+
+    def on_update_end(self, episodes_ended: bool) -> str | None:
+        """After the learner's gradient steps: what ends training now (``TrainResult.ended_by``), or None."""
+        return None
+
+
+class Visits(Callback):
+    """Counts how often a UAV stood on each cell of the run's grid (tasks on other grids are not counted)."""
+
+    def on_step(self) -> None:
+        trainer = self.trainer
+        world, visits = trainer.world, trainer.loop.visits
+        if (world.scenario.width, world.scenario.height) == visits.shape:
+            np.add.at(visits, (world.uav_pos[..., 0].ravel(), world.uav_pos[..., 1].ravel()), 1)
+
+
+class Teaching(Callback):
+    """The teacher (``train.teacher``): drives a falling share of the episodes and advises in every step."""
+
+    def on_actions(
+        self, obs: NDArray[np.float32], actions: NDArray[np.int64], view: engine.WorldView
+    ) -> NDArray[np.int64] | None:
+        return self.trainer._advice(obs, actions, view)
+
+    def on_episodes_end(self, done: NDArray[np.bool_]) -> None:
+        self.trainer._draw_teaching(done)
+
+
+class Tasks(Callback):
+    """The run's task distribution (``[tasks]``): a round of episodes that ends together draws the next task."""
+
+    def on_episodes_end(self, done: NDArray[np.bool_]) -> None:
+        if done.all():
+            self.trainer._new_task()
+
+
+class Evaluations(Callback):
+    """Greedy evaluations every ``train.eval_every`` episodes and at the end, the time budget (checked
+    only as episodes end, so a budgeted run stops at an episode count a rerun can name) and ``stop``."""
+
+    def __init__(self, trainer: Trainer, clock: _Clock, stop: Callable[[TrainResult], bool] | None) -> None:
+        super().__init__(trainer)
+        self.clock, self.stop = clock, stop
+
+    def on_update_end(self, episodes_ended: bool) -> str | None:
+        trainer, tc = self.trainer, self.trainer.config.train
+        episodes = trainer.result.episodes
+        out_of_time = episodes_ended and self.clock.out_of_time()
+        if episodes < trainer.loop.next_eval and episodes < tc.episodes and not out_of_time:
+            return None
+        trainer._evaluate(self.clock.start)
+        if out_of_time:
+            return "minutes"
+        return "stop" if self.stop is not None and self.stop(trainer.result) else None
+
+
+class Checkpoints(Callback):
+    """A checkpoint every ``train.checkpoint_every`` episodes, and one at the first Ctrl-C before stopping."""
+
+    def __init__(self, trainer: Trainer, clock: _Clock) -> None:
+        super().__init__(trainer)
+        self.clock = clock
+
+    def on_update_end(self, episodes_ended: bool) -> str | None:
+        trainer, tc = self.trainer, self.trainer.config.train
+        episodes, interrupted = trainer.result.episodes, bool(self.clock.interrupted)
+        if episodes < trainer.loop.next_checkpoint and not interrupted:
+            return None
+        if episodes >= trainer.loop.next_checkpoint:
+            trainer.loop.next_checkpoint = _next(episodes, tc.checkpoint_every, tc.episodes)
+        trainer.loop.elapsed = time.perf_counter() - self.clock.start
+        trainer._checkpoint()
+        if interrupted:
+            where = f"; go on with: dqtcp train --resume {trainer.folder.path}" if trainer.folder else ""
+            raise TrainingInterrupted(f"interrupted at episode {episodes}{where}")
+        return None
 
 
 def _next(episodes: int, every: int, total: int) -> int:

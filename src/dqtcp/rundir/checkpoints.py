@@ -17,7 +17,8 @@ be opened without running their code. Its keys::
 
 Version 4 ties every file of a run to its checkpoint, so that resume refuses, by name, a file that is
 not the run's own: ``training`` holds the run's id (also in provenance.json) and the SHA-256 of each log
-up to its length, and each replay manifest the SHA-256 of each chunk.
+up to its length, and each replay manifest the SHA-256 of each chunk. Older checkpoints are read in
+today's shape (:mod:`dqtcp.rundir.migrations`).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import torch
 
 from dqtcp.errors import CheckpointError
 from dqtcp.files import FileRefused, atomic_write, read_bytes
+from dqtcp.rundir import migrations
 
 FORMAT = "dqtcp-checkpoint"
 VERSION = 4
@@ -92,6 +94,8 @@ def load(path: Path) -> dict[str, Any]:
     for key, kind in (("config", str), ("learner", str), ("state", dict)):
         if not isinstance(payload.get(key), kind):
             raise CheckpointError(f"checkpoint {str(path)!r} has no valid {key!r} entry")
+    if isinstance(payload.get("training"), dict):
+        payload["training"] = migrations.training_state(payload["training"])
     return payload
 
 

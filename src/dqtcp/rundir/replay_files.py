@@ -58,12 +58,6 @@ def whole_state(ring: Ring) -> dict[str, Any]:
     return {"fields": {name: getattr(ring, name)[: counters["filled"]].copy() for name in ring.FIELDS}, **counters}
 
 
-def added_before(filled: int, cursor: int, rows: int) -> int:
-    """A count of rows ever added consistent with ``filled`` and ``cursor``, for a buffer saved before
-    buffers counted them (every row then counts as changed at the next checkpoint)."""
-    return filled if filled < rows else rows + cursor
-
-
 class ReplayFiles:
     """The chunk files of one run folder's replay buffers.
 
