@@ -1,8 +1,11 @@
 """Training DQN UAVs over the vectorised engine: the whole loop, top to bottom.
 
 B environments are stepped together; the learner (:mod:`dqtcp.learn.learners`: independent DQNs, one shared
-DQN, or VDN) picks every UAV's action, stores the step and takes its gradient steps. Episodes are
-counted over the batch, so the count grows by up to B per step.
+DQN, VDN, or the assign learner's plans) picks every UAV's action, stores the step and takes its gradient
+steps. Episodes are counted over the batch, so the count grows by up to B per step. What else happens
+(visit counts, the teacher, tasks, evaluations, the time budget, checkpoints) hangs on the loop as
+:class:`Callback` objects. No oracle is asked here: evaluations are scored by the ``evaluate`` function
+given, and :mod:`dqtcp.experiments.training` gives the judge's.
 """
 
 from __future__ import annotations
