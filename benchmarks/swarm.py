@@ -9,7 +9,12 @@ oracle's maximum, the return, and the CPU-seconds a policy takes to decide one l
 folder names differ only in a trailing ``-SEED`` are seeds of one recipe: its row is the mean over them
 ± the half-width of the 95% interval. Writes ``benchmarks/results/swarm.md`` and ``swarm.png``.
 
-    python -m benchmarks.swarm runs/swarm-kcov-0 runs/swarm-kcov-1 --layouts 200 --largest 50
+    python -m benchmarks.swarm runs/swarm-kcov-1 runs/swarm-kcov-2 --layouts 200 --largest 50
+
+Rungs can be played by separate processes (``--rungs 4 8 --part a.json``, ``--rungs 64 --part b.json``)
+and put together with ``--combine a.json b.json``. A recipe that plays with ``agent.plan_search`` also gets
+a row without it, and ``--untrained N`` adds the plan search from N untrained networks: what the learning
+adds to the search.
 """
 
 from __future__ import annotations
@@ -54,6 +59,17 @@ class Timed:
         return out
 
 
+def untrained(scenario: Any, seed: int) -> Any:
+    """The assign policy of a network no gradient step touched, its plans finished by the plan search and
+    flown by the planned pilot: the search's share of a learned row, without the learning."""
+    import torch
+
+    from dqtcp.learn.assignment import AssignmentPolicy, CandidateQNetwork
+
+    torch.manual_seed(seed)
+    return AssignmentPolicy(CandidateQNetwork(128), scenario, pilot="planned", search=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="*", help="run folders of the assign learner (seeds as NAME-SEED)")
@@ -61,15 +77,25 @@ def main() -> None:
     parser.add_argument("--largest", type=int, default=50, help="held-out layouts at 64 UAVs")
     parser.add_argument("--rungs", type=int, nargs="*", help="team sizes to play (default: the whole ladder)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the held-out layouts")
+    parser.add_argument(
+        "--untrained", type=int, default=0, help="also play the plan search from this many untrained networks"
+    )
+    parser.add_argument("--part", type=Path, help="write this run's rungs to a JSON file, for --combine, and no table")
+    parser.add_argument("--combine", type=Path, nargs="+", help="write the table and figure from --part files")
     parser.add_argument("--plot-only", action="store_true", help=f"draw {FIGURE.name} again from {CURVES.name}")
     args = parser.parse_args()
     if args.plot_only:
         plot(json.loads(CURVES.read_text()))
         return
+    if args.combine:
+        parts = [json.loads(path.read_text()) for path in args.combine]
+        write([r for part in parts for r in part["records"]], parts[0]["seed"])
+        return
     import torch
 
     from dqtcp.judge import heldout
     from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy, ScanInPlacePolicy
+    from dqtcp.rundir.runs import load_config
     from dqtcp.world.scenario import Scenario
 
     torch.set_num_threads(1)
@@ -77,15 +103,20 @@ def main() -> None:
     for run in args.runs:
         recipes.setdefault(recipe_of(run), []).append(run)
     base = Scenario(layout="random", objective="k_coverage")
-    rows: list[tuple[str, ...]] = []
-    curves: dict[str, list[tuple[int, float, float]]] = {}
+    records: list[dict[str, Any]] = []
     for n, k, m, size, steps in LADDER:
         if args.rungs and n not in args.rungs:
             continue
         sc = sized(base, n, k, m, size, steps)
         count = args.largest if n >= 64 else args.layouts
         layouts = heldout.heldout_layouts(sc, count, args.seed)
-        policies: dict[str, list[Any]] = {name: [zero_shot(run, sc) for run in runs] for name, runs in recipes.items()}
+        policies: dict[str, list[Any]] = {}
+        for name, runs in recipes.items():
+            policies[name] = [zero_shot(run, sc) for run in runs]
+            if any(load_config(run).agent.plan_search for run in runs):  # what the search adds
+                policies[f"{name}, plan alone"] = [zero_shot(run, sc, plan_search=False) for run in runs]
+        if args.untrained:  # what the learning adds: the same search from an untrained network's plans
+            policies["plan search, untrained network"] = [untrained(sc, s) for s in range(1, args.untrained + 1)]
         step = PlacementPolicy(sc, "k_coverage")  # solves each layout's placement program once for both
         planned = PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
         policies["greedy placement, step pilot"] = [step]
@@ -103,34 +134,63 @@ def main() -> None:
                 returns.append(float(episodes.metrics["return"].mean()))
                 shared = step.program_seconds if policy is planned else 0.0  # the programs it did not solve
                 seconds.append((timed.cpu + shared) / count)
-            label = f"{name} (zero-shot)" if name in recipes else name
-            rows.append(
-                (
-                    f"n={n} k={k} m={m} {size}x{size} T={steps}",
-                    label,
-                    str(len(seeds)) if name in recipes else "-",
-                    str(count),
-                    interval(ratios),
-                    interval(returns, 0),
-                    f"{np.mean(seconds):.3f}",
-                )
+            learned = name in recipes or name.split(",")[0] in recipes
+            label = f"{name} (zero-shot)" if learned else name
+            records.append(
+                {
+                    "rung": f"n={n} k={k} m={m} {size}x{size} T={steps}",
+                    "n": n,
+                    "scale": m * steps * sc.reward_k,
+                    "policy": label,
+                    "layouts": count,
+                    "ratios": ratios,
+                    "returns": returns,
+                    "seconds": seconds,
+                }
             )
-            curves.setdefault(label, []).append(
-                (n, float(np.mean(ratios)), float(np.mean(returns)) / (m * steps * sc.reward_k))
-            )
-            print(*rows[-1], flush=True)
+            print(*_row(records[-1]), flush=True)
+    if args.part is not None:
+        args.part.write_text(json.dumps({"seed": args.seed, "records": records}, indent=1) + "\n")
+        print(f"wrote {args.part}")
+        return
+    write(records, args.seed)
+
+
+def _row(record: dict[str, Any]) -> tuple[str, ...]:
+    seeds = len(record["ratios"])
+    return (
+        record["rung"],
+        record["policy"],
+        str(seeds) if seeds > 1 else "-",
+        str(record["layouts"]),
+        interval(record["ratios"]),
+        interval(record["returns"], 0),
+        f"{np.mean(record['seconds']):.3f}",
+    )
+
+
+def write(records: list[dict[str, Any]], seed: int) -> None:
+    """The table, the figure's points and the figure, from every rung's records (in ladder order)."""
+    records = sorted(records, key=lambda r: r["n"])  # stable: each rung keeps its policies' order
+    counts = sorted({(r["n"], r["layouts"]) for r in records})
     header = (
         "# Swarms: the ladder from 4 to 64 UAVs\n\n"
-        "Held-out layouts of each rung (seed "
-        f"{args.seed}; {args.layouts} per rung, {args.largest} at 64 UAVs), the same for every policy. A recipe's "
+        f"Held-out layouts of each rung (seed {seed}; "
+        + ", ".join(f"{c} at {n} UAVs" for n, c in counts)
+        + "), the same for every policy. A recipe's "
         "row is the mean over its seeds ± the half-width of the 95% Student-t interval. Decision seconds are "
         "CPU-seconds per layout of the policy's own calls over the whole episode (the greedy baseline's integer "
-        "program included, the engine's steps not). Written by `python -m benchmarks.swarm RUN...`."
+        "program and the plan search included, the engine's steps not). Written by `python -m benchmarks.swarm RUN...`."
     )
     table = (
         "| rung | policy | seeds | layouts | k-coverage / oracle | return | decision CPU-s per layout |\n"
-        "|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(r) + " |" for r in rows)
+        "|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(_row(r)) + " |" for r in records)
     )
+    curves: dict[str, list[tuple[int, float, float]]] = {}
+    for r in records:
+        curves.setdefault(r["policy"], []).append(
+            (r["n"], float(np.mean(r["ratios"])), float(np.mean(r["returns"])) / r["scale"])
+        )
     REPORT.write_text(f"{header}\n\n{table}\n\n![the ladder](swarm.png)\n")
     CURVES.write_text(json.dumps(curves, indent=1) + "\n")
     plot(curves)

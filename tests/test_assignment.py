@@ -263,7 +263,7 @@ def test_plan_settings_are_checked_by_name():
     for key, value in (("plan_samples", 0), ("plan_temperature", 0), ("plan_credit", -1)):
         with pytest.raises(ConfigError, match=rf"agent\.{key}"):
             config.build(preset="paper-kcov", overrides=[*assign, f"agent.{key}={value}"])
-    for key, value in (("plan_samples", 4), ("plan_temperature", 0.1), ("plan_credit", 1.0)):
+    for key, value in (("plan_samples", 4), ("plan_temperature", 0.1), ("plan_credit", 1.0), ("plan_search", "true")):
         with pytest.raises(ConfigError, match=rf"agent\.{key}.*assign learner"):  # a setting that would do nothing
             config.build(preset="paper-kcov", overrides=[f"agent.{key}={value}"])
     with pytest.raises(ConfigError, match=r"train\.pilot"):

@@ -67,6 +67,22 @@ def test_a_run_plays_another_team_size_zero_shot(assign_run, capsys, tmp_path):
     )
     assert again["scenario"] == report["scenario"]
     assert again["k_coverage_ratio"]["mean"] >= report["k_coverage_ratio"]["mean"]  # nothing blocked on the way
+    searched = evaluate_json(
+        capsys,
+        str(assign_run),
+        "--layouts",
+        "heldout",
+        "--count",
+        "6",
+        *BIGGER,
+        "--pilot",
+        "planned",
+        "--plan-search",
+        "--out",
+        str(tmp_path),
+    )
+    assert searched["k_coverage_ratio"]["mean"] >= again["k_coverage_ratio"]["mean"]  # the search only adds
+    assert searched["k_coverage_ratio"]["mean"] > 0.9
 
 
 def test_baselines_are_scored_by_name_on_any_scenario(capsys, tmp_path):
@@ -93,6 +109,7 @@ def test_baselines_are_scored_by_name_on_any_scenario(capsys, tmp_path):
         (["--set", "n_uavs=6"], "cannot play this scenario"),
         (["--set", "agent.lr=0.1"], "changes the scenario only"),
         (["--pilot", "planned"], "is for the assign learner's plans"),
+        (["--plan-search"], "is for the assign learner's plans"),
         (["--policy", "scan"], "brings its own policy"),
         (["--set", "k=9"], "config key 'k'"),
     ],
@@ -102,6 +119,13 @@ def test_what_a_run_cannot_play_is_refused_in_one_line(independent_run, capsys, 
     assert main(["evaluate", str(independent_run), *extra]) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("flag", [["--plan-search"], ["--plan-samples", "4"]])
+def test_plan_settings_with_a_baseline_are_refused_by_name(capsys, flag):
+    assert main(["evaluate", "--policy", "placement", "--preset", "paper-kcov", *flag]) == 2
+    err = capsys.readouterr().err
+    assert flag[0] in err and "assign run" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_evaluate_needs_a_run_or_a_baseline(capsys):

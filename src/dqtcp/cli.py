@@ -175,6 +175,11 @@ def parser() -> argparse.ArgumentParser:
         help="an assign run's plans decoded per layout, the best flown (default: the run's agent.plan_samples)",
     )
     p.add_argument(
+        "--plan-search",
+        action=argparse.BooleanOptionalAction,
+        help="finish an assign run's plans by local search, one UAV at a time (default: the run's agent.plan_search)",
+    )
+    p.add_argument(
         "--episodes",
         "--count",
         type=_count(MAX_EPISODES),
@@ -452,16 +457,25 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
             raise DqtcpError("a run folder brings its own policy and scenario; drop --policy, --preset and --config")
         trained = load_config(args.run)
         scenario = config_mod.scenario_with(trained.scenario, args.overrides, random_layouts)
-        for flag, value in (("--pilot", args.pilot), ("--plan-samples", args.plan_samples)):
+        for flag, value in (
+            ("--pilot", args.pilot),
+            ("--plan-samples", args.plan_samples),
+            ("--plan-search", args.plan_search),
+        ):
             if value is not None and trained.train.learner != "assign":
                 raise ConfigError(
                     flag, f"is for the assign learner's plans; this run's learner is {trained.train.learner!r}"
                 )
-        cfg, learner = load_learner(args.run, args.symmetric_play, scenario, args.pilot, args.plan_samples)
+        cfg, learner = load_learner(
+            args.run, args.symmetric_play, scenario, args.pilot, args.plan_samples, args.plan_search
+        )
         symmetric = all(cfg.agent_for(i).symmetric_play for i in range(cfg.scenario.n_uavs))
         return cfg.scenario, learner.policy(), symmetric
     if args.symmetric_play is not None:
         raise DqtcpError("--symmetric-play is how a run's greedy policy plays; give a run folder")
+    for flag, value in (("--plan-samples", args.plan_samples), ("--plan-search", args.plan_search)):
+        if value is not None:
+            raise ConfigError(flag, "is for an assign run's plans; give its run folder")
     base = config_mod.load(args.config, preset=args.preset).scenario
     scenario = config_mod.scenario_with(base, args.overrides, random_layouts)
     if args.policy == "placement":

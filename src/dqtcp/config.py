@@ -103,6 +103,12 @@ class AgentConfig:
         "way there) is flown. 1 = the greedy plan alone",
     )
     plan_temperature: float = setting(0.02, "the noise's temperature in the network's value units (plan_samples > 1)")
+    plan_search: bool = setting(
+        False,
+        "assign learner's greedy play: finish each decoded plan by local search, one UAV at a time moving to the "
+        "free cell that k-covers more (then earns more per step, then reaches more of k, then flies less), with the "
+        "UAVs on their cells at once; training is unchanged",
+    )
     demo_margin: float = setting(
         0.1,
         "with a teacher (train.teacher): how much more, in scaled reward units, the teacher's action must be "
@@ -363,7 +369,12 @@ class RunConfig:
                 "the assign learner has one network for the team; per-UAV settings do not apply",
             )
         else:
-            for key, unset in (("plan_credit", 0.0), ("plan_samples", 1), ("plan_temperature", 0.02)):
+            for key, unset in (
+                ("plan_credit", 0.0),
+                ("plan_samples", 1),
+                ("plan_temperature", 0.02),
+                ("plan_search", False),
+            ):
                 require(
                     getattr(self.agent, key) == unset,
                     f"agent.{key}",

@@ -35,6 +35,7 @@ from dqtcp.learn.qlearning import QLearning, TDBatch
 from dqtcp.policies.baselines import make_pilot
 from dqtcp.policies.pilot import CACHED_LAYOUTS, Pilot, grid_distances
 from dqtcp.policies.placement import cover_matrix
+from dqtcp.policies.plan_search import improve, rating
 from dqtcp.world import engine
 from dqtcp.world.engine import WorldView
 from dqtcp.world.observation import view_of
@@ -161,6 +162,33 @@ class Planner:
         )
         return goals, features, choices, gains
 
+    def searched(self, layouts: NDArray[np.int64], goals: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Each layout's plan (B, n, 2) finished by local search (:func:`dqtcp.policies.plan_search.improve`)
+        over the cells that cover a target, then given to the UAVs by the shortest total way again."""
+        out = goals.copy()
+        for e, (targets, plan) in enumerate(zip(layouts, goals)):
+            cells, covers, chosen = self.plan_cells(targets, plan)
+            out[e] = cells[improve(covers, self._distances(cells), chosen, self.scenario)]
+        return self._matched(out)
+
+    def rating(self, targets: NDArray[np.int64], plan: NDArray[np.int64]) -> tuple[int, float, int]:
+        """A plan's k-covered targets, reward per step and progress, the UAVs on their cells at once."""
+        _, covers, chosen = self.plan_cells(targets, plan)
+        return rating(covers, chosen, self.scenario)
+
+    def plan_cells(
+        self, targets: NDArray[np.int64], plan: NDArray[np.int64]
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.int64]]:
+        """The cells a plan may use (C, 2): those that cover a target, then the plan's own cells that
+        cover none; which targets each covers (C, m); and each UAV's cell among them (n,)."""
+        s = self.sets(targets)
+        index = {(int(x), int(y)): c for c, (x, y) in enumerate(s.cells)}
+        idle = list(dict.fromkeys((int(x), int(y)) for x, y in plan if (int(x), int(y)) not in index))
+        index.update({cell: len(s.cells) + j for j, cell in enumerate(idle)})
+        cells = np.concatenate([s.cells, np.array(idle, dtype=np.int64).reshape(-1, 2)])
+        covers = np.concatenate([s.sets[s.set_of], np.zeros((len(idle), s.sets.shape[1]), dtype=bool)])
+        return cells, covers, np.array([index[(int(x), int(y))] for x, y in plan], dtype=np.int64)
+
     def travel(self, goals: NDArray[np.int64]) -> NDArray[np.int64]:
         """(B,) the steps all UAVs need from their starts to their goals (B, n, 2), blocking aside."""
         if self._fields is None:
@@ -279,19 +307,27 @@ class AssignmentPolicy:
 
     With ``samples`` > 1 it also decodes ``samples - 1`` plans that choose by the network's values
     perturbed by Gumbel noise at ``temperature`` (seeded, so play stays deterministic), and flies the
-    plan that k-covers the most targets with the UAVs on their cells, the shortest total way first: a
-    search the network guides, with the plan's coverage read off the cover sets (the world's geometry),
-    not from an oracle.
+    plan that rates best with the UAVs on their cells (most targets k-covered, then reward per step, then
+    progress, then the shortest total way): a search the network guides, with the plan's coverage read
+    off the cover sets (the world's geometry), not from an oracle. With ``search`` each plan is first
+    finished by local search (:mod:`dqtcp.policies.plan_search`), rated the same way.
     """
 
     def __init__(
-        self, net: nn.Module, scenario: Scenario, pilot: str = "step", samples: int = 1, temperature: float = 0.02
+        self,
+        net: nn.Module,
+        scenario: Scenario,
+        pilot: str = "step",
+        samples: int = 1,
+        temperature: float = 0.02,
+        search: bool = False,
     ) -> None:
         self.planner = Planner(scenario)
         self.pilot = make_pilot(scenario, pilot)
         self.net = net
         self.samples = samples
         self.temperature = temperature
+        self.search = search
         self._goals: dict[bytes, NDArray[np.int64]] = {}
 
     def goals(self, layouts: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -307,19 +343,23 @@ class AssignmentPolicy:
         return np.stack([self._goals[key] for key in keys])
 
     def _plans(self, layouts: NDArray[np.int64]) -> NDArray[np.int64]:
-        goals, _, _, gains = self.planner.decode(layouts, _greedy(self.net))
+        planner = self.planner
+        goals, _, _, _ = planner.decode(layouts, _greedy(self.net))
         if self.samples <= 1:
-            return goals
+            return planner.searched(layouts, goals) if self.search else goals
         rng = np.random.default_rng(0)
-        others, _, _, more = self.planner.decode(
+        others, _, _, _ = planner.decode(
             np.repeat(layouts, self.samples - 1, axis=0), _perturbed(self.net, self.temperature, rng)
         )
         b, n = goals.shape[:2]
         every = np.concatenate([goals[:, None], others.reshape(b, self.samples - 1, n, 2)], axis=1)
-        covered = np.concatenate([gains.sum(-1)[:, None], more.sum(-1).reshape(b, self.samples - 1)], axis=1)
-        travel = self.planner.travel(every.reshape(-1, n, 2)).reshape(b, self.samples)
-        best = np.lexsort((travel, -np.round(covered * self.planner.scenario.n_targets)), axis=-1)[:, 0]
-        return every[np.arange(b), best]
+        flat, repeated = every.reshape(-1, n, 2), np.repeat(layouts, self.samples, axis=0)
+        if self.search:
+            flat = planner.searched(repeated, flat)
+        travel = planner.travel(flat)
+        merit = [(*planner.rating(t, g), -int(d)) for t, g, d in zip(repeated, flat, travel)]
+        best = [max(range(self.samples), key=lambda j: merit[e * self.samples + j]) for e in range(b)]
+        return flat.reshape(b, self.samples, n, 2)[np.arange(b), best]
 
     def act(self, obs: NDArray[np.float32], world: WorldView | None = None) -> NDArray[np.int64]:
         world = world if world is not None else view_of(obs, self.planner.scenario)
@@ -440,7 +480,12 @@ class AssignmentLearner:
     def policy(self) -> AssignmentPolicy:
         ac = self.config.agent
         return AssignmentPolicy(
-            self.online, self.config.scenario, self.config.train.pilot, ac.plan_samples, ac.plan_temperature
+            self.online,
+            self.config.scenario,
+            self.config.train.pilot,
+            ac.plan_samples,
+            ac.plan_temperature,
+            ac.plan_search,
         )
 
     def replays(self) -> list[DecisionReplay]:

@@ -145,10 +145,11 @@ def load_learner(
     scenario: Scenario | None = None,
     pilot: PilotName | None = None,
     plan_samples: int | None = None,
+    plan_search: bool | None = None,
 ) -> tuple[RunConfig, Learner]:
     """A run's configuration and its trained learner, ready to act; ``symmetric_play`` (True or False)
     ``pilot`` (what flies an assign learner's plans) and ``plan_samples`` (the plans it decodes to fly the
-    best) override how the run's greedy policy plays, which
+    best) and ``plan_search`` (local search on each plan) override how the run's greedy policy plays, which
     needs no retraining. With ``scenario`` the run's
     weights, unchanged, play that scenario instead (another team size, k, grid or target count): the
     configuration returned has it, and a network that cannot play it is refused with the reason."""
@@ -163,6 +164,8 @@ def load_learner(
         config = dataclasses.replace(config, train=dataclasses.replace(config.train, pilot=pilot))
     if plan_samples is not None:
         config = dataclasses.replace(config, agent=dataclasses.replace(config.agent, plan_samples=plan_samples))
+    if plan_search is not None:
+        config = dataclasses.replace(config, agent=dataclasses.replace(config.agent, plan_search=plan_search))
     payload = checkpoints.load(Path(folder) / checkpoints.NAME)
     if payload["config"] != read_text(Path(folder) / "config.toml", "config"):
         raise CheckpointError(

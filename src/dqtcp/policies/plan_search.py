@@ -1,0 +1,185 @@
+"""Local search over a team's plan: UAVs move, one at a time or as many as a target lacks, where the plan gains.
+
+A plan is one cell per UAV, all sensing. It is rated with the UAVs on their cells at once, by the world's
+own geometry (which cells cover which targets), never by an oracle: first the targets it k-covers, then
+the team's reward per step, then its progress (the sum over targets of min(degree, k), which lets the
+search cross plateaus where one more UAV completes no target yet), then the steps the UAVs fly to get
+there. A move is kept only when it raises that rating, so the search never returns a plan rated below
+the one it was given. Two kinds of move: one UAV to the free cell that rates best (a climb, until a
+sweep over the UAVs moves none), and, for a target short of k, as many UAVs as it lacks onto cells that
+cover it, taken from where they are missed least, followed by a climb (which escapes the plateaus
+where no single move completes a target).
+
+It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
+search repairs what one UAV alone can repair. Its cost grows with UAVs x cells x targets per sweep.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+
+from dqtcp.world import engine
+from dqtcp.world.scenario import Scenario
+
+SWEEPS = 50
+"""Most sweeps over the UAVs (each moves every UAV at most once); searches end far sooner."""
+
+
+def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scenario) -> tuple[int, float, int]:
+    """A plan's rating without travel: targets k-covered, reward per step, progress."""
+    degree = covers[chosen].sum(0)
+    return (
+        int((degree >= scenario.k).sum()),
+        float(engine.target_rewards(degree, scenario).sum()),
+        int(np.minimum(degree, scenario.k).sum()),
+    )
+
+
+def improve(
+    covers: NDArray[np.bool_],
+    distance: NDArray[np.int64],
+    chosen: NDArray[np.int64],
+    scenario: Scenario,
+    sweeps: int = SWEEPS,
+) -> NDArray[np.int64]:
+    """The plan ``chosen`` (n,) (each UAV's cell, an index into the rows of ``covers`` (C, m)) after
+    local search: hill climbing by single moves, then, for each target short of k, the move of as many
+    UAVs as it lacks onto cells that cover it (those whose leaving costs least), kept, with the climb
+    that follows, where the plan rates better. ``distance`` (n, C) holds each UAV's steps to each cell,
+    the last key of the rating."""
+    plan = np.asarray(chosen, dtype=np.int64).copy()
+    if len(plan) == 0 or covers.shape[1] == 0:
+        return plan
+    search = _Search(covers, distance, scenario)
+    plan = search.climb(plan, sweeps)
+    best = search.merit(plan)
+    improved = True
+    while improved:
+        improved = False
+        degree = search.cover_int[plan].sum(0)
+        for target in np.argsort(-degree, kind="stable"):
+            if degree[target] >= scenario.k:
+                continue
+            tried = search.complete(plan, int(target))
+            if tried is None:
+                continue
+            tried = search.climb(tried, sweeps)
+            merit = search.merit(tried)
+            if _better(merit, best):
+                plan, best, improved = tried, merit, True
+                degree = search.cover_int[plan].sum(0)
+    return plan
+
+
+class _Search:
+    """One layout's plan ratings, and the two kinds of move.
+
+    What a UAV adds from a cell is linear in the cell's row of ``covers``: given the others' degrees,
+    each target it covers gains a k-covered target where it had k - 1, the covered gain where it had
+    none, and progress where it had fewer than k. So one product (C, m) x (m, 3) rates every cell.
+    """
+
+    def __init__(self, covers: NDArray[np.bool_], distance: NDArray[np.int64], scenario: Scenario) -> None:
+        self.covers, self.distance, self.k = covers, distance, scenario.k
+        self.cover_int = covers.astype(np.int16)
+        self.cover_float = sparse.csr_array(covers.astype(np.float64))  # a cell covers a few targets of many
+        self.gains = _gains(scenario, covers.shape[1])
+
+    def weights(self, degree: NDArray[np.int16]) -> NDArray[np.float64]:
+        """(m, 3) what covering each target adds to a plan whose degrees are ``degree`` (m,): a k-covered
+        target, reward per step (less the constant penalty), progress."""
+        completes = (degree == self.k - 1).astype(np.float64)
+        reward = self.gains[0] * (degree == 0) + self.gains[1] * completes
+        return np.stack([completes, reward, (degree < self.k).astype(np.float64)], 1)
+
+    def rated(self, degree: NDArray[np.int16]) -> tuple[NDArray[np.float64], ...]:
+        """What each cell adds to a plan whose degrees are ``degree``: the three keys, each (C,)."""
+        added = self.cover_float @ self.weights(degree)
+        return added[:, 0], added[:, 1], added[:, 2]
+
+    def merit(self, plan: NDArray[np.int64]) -> tuple[float, ...]:
+        degree = self.cover_int[plan].sum(0)
+        k = self.k
+        reward = float(self.gains[0] @ (degree >= 1) + self.gains[1] @ (degree >= k))
+        travel = int(self.distance[np.arange(len(plan)), plan].sum())
+        return (int((degree >= k).sum()), reward, int(np.minimum(degree, k).sum()), -travel)
+
+    def best_cell(self, degree: NDArray[np.int16], allowed: NDArray[np.bool_], uav: int) -> int:
+        """The allowed cell that adds most to a plan of degrees ``degree``: most k-covered targets, then
+        reward, then progress, then the nearest to ``uav``."""
+        keys = [*self.rated(degree), -self.distance[uav].astype(np.float64)]
+        rows = np.flatnonzero(allowed)
+        for key in keys:
+            values = key[rows]
+            top = values.max()
+            rows = rows[values >= top - 1e-9 * max(1.0, abs(top))]
+            if len(rows) == 1:
+                break
+        return int(rows[0])
+
+    def climb(self, plan: NDArray[np.int64], sweeps: int) -> NDArray[np.int64]:
+        """Single moves, each UAV in turn to the free cell that rates best, until a sweep moves none."""
+        plan = plan.copy()
+        degree = self.cover_int[plan].sum(0)
+        free = np.ones(len(self.covers), dtype=bool)
+        free[plan] = False
+        for _ in range(sweeps):
+            moved = False
+            for i in range(len(plan)):
+                here = int(plan[i])
+                without = degree - self.cover_int[here]
+                free[here] = True
+                best = self.best_cell(without, free, i)
+                free[best] = False
+                if best != here:
+                    moved = True
+                    plan[i], degree = best, without + self.cover_int[best]
+            if not moved:
+                break
+        return plan
+
+    def complete(self, plan: NDArray[np.int64], target: int) -> NDArray[np.int64] | None:
+        """``plan`` with as many more UAVs on cells covering ``target`` as it lacks of k: each taken from
+        where its leaving loses the fewest k-covered targets (then the least reward and progress), and put
+        on the free covering cell that rates best. None where too few free cells cover it."""
+        plan = plan.copy()
+        degree = self.cover_int[plan].sum(0)
+        free = np.ones(len(self.covers), dtype=bool)
+        free[plan] = False
+        if int((self.covers[:, target] & free).sum()) < self.k - int(degree[target]):
+            return None
+        for _ in range(self.k - int(degree[target])):
+            movable = np.flatnonzero(~self.covers[plan, target])
+            if len(movable) == 0:
+                return None
+            lost = [self._loss(degree - self.cover_int[plan[u]], plan[u]) for u in movable]
+            u = int(movable[min(range(len(movable)), key=lambda j: lost[j])])
+            degree = degree - self.cover_int[plan[u]]
+            free[plan[u]] = True
+            cell = self.best_cell(degree, self.covers[:, target] & free, u)
+            plan[u], free[cell] = cell, False
+            degree = degree + self.cover_int[cell]
+        return plan
+
+    def _loss(self, without: NDArray[np.int16], cell: int) -> tuple[float, ...]:
+        """What a UAV on ``cell`` adds to the others' degrees ``without``."""
+        return tuple(float(v) for v in self.covers[cell] @ self.weights(without))
+
+
+def _gains(scenario: Scenario, m: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per target, what being covered at all adds to the step reward, and what k-covered adds on top
+    (the constant penalty of uncovered targets is left out: it does not change which plan is better)."""
+    return (
+        np.full(m, scenario.reward_partial - scenario.penalty_uncovered),
+        np.full(m, scenario.reward_k - scenario.reward_partial),
+    )
+
+
+def _better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Whether rating ``a`` beats ``b``, reward compared with a tolerance for float sums."""
+    for x, y in zip(a, b):
+        if abs(x - y) > 1e-9 * max(1.0, abs(x), abs(y)):
+            return x > y
+    return False
