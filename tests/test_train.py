@@ -26,6 +26,18 @@ def test_agent_learns_the_optimum_of_a_small_world(small):
     assert result.final["return"] == result.final["optimum"] == 240
 
 
+def test_the_loop_alone_learns_the_same_and_only_the_judge_adds_the_optimum(small):
+    from dqtcp.learn import train as loop
+
+    cfg = quick(small, "train.seed=2", "train.episodes=64")
+    plain, judged = loop.train(cfg, progress=False), train(cfg, progress=False)
+    assert "optimality" not in plain.final and "k_coverage_ratio" not in plain.final
+    assert judged.final["optimum"] == 240 and 0 <= judged.final["optimality"] <= 1
+    for key in ("return", "k_coverage", "episodes"):  # the same run: the judge only reads what was played
+        assert plain.final[key] == judged.final[key]
+    assert [e["return"] for e in plain.evaluations] == [e["return"] for e in judged.evaluations]
+
+
 def test_same_seed_same_run_bit_for_bit(small, tmp_path):
     runs = []
     for name in ("a", "b"):
