@@ -103,3 +103,26 @@ def sized(base: Any, n: int, k: int, m: int, size: int, steps: int) -> Any:
     return base.replace(
         n_uavs=n, k=k, n_targets=m, width=size, height=size, max_steps=steps, base=(size // 2, size // 2)
     )
+
+
+def read_tables(path: Path) -> list[tuple[str, list[str], list[list[str]]]]:
+    """Every table of a results page: the heading above it, its header cells and its rows' cells, as
+    written; so a figure can be drawn again from the page it illustrates, without measuring again."""
+    tables: list[tuple[str, list[str], list[list[str]]]] = []
+    heading, lines = "", path.read_text(encoding="utf-8").splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i].strip()
+        if line.startswith("#"):
+            heading = line.lstrip("#").strip()
+        elif line.startswith("|") and i + 1 < len(lines) and lines[i + 1].strip().startswith("|---"):
+            header = [c.strip() for c in line.strip("|").split("|")]
+            rows = []
+            i += 2
+            while i < len(lines) and lines[i].strip().startswith("|"):
+                rows.append([c.strip() for c in lines[i].strip().strip("|").split("|")])
+                i += 1
+            tables.append((heading, header, rows))
+            continue
+        i += 1
+    return tables

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from benchmarks.common import RESULTS, Stopwatch
+from benchmarks.common import RESULTS, Stopwatch, read_tables
 
 BATCHES = (1, 64, 1024, 8192, 16384)
 ACTIONS_DRAWN = 4096
@@ -163,7 +163,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--plot-only", action="store_true", help="draw engine.png again from engine.md, measuring nothing")
     args = p.parse_args()
+    if args.plot_only:
+        plot(rows_of(args.out / "engine.md"), args.out / "engine.png")
+        return
     load = os.getloadavg()[0]
     measured: dict[str, dict[int, Rate]] = {}
     for n in (1, 4):
@@ -213,25 +217,56 @@ def main() -> None:
     (args.out / "engine.md").write_text(text)
     print(text)
 
+    plot(rows, args.out / "engine.png")
+
+
+def rows_of(page: Path) -> dict[str, dict[int, float]]:
+    """The measured rates (UAV-steps per wall second) of ``engine.md``, by implementation and B."""
+    (_, header, body), *_ = read_tables(page)
+    batches = [int(h.split("=")[1]) for h in header if h.startswith("B = ") and h[4:].isdigit()]
+    return {row[0]: {b: float(cell.replace(",", "")) for b, cell in zip(batches, row[1:]) if cell} for row in body}
+
+
+def plot(rows: dict[str, dict[int, float]], path: Path) -> None:
+    """One panel per team size: the batched engine as lines against B, the one-at-a-time environments
+    and the reference as marked points at B = 1 (spread sideways); each series its own colour and
+    marker, the legend under the panels."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
-    for name, values in rows.items():
-        xs = sorted(values)
-        style = "o-" if len(xs) > 1 else "s"
-        ax.plot(xs, [values[x] for x in xs], style, label=name, ms=5)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("environments stepped together (B)")
-    ax.set_ylabel("UAV-steps per second")
-    ax.set_title("Engine throughput on one core")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="lower right")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6), dpi=110, sharey=True)
+    markers = "osD^v<>PX*hp"
+    for ax, n in zip(axes, (1, 4)):
+        mine = {name: values for name, values in rows.items() if name.endswith(f"n = {n}")}
+        colours = plt.get_cmap("tab10" if len(mine) <= 10 else "tab20")
+        singles = [name for name, values in mine.items() if len(values) == 1]
+        for i, (name, values) in enumerate(mine.items()):
+            xs = sorted(values)
+            ys = [values[x] for x in xs]
+            if name in singles:  # B = 1 only: spread sideways a little, so that no point hides another
+                xs = [1.18 ** (singles.index(name) - (len(singles) - 1) / 2)]
+            ax.plot(
+                xs,
+                ys,
+                linestyle="-" if len(values) > 1 else "none",
+                marker=markers[i % len(markers)],
+                color=colours(i),
+                label=name.removesuffix(f", n = {n}"),
+                ms=6,
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("environments stepped together (B)")
+        ax.set_title("one UAV (paper-single)" if n == 1 else "four UAVs (paper-kcov)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, frameon=False)
+    axes[0].set_ylabel("UAV-steps per second (one core)")
+    fig.suptitle("Engine throughput, random actions")
     fig.tight_layout()
-    fig.savefig(args.out / "engine.png")
+    fig.savefig(path)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

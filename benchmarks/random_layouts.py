@@ -98,7 +98,11 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
+    parser.add_argument("--plot-only", action="store_true", help="draw the figures again from random_layouts.json")
     args = parser.parse_args()
+    if args.plot_only:
+        _figures(json.loads((RESULTS / "random_layouts.json").read_text()))
+        return
 
     jobs = [(name, args.minutes, args.episodes, str(args.out), seed) for name in args.only for seed in args.seeds]
     rows: list[dict[str, Any]] = run_jobs(
@@ -166,19 +170,41 @@ def _figures(rows: list[dict[str, Any]]) -> None:
         ax.hist(np.clip(values, -0.2, 1.0), bins=np.linspace(-0.2, 1.0, 49).tolist(), color="tab:blue")
         ax.axvline(values.mean(), color="black", linestyle="--", label=f"mean {values.mean():.3f}")
         runs = f"{len(mine)} seeds x " if len(mine) > 1 else ""
-        ax.set(title=f"{name}: {runs}{LAYOUTS} held-out layouts", xlabel=mine[0]["learned"]["score"].replace("_", " "))
+        ax.set(
+            title=f"{name}: {runs}{LAYOUTS} held-out layouts",
+            xlabel=mine[0]["learned"]["score"].replace("_", " "),
+            ylabel="layouts",
+        )
         ax.legend(fontsize=8, loc="upper left")
-    axes[0][0].set_ylabel("layouts")
     fig.tight_layout()
     fig.savefig(RESULTS / "random_layouts.png", dpi=120)
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6, 3.4))
+    fig, ax = plt.subplots(figsize=(8.5, 3.8))
+    recipes = list(dict.fromkeys(r["name"] for r in rows))
+    colours = plt.get_cmap("tab10" if len(recipes) <= 10 else "tab20")
+    styles = ["-", "--", ":", "-."]
     for r in rows:
         curve = np.asarray([(w, v) for _, w, v in r["curve"]], dtype=float)
-        ax.plot(curve[:, 0] / 60, curve[:, 1], marker=".", label=f"{r['name']} seed {r.get('seed', 0)}")
-    ax.set(xlabel="training wall time (min)", ylabel="held-out score", ylim=(0, 1.02), title="during training")
-    ax.axhline(0.95, color="grey", linestyle=":")
-    ax.legend(fontsize=8)
+        if len(curve) == 0:
+            continue
+        seeds = sorted({x.get("seed", 0) for x in rows if x["name"] == r["name"]})
+        seed = r.get("seed", 0)
+        ax.plot(
+            curve[:, 0] / 60,
+            curve[:, 1],
+            styles[seeds.index(seed) % len(styles)],
+            marker=".",
+            color=colours(recipes.index(r["name"])),
+            label=f"{r['name']}, seed {seed}",
+        )
+    ax.axhline(0.95, color="grey", linestyle=":", label="0.95 of the optimum")
+    ax.set(
+        xlabel="training wall time (min)",
+        ylabel="held-out score",
+        ylim=(0, 1.02),
+        title="held-out score during training",
+    )
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(RESULTS / "random_layouts_curve.png", dpi=120)
     plt.close(fig)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, Stopwatch
+from benchmarks.common import RESULTS, Stopwatch, read_tables
 
 BATCH = 1024
 N_VALUES = (1, 2, 4, 8, 16, 32, 64)
@@ -65,7 +65,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
     p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--plot-only", action="store_true", help="draw scaling.png again from scaling.md, measuring nothing")
     args = p.parse_args()
+    if args.plot_only:
+        plot(*read(args.out / "scaling.md"), args.out)
+        return
     t = args.seconds
     sweeps = {
         "n (UAVs; m = 5, 20 x 20, k = 1)": (N_VALUES, lambda v, o: step_cost(t, o, n_uavs=v, k=1)),
@@ -85,14 +89,14 @@ def main() -> None:
     lines = [
         "# Scaling of the engine and the oracle\n",
         f"One core; engine timed at B = {BATCH} environments with random layouts and random actions, about "
-        f"{t:g} s per point. Cost is microseconds per environment-step. Command: `python -m benchmarks.scaling`.\n",
+        f"{t:g} s per point. Cost is microseconds (µs) per environment-step. Command: `python -m benchmarks.scaling`.\n",
     ]
     for name, (values, _) in sweeps.items():
         lines.append(f"## Cost against {name}\n")
         lines.append("| size | " + " | ".join(str(v) for v in values) + " | growth order |")
         lines.append("|---|" + "---|" * (len(values) + 1))
         for kind, ys in results[name].items():
-            lines.append(f"| {kind} (us) | " + " | ".join(f"{y:.2f}" for y in ys) + f" | {growth(values, ys):.2f} |")
+            lines.append(f"| {kind} (µs) | " + " | ".join(f"{y:.2f}" for y in ys) + f" | {growth(values, ys):.2f} |")
         lines.append("")
     lines.append("## Exact placement oracle (integer program, HiGHS) against n, paper-kcov's targets\n")
     lines.append("| n | " + " | ".join(str(n) for n in ORACLE_N) + " | growth order |")
@@ -105,29 +109,74 @@ def main() -> None:
     (args.out / "scaling.md").write_text(text)
     print(text)
 
+    plot(
+        {name: (list(values), results[name]) for name, (values, _) in sweeps.items()},
+        list(ORACLE_N),
+        oracle_times,
+        args.out,
+    )
+
+
+def read(page: Path) -> tuple[dict[str, tuple[list[int], dict[str, list[float]]]], list[int], list[float]]:
+    """What ``scaling.md`` holds: each sweep's sizes and costs (µs per environment-step), and the
+    placement oracle's seconds against n."""
+    sweeps: dict[str, tuple[list[int], dict[str, list[float]]]] = {}
+    oracle_n: list[int] = []
+    oracle_s: list[float] = []
+    for heading, header, body in read_tables(page):
+        sizes = [int(h) for h in header[1:-1]]
+        if heading.startswith("Cost against "):
+            costs = {row[0].rsplit(" (", 1)[0]: [float(c) for c in row[1:-1]] for row in body}
+            sweeps[heading.removeprefix("Cost against ")] = (sizes, costs)
+        elif heading.startswith("Exact placement oracle"):
+            oracle_n, oracle_s = sizes, [float(c) for c in body[0][1:-1]]
+    return sweeps, oracle_n, oracle_s
+
+
+def plot(
+    sweeps: dict[str, tuple[list[int], dict[str, list[float]]]],
+    oracle_n: list[int],
+    oracle_s: list[float],
+    out: Path,
+) -> None:
+    """One panel per sweep (each titled, its sizes as its ticks) and one for the placement oracle."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullLocator
 
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), dpi=100)
-    for ax, (name, (values, _)) in zip(axes, sweeps.items()):
-        for kind, ys in results[name].items():
-            ax.plot(values, ys, "o-", label=kind, ms=4)
+    fig, axes = plt.subplots(1, len(sweeps) + 1, figsize=(4.2 * (len(sweeps) + 1), 3.9), dpi=100)
+    for ax, (name, (sizes, costs)) in zip(axes, sweeps.items()):
+        for kind, ys in costs.items():
+            ax.plot(sizes, ys, "o-", label=kind, ms=4)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel(name)
-        ax.set_ylabel("us per environment-step")
+        ax.set_xticks(sizes, [str(v) for v in sizes])
+        ax.xaxis.set_minor_locator(NullLocator())
+        what, setting = name.split(" (", 1)
+        ax.set_title(f"cost against {what}\n({setting}", fontsize=10)
+        ax.set_xlabel(what.split(" ")[0] if what != "grid side" else "grid side (cells)")
+        ax.set_ylabel("µs per environment-step")
+        every = [y for ys in costs.values() for y in ys]
+        if max(every) < 10 * min(every):  # less than a decade: a linear axis from zero reads better
+            ax.set_yscale("linear")
+            ax.set_ylim(0, max(every) * 1.3)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    axes[-1].plot(ORACLE_N, oracle_times, "o-", color="#c33", ms=4)
-    axes[-1].set_xscale("log")
-    axes[-1].set_yscale("log")
-    axes[-1].set_xlabel("n (UAVs placed)")
-    axes[-1].set_ylabel("placement oracle, seconds")
-    axes[-1].grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8, loc="best")
+    oracle = axes[-1]
+    oracle.plot(oracle_n, oracle_s, "o-", color="#c33", ms=4)
+    oracle.set_xscale("log")
+    oracle.set_xticks(oracle_n, [str(v) for v in oracle_n])
+    oracle.xaxis.set_minor_locator(NullLocator())
+    oracle.set_ylim(0, max(oracle_s) * 1.3)
+    oracle.set_title("exact placement oracle\n(paper-kcov's targets)", fontsize=10)
+    oracle.set_xlabel("n (UAVs placed)")
+    oracle.set_ylabel("seconds per program")
+    oracle.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    fig.savefig(args.out / "scaling.png")
+    fig.savefig(out / "scaling.png")
+    plt.close(fig)
 
 
 if __name__ == "__main__":
