@@ -148,9 +148,13 @@ def test_evaluate_scores_a_team_against_its_episode_optimum(tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["episode_proven"] == 1.0 and report["return"] <= report["episode_optimum"]
     assert 0.0 <= report["episode_optimality"] <= 1.0 and 0.0 <= report["k_coverage_over_reachable"] <= 1.0
-    assert main(["evaluate", str(out), "--episode-optimum", "--layouts", "heldout", "--episodes", "3"]) == 0
-    assert "episode_optimality" in capsys.readouterr().out
-    assert (out / "heldout.csv").read_text().splitlines()[0].endswith("episode_optimum,k_coverage_reachable,targets")
+    assert report["episodes_proven"] == 2  # every layout proven: the three scores agree
+    assert report["episode_optimality_proven"] == report["episode_optimality"] == report["episode_optimality_bound"]
+    assert main(["evaluate", str(out), "--episode-optimum", "--layouts", "heldout", "--episodes", "3", "--json"]) == 0
+    held = json.loads(capsys.readouterr().out)
+    assert held["proven"] == [True, True, True] and held["episodes_proven"] == 3
+    header = (out / "heldout.csv").read_text().splitlines()[0]
+    assert header.endswith("episode_optimum,episode_bound,k_coverage_reachable,episode_proven,targets")
 
 
 def test_evaluate_refuses_a_team_oracle_for_one_uav_and_a_bad_time_limit(run_dir, capsys):

@@ -130,3 +130,32 @@ def test_the_oracle_policy_plays_the_teams_optimal_plan():
     assert episodes.team is not None and episodes.team.proven.all()
     assert (episodes.metrics["return"] == episodes.team.optimum).all()
     assert episodes.summary()["episode_optimality"] == 1.0
+
+
+def test_evaluation_reports_proven_layouts_apart_from_the_bound_based_estimate():
+    """Where some layouts' optima are not proven: the optimality over the proven ones alone, the score
+    against the bound over all (never above the score against the best plan found), and the count."""
+    import math
+
+    from dqtcp.judge.evaluate import Episodes, TeamOptima
+    from dqtcp.world import engine
+
+    sc = preset("paper-kcov")
+    returns = np.array([100.0, 200.0, 300.0])
+    metrics = {name: np.zeros(3) for name in engine.METRICS}
+    metrics["return"] = returns
+    team = TeamOptima(
+        optimum=np.array([400.0, 400.0, 400.0]),
+        bound=np.array([400.0, 800.0, 400.0]),
+        k_max=np.ones(3),
+        proven=np.array([True, False, True]),
+    )
+    played = Episodes(sc, metrics, np.zeros((3, sc.n_targets, 2), dtype=np.int64), None, team=team)
+    summary, spread = played.summary(), played.spread()
+    score = engine.optimality_score(returns, team.optimum, sc)
+    assert summary["episodes_proven"] == 2 and summary["episode_proven"] == pytest.approx(2 / 3)
+    assert summary["episode_optimality_proven"] == pytest.approx((score[0] + score[2]) / 2)
+    by_bound = engine.optimality_score(returns, team.bound, sc)
+    assert summary["episode_optimality_bound"] == pytest.approx(by_bound.mean())
+    assert (by_bound <= score + 1e-12).all() and by_bound[1] < score[1]
+    assert math.isfinite(spread["ci95"]["episode_optimality_proven"])  # over the two proven layouts

@@ -531,7 +531,7 @@ def _evaluate_layouts(args: argparse.Namespace, scenario: Any, policy: Any, symm
         )
     else:
         _print_table(
-            {k: v for k, v in summary.items() if k != "score" and not isinstance(v, dict)},
+            {k: v for k, v in summary.items() if k != "score" and not isinstance(v, dict | list)},
             f"{summary['score']} of the {_name(args, symmetric)} on {len(layouts)} layouts ({source})",
         )
         print(f"histogram: {files['histogram']}  per layout: {files['per_layout']}")

@@ -87,19 +87,23 @@ class Episodes:
 
     def _team_scores(self) -> dict[str, NDArray[np.float64]]:
         """Against the team's episode optima: the optimum, the return's optimality score over it, the
-        reachable end k-coverage and the achievement over it, and the share of layouts proven."""
+        reachable end k-coverage and the achievement over it, the share of layouts proven, the score over
+        the proven layouts alone (NaN on the others) and the score against the bound on all of them."""
         team = self.team
         if team is None:
             return {}
         reachable = team.k_max > 0
         end = self.metrics["k_coverage"] / np.where(reachable, team.k_max, 1.0)
+        score = engine.optimality_score(self.metrics["return"], team.optimum, self.scenario)
         scores = {
             "episode_optimum": team.optimum,
             "episode_bound": team.bound,
-            "episode_optimality": engine.optimality_score(self.metrics["return"], team.optimum, self.scenario),
+            "episode_optimality": score,
             "k_coverage_reachable": team.k_max,
             "k_coverage_over_reachable": np.where(reachable, end, 1.0),
             "episode_proven": team.proven.astype(np.float64),
+            "episode_optimality_proven": np.where(team.proven, score, np.nan),
+            "episode_optimality_bound": engine.optimality_score(self.metrics["return"], team.bound, self.scenario),
         }
         assert tuple(scores) == TEAM
         return scores
@@ -112,7 +116,7 @@ class Episodes:
             values["optimality"] = self.optimality
         if self.k_coverage_ratio is not None:
             values["k_coverage_ratio"] = self.k_coverage_ratio
-        values.update(self._team_scores())
+        values.update({k: v[~np.isnan(v)] for k, v in self._team_scores().items()})  # the proven ones, where marked
         return {
             "std": {k: float(np.std(v, ddof=1)) if len(v) > 1 else math.nan for k, v in values.items()},
             "ci95": {k: mean_interval(v)[1] for k, v in values.items()},
@@ -132,7 +136,10 @@ class Episodes:
             out["k_coverage_max"] = float(self.k_max.mean())
             out["k_coverage_ratio"] = float(ratio.mean())
         for name, values in self._team_scores().items():
-            out[name] = float(values.mean())
+            known = values[~np.isnan(values)]
+            out[name] = float(known.mean()) if len(known) else math.nan
+        if self.team is not None:
+            out["episodes_proven"] = float(self.team.proven.sum())
         out["episodes"] = float(len(self.layouts))
         return out
 

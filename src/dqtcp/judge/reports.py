@@ -19,7 +19,7 @@ from dqtcp.policies.protocol import Policy
 from dqtcp.world import metrics
 from dqtcp.world.scenario import Scenario
 
-TEAM_COLUMNS = ("episode_optimum", "k_coverage_reachable")
+TEAM_COLUMNS = ("episode_optimum", "episode_bound", "k_coverage_reachable", "episode_proven")
 """The per-layout columns a team's episode optima add to ``heldout.csv``."""
 
 
@@ -53,7 +53,9 @@ def layouts_report(
     name, values = heldout.scores(played)
     means, spread = played.summary(), played.spread()["ci95"]
     report: dict[str, Any] = {"score": name, **heldout.summarize(values)}
-    report.update({k: v for k, v in means.items() if k in metrics.TEAM})
+    report.update({k: v for k, v in means.items() if k in metrics.TEAM or k == "episodes_proven"})
+    if played.team is not None:
+        report["proven"] = played.team.proven.tolist()  # per layout, in the order of heldout.csv
     report.update({k: {"mean": means[k], "ci95": spread[k]} for k in ("k_coverage_ratio", "return") if k in means})
     report["histogram"] = str(heldout.histogram(values, name, out / "heldout.png", title))
     report["per_layout"] = str(write_layout_scores(out / "heldout.csv", name, values, played))
@@ -63,7 +65,7 @@ def layouts_report(
 def write_layout_scores(path: Path, name: str, values: NDArray[np.float64], played: Episodes) -> Path:
     """One CSV row per layout: its score, return, k-coverage, the team's optima where solved, and its targets."""
     team = played.team
-    extra = [] if team is None else [team.optimum, team.k_max]
+    extra = [] if team is None else [team.optimum, team.bound, team.k_max, team.proven.astype(float)]
     rows = [
         ",".join(["layout", name, "return", "k_coverage", *TEAM_COLUMNS[: len(extra)], "targets"]),
         *(

@@ -83,6 +83,20 @@ VOCABULARY = (
         on_request=True,
     ),
     Metric("episode_proven", "share of layouts whose episode optima were proven in time", judged=True, on_request=True),
+    Metric(
+        "episode_optimality_proven",
+        "episode_optimality over the layouts whose optimum was proven only (NaN where none was)",
+        judged=True,
+        bounds=(-math.inf, 1.0),
+        on_request=True,
+    ),
+    Metric(
+        "episode_optimality_bound",
+        "the return scored against the solver's bound, on every layout: at most the true episode optimality",
+        judged=True,
+        bounds=(-math.inf, 1.0),
+        on_request=True,
+    ),
 )
 BY_NAME = {m.name: m for m in VOCABULARY}
 EPISODE = tuple(m.name for m in VOCABULARY if not m.judged)
