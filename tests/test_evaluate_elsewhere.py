@@ -44,43 +44,17 @@ def evaluate_json(capsys, *argv: str) -> dict:
 
 
 def test_a_run_plays_another_team_size_zero_shot(assign_run, capsys, tmp_path):
-    report = evaluate_json(
-        capsys, str(assign_run), "--layouts", "heldout", "--count", "6", *BIGGER, "--out", str(tmp_path)
-    )
+    played = [str(assign_run), "--layouts", "heldout", "--count", "6", *BIGGER, "--out", str(tmp_path)]
+    report = evaluate_json(capsys, *played)
     assert report["scenario"] == {"n_uavs": 6, "k": 3, "n_targets": 8, "width": 24, "height": 24, "max_steps": 30}
     assert report["layouts"] == 6
     for key in ("k_coverage_ratio", "return"):
         assert set(report[key]) == {"mean", "ci95"}
     assert 0 < report["k_coverage_ratio"]["mean"] <= 1  # an untrained plan still k-covers something
-    again = evaluate_json(
-        capsys,
-        str(assign_run),
-        "--layouts",
-        "heldout",
-        "--count",
-        "6",
-        *BIGGER,
-        "--pilot",
-        "planned",
-        "--out",
-        str(tmp_path),
-    )
+    again = evaluate_json(capsys, *played, "--pilot", "planned")
     assert again["scenario"] == report["scenario"]
     assert again["k_coverage_ratio"]["mean"] >= report["k_coverage_ratio"]["mean"]  # nothing blocked on the way
-    searched = evaluate_json(
-        capsys,
-        str(assign_run),
-        "--layouts",
-        "heldout",
-        "--count",
-        "6",
-        *BIGGER,
-        "--pilot",
-        "planned",
-        "--plan-search",
-        "--out",
-        str(tmp_path),
-    )
+    searched = evaluate_json(capsys, *played, "--pilot", "planned", "--plan-search")
     assert searched["k_coverage_ratio"]["mean"] >= again["k_coverage_ratio"]["mean"]  # the search only adds
     assert searched["k_coverage_ratio"]["mean"] > 0.9
 
