@@ -37,27 +37,35 @@ def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scena
     )
 
 
+SIDEWAYS = 2
+"""Rounds of k-completion moves that may end on a plan that k-covers as many targets as the best, when
+no move k-covers more: a walk along the plateau, from which the next round may climb (the best plan
+seen is what the search returns)."""
+
+
 def improve(
     covers: NDArray[np.bool_],
     distance: NDArray[np.int64],
     chosen: NDArray[np.int64],
     scenario: Scenario,
     sweeps: int = SWEEPS,
+    sideways: int = SIDEWAYS,
 ) -> NDArray[np.int64]:
     """The plan ``chosen`` (n,) (each UAV's cell, an index into the rows of ``covers`` (C, m)) after
-    local search: hill climbing by single moves, then, for each target short of k, the move of as many
-    UAVs as it lacks onto cells that cover it (those whose leaving costs least), kept, with the climb
-    that follows, where the plan rates better. ``distance`` (n, C) holds each UAV's steps to each cell,
-    the last key of the rating."""
+    local search: hill climbing by single moves, then rounds of k-completion moves, each followed by a
+    climb: for each target short of k, as many UAVs as it lacks onto cells that cover it (those whose
+    leaving costs least). A round keeps every move that rates better; a round that finds none may take
+    its best move that k-covers as many targets as the best plan (``sideways`` such rounds at most).
+    ``distance`` (n, C) holds each UAV's steps to each cell, the last key of the rating."""
     plan = np.asarray(chosen, dtype=np.int64).copy()
     if len(plan) == 0 or covers.shape[1] == 0:
         return plan
     search = _Search(covers, distance, scenario)
     plan = search.climb(plan, sweeps)
-    best = search.merit(plan)
-    improved = True
-    while improved:
-        improved = False
+    best_plan, best = plan, search.merit(plan)
+    current, seen = best, {_key(plan)}
+    while True:
+        improved, level = False, None
         degree = search.cover_int[plan].sum(0)
         for target in np.argsort(-degree, kind="stable"):
             if degree[target] >= scenario.k:
@@ -67,10 +75,26 @@ def improve(
                 continue
             tried = search.climb(tried, sweeps)
             merit = search.merit(tried)
-            if _better(merit, best):
-                plan, best, improved = tried, merit, True
+            if _better(merit, current):
+                plan, current, improved = tried, merit, True
                 degree = search.cover_int[plan].sum(0)
-    return plan
+            elif merit[0] == current[0] and _key(tried) not in seen and (level is None or _better(merit, level[0])):
+                level = (merit, tried)
+        if _better(current, best):
+            best_plan, best = plan, current
+        if improved:
+            seen.add(_key(plan))
+            continue
+        if level is None or sideways <= 0:
+            return best_plan
+        sideways -= 1
+        current, plan = level
+        seen.add(_key(plan))
+
+
+def _key(plan: NDArray[np.int64]) -> bytes:
+    """A plan's cells as a set, whoever holds them."""
+    return np.sort(plan).tobytes()
 
 
 class _Search:
