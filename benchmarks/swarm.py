@@ -203,11 +203,13 @@ def plot(curves: dict[str, Any]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for label, points in curves.items():
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.8))
+    colours = plt.get_cmap("tab10")
+    for i, (label, points) in enumerate(curves.items()):
         ns, ratios, returns = zip(*points)
-        left.plot(ns, ratios, marker="o", label=label)
-        right.plot(ns, returns, marker="o", label=label)
+        style = {"marker": "osD^v<>PX*"[i % 10], "color": colours(i % 10)}
+        left.plot(ns, ratios, label=label, **style)
+        right.plot(ns, returns, label=label, **style)
     left.set(xlabel="UAVs n", ylabel="k-coverage / oracle maximum", title="(a) k-coverage at the episode's end")
     right.set(xlabel="UAVs n", ylabel="return / (m T reward_k)", title="(b) return, as a share of the largest possible")
     for ax in (left, right):
@@ -216,8 +218,9 @@ def plot(curves: dict[str, Any]) -> None:
         ax.set_xticks([4, 8, 12, 16, 24, 32, 64], ["4", "8", "12", "16", "24", "32", "64"])
         ax.grid(alpha=0.3)
     handles, labels = left.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    rows = -(-len(labels) // 4)
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.05 * rows + 0.03, 1, 1))
     fig.savefig(FIGURE, dpi=120)
     plt.close(fig)
 

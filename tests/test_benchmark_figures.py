@@ -7,7 +7,7 @@ import json
 
 import matplotlib
 import pytest
-from benchmarks import engine_throughput, random_layouts, scaling
+from benchmarks import engine_throughput, random_layouts, scaling, swarm
 from benchmarks.common import RESULTS
 from matplotlib.figure import Figure
 
@@ -72,3 +72,16 @@ def test_random_layout_figures_label_every_panel_and_the_bar(drawn):
     recipes = [r for r in by_recipe if r != "0.95 of the optimum"]
     assert all(len(by_recipe[r]) == 1 for r in recipes)  # one colour per recipe, its seeds by line style
     assert len({next(iter(by_recipe[r])) for r in recipes}) == len(recipes)  # and none shared
+
+
+def test_the_swarm_ladder_has_both_scores_against_n_and_a_legend_below(drawn):
+    curves = json.loads((RESULTS / "swarm.json").read_text())
+    swarm.plot(curves)
+    (fig,) = drawn
+    left, right = fig.axes
+    assert left.get_title().startswith("(a)") and right.get_title().startswith("(b)")
+    assert left.get_xlabel() == right.get_xlabel() == "UAVs n"
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == list(curves)
+    assert len({str(line.get_color()) for line in left.lines}) == len(curves)
+    fig.canvas.draw()
+    assert fig.legends[0].get_window_extent().y1 <= left.get_window_extent().y0  # under the panels
