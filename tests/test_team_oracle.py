@@ -159,3 +159,28 @@ def test_evaluation_reports_proven_layouts_apart_from_the_bound_based_estimate()
     assert summary["episode_optimality_bound"] == pytest.approx(by_bound.mean())
     assert (by_bound <= score + 1e-12).all() and by_bound[1] < score[1]
     assert math.isfinite(spread["ci95"]["episode_optimality_proven"])  # over the two proven layouts
+
+
+def test_what_ended_a_solve_is_read_from_the_solver():
+    assert team_oracle.stopped_by(0, "Optimization terminated successfully. (HiGHS Status 7: Optimal)") == "proven"
+    assert team_oracle.stopped_by(1, "Time limit reached. (HiGHS Status 13: Time limit reached)") == "time"
+    assert (
+        team_oracle.stopped_by(4, "The HiGHS status code was not recognized. (HiGHS Status 16: Solution limit reached)")
+        == "nodes"
+    )
+    assert team_oracle.stopped_by(4, "something else") == "solver"
+
+
+@pytest.mark.slow
+def test_a_node_limit_gives_the_same_answer_twice_and_says_it_stopped_the_solve():
+    """The work limit, not the clock: the same plan, bound and flag on any machine (a layout whose
+    program needs more than one branch-and-bound node)."""
+    sc = Scenario(
+        width=10, height=10, n_uavs=4, k=3, n_targets=6, radius=2.0, max_steps=10, layout="random", base=(5, 5)
+    )
+    targets = np.array([[4, 2], [9, 7], [1, 9], [3, 8], [4, 7], [9, 1]])
+    first, again = (team_oracle.episode_optimum(sc, targets, node_limit=1, time_limit=600) for _ in range(2))
+    assert first.stopped_by == again.stopped_by == "nodes" and not first.optimal
+    assert (first.value, first.bound) == (again.value, again.bound) and first.value < first.bound
+    assert np.array_equal(first.actions, again.actions)
+    assert first.to_dict()["stopped_by"] == "nodes"

@@ -216,7 +216,9 @@ def parser() -> argparse.ArgumentParser:
         "--time-limit",
         type=_seconds,
         default=60.0,
-        help="seconds per integer program with --episode-optimum (default 60); past it, the best plan found",
+        help="seconds per integer program with --episode-optimum (default 60): a last cap after the work limit of "
+        "5000 branch-and-bound nodes, which gives the same answer on any machine; past either, the best plan found "
+        "(the JSON counts the layouts the time cap stopped, episodes_timed_out)",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     _symmetric_play_arg(p)
@@ -239,7 +241,9 @@ def parser() -> argparse.ArgumentParser:
         "--time-limit",
         type=_seconds,
         default=120.0,
-        help="seconds per integer program, placement or episode (default 120); past it, the best found and its gap",
+        help="seconds per integer program, placement or episode (default 120); past it, the best found and its gap "
+        "(episode programs stop first at 5000 branch-and-bound nodes, the same on any machine; the answer's "
+        "stopped_by names the limit that ended it)",
     )
 
     p = sub.add_parser(
@@ -569,7 +573,12 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
     if "episode" in report:
         best, most_end = report["episode"], report["episode_k_coverage"]
-        proven = "optimal" if best["optimal"] else f"best found, bound {best['bound']:g}, gap {best['gap']:.1%}"
+        limit = {"nodes": "the node limit", "time": "the time cap", "solver": "the solver"}.get(best["stopped_by"], "")
+        proven = (
+            "optimal"
+            if best["optimal"]
+            else f"best found, bound {best['bound']:g}, gap {best['gap']:.1%}, stopped by {limit}"
+        )
         print(f"best episode return, travel included: {best['value']:g} ({proven}, {best['seconds']:.0f} s)")
         proven = "optimal" if most_end["optimal"] else f"bound {most_end['bound']:g}"
         print(f"most targets {sc.k}-covered at the last step: {most_end['value']:g} of {sc.n_targets} ({proven})")

@@ -32,8 +32,11 @@ class TeamOptima:
     """(E,) the largest fraction of targets any team can k-cover at the last step (proven where
     ``k_proven``)."""
     proven: NDArray[np.bool_]
-    """(E,) both answers proven within the time limit (the end k-coverage by the program, or at once
+    """(E,) both answers proven within the limits (the end k-coverage by the program, or at once
     where the greedy episode reaches the static maximum)."""
+    timed_out: NDArray[np.bool_] | None = None
+    """(E,) where the wall-clock cap, not the node limit, stopped a program: the one answer a loaded
+    machine may give otherwise."""
 
     @classmethod
     def of(
@@ -47,10 +50,22 @@ class TeamOptima:
             best = _team_plan(scenario, layout.tobytes(), "reward", time_limit)
             most = _most_k_covered(scenario, layout.tobytes(), time_limit)
             rows.append(
-                (best.value, best.bound, most.k_covered_end / max(1, scenario.n_targets), best.optimal and most.optimal)
+                (
+                    best.value,
+                    best.bound,
+                    most.k_covered_end / max(1, scenario.n_targets),
+                    best.optimal and most.optimal,
+                    "time" in (best.stopped_by, most.stopped_by),
+                )
             )
-        optimum, bound, k_max, proven = (np.array(col) for col in zip(*rows))
-        return cls(optimum.astype(np.float64), bound.astype(np.float64), k_max.astype(np.float64), proven.astype(bool))
+        optimum, bound, k_max, proven, timed_out = (np.array(col) for col in zip(*rows))
+        return cls(
+            optimum.astype(np.float64),
+            bound.astype(np.float64),
+            k_max.astype(np.float64),
+            proven.astype(bool),
+            timed_out.astype(bool),
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,6 +155,8 @@ class Episodes:
             out[name] = float(known.mean()) if len(known) else math.nan
         if self.team is not None:
             out["episodes_proven"] = float(self.team.proven.sum())
+            if self.team.timed_out is not None:
+                out["episodes_timed_out"] = float(self.team.timed_out.sum())
         out["episodes"] = float(len(self.layouts))
         return out
 

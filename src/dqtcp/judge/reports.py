@@ -53,7 +53,7 @@ def layouts_report(
     name, values = heldout.scores(played)
     means, spread = played.summary(), played.spread()["ci95"]
     report: dict[str, Any] = {"score": name, **heldout.summarize(values)}
-    report.update({k: v for k, v in means.items() if k in metrics.TEAM or k == "episodes_proven"})
+    report.update({k: v for k, v in means.items() if k in metrics.TEAM or k.startswith("episodes_")})
     if played.team is not None:
         report["proven"] = played.team.proven.tolist()  # per layout, in the order of heldout.csv
     report.update({k: {"mean": means[k], "ci95": spread[k]} for k in ("k_coverage_ratio", "return") if k in means})

@@ -35,6 +35,21 @@ from dqtcp.world.observation import observe
 from dqtcp.world.scenario import Scenario
 
 OBJECTIVES = ("reward", "k_coverage")
+NODE_LIMIT = 5000
+"""Branch-and-bound nodes a team program may explore: a work limit, so that the same call gives the
+same plan, bound and proven flag on an idle and on a loaded machine (the wall-clock ``time_limit`` is
+only the last cap, and the answer says when it was the one that stopped)."""
+
+
+def stopped_by(status: int, message: str) -> str:
+    """What ended a HiGHS solve, from scipy's status and message."""
+    if status == 0:
+        return "proven"
+    if "Time limit" in message:
+        return "time"
+    if "Solution limit" in message or "Node limit" in message or "Iteration limit" in message:
+        return "nodes"  # HiGHS reports its node limit as its solution limit
+    return "solver"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +67,9 @@ class TeamPlan:
     k_covered_end: int
     """Targets k-covered at the last step of the plan."""
     seconds: float
+    stopped_by: str = "proven"
+    """What ended the solve: ``proven`` (optimal), ``nodes`` (the work limit, the same on any machine),
+    ``time`` (the wall-clock cap, which a loaded machine reaches sooner) or ``solver`` (another stop)."""
 
     @property
     def gap(self) -> float:
@@ -71,6 +89,7 @@ class TeamPlan:
             "episode_return": self.episode_return,
             "k_covered_end": self.k_covered_end,
             "seconds": self.seconds,
+            "stopped_by": self.stopped_by,
             "actions": self.actions.tolist(),
         }
 
@@ -102,12 +121,14 @@ def episode_optimum(
     targets: NDArray[np.integer] | None = None,
     objective: str = "reward",
     time_limit: float = 60.0,
+    node_limit: int = NODE_LIMIT,
 ) -> TeamPlan:
     """The best joint plan of the scenario's n UAVs over its ``max_steps`` steps on one layout.
 
     ``objective`` is ``"reward"`` (the largest episode return) or ``"k_coverage"`` (the most targets
     k-covered at the last step, ties broken by return): the reachable maximum of the paper's Fig. 6
-    metric, travel included.
+    metric, travel included. The solve stops at ``node_limit`` branch-and-bound nodes (the same answer
+    anywhere) or, as a last cap, after ``time_limit`` seconds; :attr:`TeamPlan.stopped_by` says which.
     """
     from scipy import sparse
     from scipy.optimize import Bounds, LinearConstraint, milp
@@ -222,7 +243,7 @@ def episode_optimum(
         constraints=LinearConstraint(matrix, lo, hi),
         integrality=np.ones(count),
         bounds=Bounds(0, 1),
-        options={"time_limit": float(time_limit), "disp": False},
+        options={"time_limit": float(time_limit), "node_limit": int(node_limit), "disp": False},
     )
     solved = res.status == 0
     candidates = [] if res.x is None else [_read_plan(f, acts, res.x > 0.5, starts, steps)]
@@ -240,11 +261,15 @@ def episode_optimum(
         value = float(k_end)
         bound = min(float(np.floor(-dual + 1e-6)) if np.isfinite(dual) else np.inf, float(static.k_covered))
     bound = value if solved else max(bound, value)
-    return TeamPlan(value, bound, plan, episode_return, k_end, time.perf_counter() - started)
+    stop = "proven" if bound <= value + 1e-9 else stopped_by(res.status, str(res.message))
+    return TeamPlan(value, bound, plan, episode_return, k_end, time.perf_counter() - started, stop)
 
 
 def reachable_k_covered(
-    scenario: Scenario, targets: NDArray[np.integer] | None = None, time_limit: float = 60.0
+    scenario: Scenario,
+    targets: NDArray[np.integer] | None = None,
+    time_limit: float = 60.0,
+    node_limit: int = NODE_LIMIT,
 ) -> TeamPlan:
     """The most targets any team can k-cover at the last step of an episode (the reachable maximum of
     the paper's Fig. 6), with a plan that reaches it.
@@ -261,7 +286,7 @@ def reachable_k_covered(
     episode_return, k_end = _replay(scenario, layout, plan)
     if k_end >= static:
         return TeamPlan(float(k_end), float(static), plan, episode_return, k_end, time.perf_counter() - started)
-    return episode_optimum(scenario, layout, "k_coverage", time_limit)
+    return episode_optimum(scenario, layout, "k_coverage", time_limit, node_limit)
 
 
 def _reachable(options: list[list[tuple[int, int]]], starts: list[int], steps: int) -> NDArray[np.bool_]:
