@@ -1,9 +1,12 @@
 import os
+import tempfile
 
 # Headless before anything imports matplotlib or pygame.
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+# Team optima the tests solve are kept in a folder of this session's, not in the user's cache.
+os.environ.setdefault("DQTCP_CACHE", tempfile.mkdtemp(prefix="dqtcp-test-cache-"))
 
 import pytest
 from hypothesis import HealthCheck, settings

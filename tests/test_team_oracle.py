@@ -3,6 +3,8 @@ never beaten by any policy, and its plan earns what it says."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -184,3 +186,44 @@ def test_a_node_limit_gives_the_same_answer_twice_and_says_it_stopped_the_solve(
     assert (first.value, first.bound) == (again.value, again.bound) and first.value < first.bound
     assert np.array_equal(first.actions, again.actions)
     assert first.to_dict()["stopped_by"] == "nodes"
+
+
+def test_optima_are_kept_on_disk_where_any_machine_would_give_them_again(tmp_path, monkeypatch):
+    from dqtcp.judge import optima_cache
+
+    monkeypatch.setenv(optima_cache.ENV, str(tmp_path))
+    sc = Scenario(
+        width=7,
+        height=7,
+        n_uavs=2,
+        k=1,
+        n_targets=2,
+        radius=1.5,
+        max_steps=6,
+        base=(3, 3),
+        layout="explicit",
+        targets=((0, 0), (6, 6)),
+    )
+    targets = np.array(sc.targets)
+    solved = []
+
+    def solve(stop: str = "proven"):
+        solved.append(stop)
+        plan = episode_optimum(sc, targets)
+        return dataclasses.replace(plan, stopped_by=stop)
+
+    first = optima_cache.kept(sc, targets, "episode:reward", 5000, solve)
+    again = optima_cache.kept(sc, targets, "episode:reward", 5000, lambda: pytest.fail("solved again"))
+    assert solved == ["proven"] and again.value == first.value and np.array_equal(again.actions, first.actions)
+    assert optima_cache.kept(sc, targets, "episode:reward", 10, lambda: solve("nodes")).stopped_by == "nodes"
+    assert len(solved) == 2  # another work limit is another entry
+    for _ in range(2):  # what the clock stopped is never kept
+        optima_cache.kept(sc, targets, "episode:k_coverage", 5000, lambda: solve("time"))
+    assert solved[2:] == ["time", "time"]
+    (entry,) = (tmp_path / "optima").glob(f"{optima_cache.key(sc, targets, 'episode:reward', 5000)}.json")
+    entry.write_text("{not json")
+    assert optima_cache.kept(sc, targets, "episode:reward", 5000, solve).value == first.value  # solved again
+    assert solved[-1] == "proven"
+    monkeypatch.setenv(optima_cache.ENV, "off")
+    optima_cache.kept(sc, targets, "episode:reward", 5000, solve)
+    assert len(solved) == 6 and optima_cache.folder() is None

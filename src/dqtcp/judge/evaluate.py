@@ -9,8 +9,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.judge import oracle
-from dqtcp.judge.team_oracle import TeamPlan, episode_optimum, reachable_k_covered
+from dqtcp.judge import optima_cache, oracle
+from dqtcp.judge.team_oracle import NODE_LIMIT, TeamPlan, episode_optimum, reachable_k_covered
 from dqtcp.policies.protocol import Policy
 from dqtcp.policies.rollout import play
 from dqtcp.world import engine
@@ -211,14 +211,29 @@ def _k_max(scenario: Scenario, layout: bytes) -> float:
 
 @functools.lru_cache(maxsize=1024)
 def _team_plan(scenario: Scenario, layout: bytes, objective: str, time_limit: float) -> TeamPlan:
-    """A layout's team episode plan, kept: a policy and its baselines are judged on the same layouts."""
-    return episode_optimum(scenario, _layout(scenario, layout), objective=objective, time_limit=time_limit)
+    """A layout's team episode plan, kept (in memory and on disk): a policy and its baselines are judged
+    on the same layouts."""
+    targets = _layout(scenario, layout)
+    return optima_cache.kept(
+        scenario,
+        targets,
+        f"episode:{objective}",
+        NODE_LIMIT,
+        lambda: episode_optimum(scenario, targets, objective=objective, time_limit=time_limit),
+    )
 
 
 @functools.lru_cache(maxsize=1024)
 def _most_k_covered(scenario: Scenario, layout: bytes, time_limit: float) -> TeamPlan:
     """A layout's reachable end k-coverage and a plan reaching it, kept like the episode optimum."""
-    return reachable_k_covered(scenario, _layout(scenario, layout), time_limit=time_limit)
+    targets = _layout(scenario, layout)
+    return optima_cache.kept(
+        scenario,
+        targets,
+        "reachable",
+        NODE_LIMIT,
+        lambda: reachable_k_covered(scenario, targets, time_limit=time_limit),
+    )
 
 
 def judged_summary(scenario: Scenario, policy: Policy, episodes: int, seed: int, pool: Pool) -> dict[str, float]:

@@ -13,10 +13,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.files import atomic_write
-from dqtcp.judge import heldout, oracle, team_oracle
+from dqtcp.judge import heldout, optima_cache, oracle, team_oracle
 from dqtcp.judge.evaluate import Episodes, run_episodes
 from dqtcp.policies.protocol import Policy
 from dqtcp.world import metrics
+from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Scenario
 
 TEAM_COLUMNS = ("episode_optimum", "episode_bound", "k_coverage_reachable", "episode_proven")
@@ -96,8 +97,20 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
     if scenario.n_uavs == 1:
         report["single"] = oracle.solve_single(scenario).to_dict()
     elif episode:
-        report["episode"] = team_oracle.episode_optimum(scenario, time_limit=time_limit).to_dict()
-        report["episode_k_coverage"] = team_oracle.episode_optimum(
-            scenario, objective="k_coverage", time_limit=time_limit
-        ).to_dict()
+        layout = fixed_layout(scenario)
+        for name, objective in (("episode", "reward"), ("episode_k_coverage", "k_coverage")):
+            report[name] = _episode_plan(scenario, layout, objective, time_limit).to_dict()
     return report
+
+
+def _episode_plan(
+    scenario: Scenario, layout: NDArray[np.int64], objective: str, time_limit: float
+) -> team_oracle.TeamPlan:
+    """The team's episode plan of one layout, kept on disk where any machine would give it again."""
+    return optima_cache.kept(
+        scenario,
+        layout,
+        f"episode:{objective}",
+        team_oracle.NODE_LIMIT,
+        lambda: team_oracle.episode_optimum(scenario, layout, objective=objective, time_limit=time_limit),
+    )

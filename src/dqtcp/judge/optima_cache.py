@@ -1,0 +1,84 @@
+"""Team optima kept on disk, keyed by the scenario, the layout and the program, so that evaluations and
+the README's numbers are not solved again.
+
+Only answers that any machine would give again are kept: proven ones, and those the work limit (not the
+wall clock) stopped. The folder is ``$DQTCP_CACHE`` (``off`` keeps nothing), else ``~/.cache/dqtcp``.
+Each entry is one small JSON file, written whole; one that cannot be read is solved again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dqtcp.files import FileRefused, atomic_write, read_bytes
+from dqtcp.judge.team_oracle import TeamPlan
+from dqtcp.world.scenario import Scenario
+
+ENV = "DQTCP_CACHE"
+FORMAT = 1
+"""Bumped when a program's answer for the same inputs may change, so older entries are not read."""
+ENTRY_LIMIT = 16 * 2**20
+KEPT = ("proven", "nodes")
+
+
+def folder() -> Path | None:
+    """Where optima are kept, or None when ``$DQTCP_CACHE`` is ``off``."""
+    where = os.environ.get(ENV, "")
+    if where.lower() == "off":
+        return None
+    return Path(where) if where else Path.home() / ".cache" / "dqtcp"
+
+
+def key(scenario: Scenario, layout: NDArray[np.int64], program: str, node_limit: int) -> str:
+    """The entry's name: a digest of everything the program's answer depends on."""
+    what = repr((FORMAT, scenario, np.asarray(layout, dtype=np.int64).tolist(), program, node_limit))
+    return hashlib.sha256(what.encode()).hexdigest()
+
+
+def kept(
+    scenario: Scenario,
+    layout: NDArray[np.int64],
+    program: str,
+    node_limit: int,
+    solve: Callable[[], TeamPlan],
+) -> TeamPlan:
+    """The kept answer of ``program`` on ``layout``, or ``solve()``'s, kept where any machine would
+    give it again."""
+    where = folder()
+    if where is None:
+        return solve()
+    path = where / "optima" / f"{key(scenario, layout, program, node_limit)}.json"
+    found = _read(path)
+    if found is not None:
+        return found
+    plan = solve()
+    if plan.stopped_by in KEPT:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, json.dumps(plan.to_dict()).encode())
+        except OSError:  # a read-only home or a full disk: the answer stands, unkept
+            pass
+    return plan
+
+
+def _read(path: Path) -> TeamPlan | None:
+    try:
+        saved = json.loads(read_bytes(path, ENTRY_LIMIT))
+        return TeamPlan(
+            value=float(saved["value"]),
+            bound=float(saved["bound"]),
+            actions=np.asarray(saved["actions"], dtype=np.int64),
+            episode_return=float(saved["episode_return"]),
+            k_covered_end=int(saved["k_covered_end"]),
+            seconds=float(saved["seconds"]),
+            stopped_by=str(saved["stopped_by"]),
+        )
+    except (FileRefused, OSError, ValueError, KeyError, TypeError):
+        return None
