@@ -80,6 +80,11 @@ def main() -> None:
     parser.add_argument(
         "--untrained", type=int, default=0, help="also play the plan search from this many untrained networks"
     )
+    parser.add_argument(
+        "--plan-samples",
+        type=int,
+        help="play only the recipes, each decoding this many plans per layout (the best flown), as its own rows",
+    )
     parser.add_argument("--part", type=Path, help="write this run's rungs to a JSON file, for --combine, and no table")
     parser.add_argument("--combine", type=Path, nargs="+", help="write the table and figure from --part files")
     parser.add_argument("--plot-only", action="store_true", help=f"draw {FIGURE.name} again from {CURVES.name}")
@@ -112,6 +117,11 @@ def main() -> None:
         layouts = heldout.heldout_layouts(sc, count, args.seed)
         policies: dict[str, list[Any]] = {}
         for name, runs in recipes.items():
+            if args.plan_samples:  # only the multi-start rows: the rest are in the main table
+                policies[f"{name}, {args.plan_samples} plans"] = [
+                    zero_shot(run, sc, plan_samples=args.plan_samples) for run in runs
+                ]
+                continue
             policies[name] = [zero_shot(run, sc) for run in runs]
             if any(load_config(run).agent.plan_search for run in runs):  # what the search adds
                 policies[f"{name}, plan alone"] = [zero_shot(run, sc, plan_search=False) for run in runs]
@@ -119,10 +129,11 @@ def main() -> None:
             policies["plan search, untrained network"] = [untrained(sc, s) for s in range(1, args.untrained + 1)]
         step = PlacementPolicy(sc, "k_coverage")  # solves each layout's placement program once for both
         planned = PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
-        policies["greedy placement, step pilot"] = [step]
-        policies["greedy placement, planned pilot"] = [planned]
-        policies["scan in place"] = [ScanInPlacePolicy()]
-        policies["random"] = [RandomPolicy(0)]
+        if not args.plan_samples:
+            policies["greedy placement, step pilot"] = [step]
+            policies["greedy placement, planned pilot"] = [planned]
+            policies["scan in place"] = [ScanInPlacePolicy()]
+            policies["random"] = [RandomPolicy(0)]
         for name, seeds in policies.items():
             ratios, returns, seconds = [], [], []
             for policy in seeds:

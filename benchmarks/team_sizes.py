@@ -33,12 +33,13 @@ COMBINATIONS = [  # n, k, m, width = height, max_steps
 ]
 
 
-def zero_shot(run: Path, scenario: Any, plan_search: bool | None = None) -> Any:
+def zero_shot(run: Path, scenario: Any, plan_search: bool | None = None, plan_samples: int | None = None) -> Any:
     """The greedy policy of ``run``'s learned weights on another scenario, unchanged (refused, with the
-    reason, for a network tied to its team or grid); ``plan_search`` overrides the run's own."""
+    reason, for a network tied to its team or grid); ``plan_search`` and ``plan_samples`` override the
+    run's own."""
     from dqtcp.learn.train import load_learner
 
-    return load_learner(run, scenario=scenario, plan_search=plan_search)[1].policy()
+    return load_learner(run, scenario=scenario, plan_search=plan_search, plan_samples=plan_samples)[1].policy()
 
 
 def recipe_of(run: Path) -> str:
