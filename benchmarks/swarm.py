@@ -198,10 +198,14 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
         "|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(_row(r)) + " |" for r in records)
     )
     curves: dict[str, list[tuple[int, float, float]]] = {}
+    most = {}  # a policy played twice on a rung (on fewer layouts, beside another part) is drawn once
     for r in records:
-        curves.setdefault(r["policy"], []).append(
-            (r["n"], float(np.mean(r["ratios"])), float(np.mean(r["returns"])) / r["scale"])
-        )
+        most[r["n"], r["policy"]] = max(most.get((r["n"], r["policy"]), 0), r["layouts"])
+    for r in records:
+        if r["layouts"] == most[r["n"], r["policy"]]:
+            curves.setdefault(r["policy"], []).append(
+                (r["n"], float(np.mean(r["ratios"])), float(np.mean(r["returns"])) / r["scale"])
+            )
     REPORT.write_text(f"{header}\n\n{table}\n\n![the ladder](swarm.png)\n")
     CURVES.write_text(json.dumps(curves, indent=1) + "\n")
     plot(curves)
