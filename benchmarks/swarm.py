@@ -183,12 +183,16 @@ def _row(record: dict[str, Any]) -> tuple[str, ...]:
 def write(records: list[dict[str, Any]], seed: int) -> None:
     """The table, the figure's points and the figure, from every rung's records (in ladder order)."""
     records = sorted(records, key=lambda r: r["n"])  # stable: each rung keeps its policies' order
-    counts = sorted({(r["n"], r["layouts"]) for r in records})
+    counts: dict[int, list[int]] = {}
+    for r in records:
+        if r["layouts"] not in counts.setdefault(r["n"], []):
+            counts[r["n"]].append(r["layouts"])
     header = (
         "# Swarms: the ladder from 4 to 64 UAVs\n\n"
         f"Held-out layouts of each rung (seed {seed}; "
-        + ", ".join(f"{c} at {n} UAVs" for n, c in counts)
-        + "), the same for every policy. A recipe's "
+        + ", ".join(f"{n} UAVs: {' and '.join(map(str, c))}" for n, c in counts.items())
+        + "; a count below a rung's first is a part played apart, such as the multi-start rows with the "
+        "baselines beside them), the same for every policy on the same count. A recipe's "
         "row is the mean over its seeds ± the half-width of the 95% Student-t interval. Decision seconds are "
         "CPU-seconds per layout of the policy's own calls over the whole episode (the greedy baseline's integer "
         "program and the plan search included, the engine's steps not). Written by `python -m benchmarks.swarm RUN...`."
