@@ -345,3 +345,20 @@ def test_checkpoints_hold_only_data(tmp_path):
         checkpoints.load(tmp_path / "packed.pt")
     with pytest.raises(CheckpointError, match="is a folder"):
         checkpoints.load(tmp_path)
+
+
+def test_a_press_during_the_switch_to_ignore_is_not_reported_as_an_error():
+    """CPython reports a Ctrl-C that lands while the handler becomes "ignore" as an ignored OSError;
+    after training stopped, dqtcp keeps that one quiet and every other ignored error as it was."""
+    code = (
+        "from dqtcp.cli import _exiting\n"
+        "class Raises:\n"
+        "    def __init__(self, exc): self.exc = exc\n"
+        "    def __del__(self): raise self.exc\n"
+        "_exiting()\n"
+        "Raises(OSError('Signal 2 ignored due to race condition'))\n"
+        "Raises(ValueError('this one is shown'))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0
+    assert "race condition" not in done.stderr and "this one is shown" in done.stderr

@@ -812,12 +812,24 @@ def _say(text: str) -> None:
 
 def _exiting() -> None:
     """After a Ctrl-C the process is on its way out: a further one must not break the shutdown (torch's
-    and the interpreter's clean-up) with a traceback."""
+    and the interpreter's clean-up) with a traceback.
+
+    A press that lands while the handler is being switched to "ignore" is reported by CPython as an
+    ignored exception ("Signal 2 ignored due to race condition"); that one says nothing the user needs."""
     import signal
     import threading
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if threading.current_thread() is not threading.main_thread():
+        return
+    previous = sys.unraisablehook
+
+    def quiet(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, OSError) and "ignored due to race condition" in str(unraisable.exc_value):
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = quiet
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _crash_report(exc: BaseException) -> Path | None:
