@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from dqtcp.judge import optima_cache, oracle
 from dqtcp.judge.team_oracle import NODE_LIMIT, TeamPlan, episode_optimum, reachable_k_covered
 from dqtcp.policies.protocol import Policy
-from dqtcp.policies.rollout import play
+from dqtcp.policies.rollout import Played, play
 from dqtcp.world import engine
 from dqtcp.world.layouts import Pool
 from dqtcp.world.metrics import TEAM, mean_interval
@@ -139,7 +139,7 @@ class Episodes:
 
     def summary(self) -> dict[str, float]:
         """Means over the episodes (and the oracle's mean optimum and the mean optimality score)."""
-        out = {name: float(values.mean()) for name, values in self.metrics.items()}
+        out = Played(self.metrics, self.layouts).summary()
         score = self.optimality
         if self.optimum is not None and score is not None:
             out["optimum"] = float(self.optimum.mean())
@@ -157,7 +157,6 @@ class Episodes:
             out["episodes_proven"] = float(self.team.proven.sum())
             if self.team.timed_out is not None:
                 out["episodes_timed_out"] = float(self.team.timed_out.sum())
-        out["episodes"] = float(len(self.layouts))
         return out
 
 

@@ -70,15 +70,6 @@ def kept(
 
 def _read(path: Path) -> TeamPlan | None:
     try:
-        saved = json.loads(read_bytes(path, ENTRY_LIMIT))
-        return TeamPlan(
-            value=float(saved["value"]),
-            bound=float(saved["bound"]),
-            actions=np.asarray(saved["actions"], dtype=np.int64),
-            episode_return=float(saved["episode_return"]),
-            k_covered_end=int(saved["k_covered_end"]),
-            seconds=float(saved["seconds"]),
-            stopped_by=str(saved["stopped_by"]),
-        )
+        return TeamPlan.from_dict(json.loads(read_bytes(path, ENTRY_LIMIT)))
     except (FileRefused, OSError, ValueError, KeyError, TypeError):
         return None

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,6 +93,19 @@ class TeamPlan:
             "stopped_by": self.stopped_by,
             "actions": self.actions.tolist(),
         }
+
+    @classmethod
+    def from_dict(cls, saved: dict[str, Any]) -> TeamPlan:
+        """A plan back from :meth:`to_dict`'s data (KeyError, TypeError or ValueError where it is not)."""
+        return cls(
+            value=float(saved["value"]),
+            bound=float(saved["bound"]),
+            actions=np.asarray(saved["actions"], dtype=np.int64),
+            episode_return=float(saved["episode_return"]),
+            k_covered_end=int(saved["k_covered_end"]),
+            seconds=float(saved["seconds"]),
+            stopped_by=str(saved["stopped_by"]),
+        )
 
 
 def _layout(scenario: Scenario, targets: NDArray[np.integer] | None) -> NDArray[np.int64]:

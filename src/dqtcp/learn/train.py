@@ -320,7 +320,8 @@ class Trainer:
             visits=np.zeros((sc.width, sc.height), dtype=np.int64),
             losses=[math.nan] * config.max_uavs,
         )
-        self._draw_teaching(np.ones(tc.num_envs, dtype=bool))
+        if self.teacher is not None:  # who the teacher drives in the first episodes
+            Teaching(self).on_episodes_end(np.ones(tc.num_envs, dtype=bool))
         self.run_id: str | None = uuid.uuid4().hex
         """Names this run in its checkpoints and provenance.json (None: a run begun before runs had ids)."""
         self.folder: RunFolder | None = None
@@ -434,29 +435,6 @@ class Trainer:
         self.world = engine.World(scenario, batch=self.config.train.num_envs, seed=int(self.task_rng.integers(2**62)))
         self.learner.task(scenario)
         return self.world
-
-    def _advice(
-        self, obs: NDArray[np.float32], actions: NDArray[np.int64], view: engine.WorldView
-    ) -> NDArray[np.int64] | None:
-        """The teacher's actions (NO_ADVICE where it gives none), put in ``actions`` where it drives."""
-        if self.teacher is None:
-            return None
-        teaching = self.loop.teaching
-        advice = np.full_like(actions, NO_ADVICE)
-        if self.config.train.teacher_advice:
-            advice[:] = self.teacher.act(obs, view)
-        elif teaching.any():
-            advice[teaching] = self.teacher.act(obs[teaching], view.rows(teaching))
-        actions[teaching] = advice[teaching]
-        return advice
-
-    def _draw_teaching(self, starting: NDArray[np.bool_]) -> None:
-        """Which of the episodes starting now the teacher drives: a share falling linearly to zero."""
-        if self.teacher is None:
-            return
-        tc = self.config.train
-        share = tc.teacher_share * max(0.0, 1.0 - self.result.episodes / tc.teacher_episodes)
-        self.loop.teaching[starting] = self.teacher_rng.random(int(starting.sum())) < share
 
     def _log_episodes(self, done: NDArray[np.bool_], epsilons: list[float]) -> None:
         finished, per_uav = self.world.episode_metrics(), self.world.agent_metrics()
@@ -627,15 +605,29 @@ class Visits(Callback):
 
 
 class Teaching(Callback):
-    """The teacher (``train.teacher``): drives a falling share of the episodes and advises in every step."""
+    """The teacher (``train.teacher``): drives a falling share of the episodes and advises in every step.
+    Its state (the teaching flags, its random stream) is the trainer's, so checkpoints hold it."""
 
     def on_actions(
         self, obs: NDArray[np.float32], actions: NDArray[np.int64], view: engine.WorldView
     ) -> NDArray[np.int64] | None:
-        return self.trainer._advice(obs, actions, view)
+        """The teacher's actions (NO_ADVICE where it gives none), put in ``actions`` where it drives."""
+        trainer = self.trainer
+        assert trainer.teacher is not None
+        teaching = trainer.loop.teaching
+        advice = np.full_like(actions, NO_ADVICE)
+        if trainer.config.train.teacher_advice:
+            advice[:] = trainer.teacher.act(obs, view)
+        elif teaching.any():
+            advice[teaching] = trainer.teacher.act(obs[teaching], view.rows(teaching))
+        actions[teaching] = advice[teaching]
+        return advice
 
     def on_episodes_end(self, done: NDArray[np.bool_]) -> None:
-        self.trainer._draw_teaching(done)
+        """Which of the episodes starting now the teacher drives: a share falling linearly to zero."""
+        trainer, tc = self.trainer, self.trainer.config.train
+        share = tc.teacher_share * max(0.0, 1.0 - trainer.result.episodes / tc.teacher_episodes)
+        trainer.loop.teaching[done] = trainer.teacher_rng.random(int(done.sum())) < share
 
 
 class Tasks(Callback):

@@ -26,6 +26,11 @@ from dqtcp.world.scenario import Scenario
 SWEEPS = 50
 """Most sweeps over the UAVs (each moves every UAV at most once); searches end far sooner."""
 
+SIDEWAYS = 2
+"""Rounds of k-completion moves that may end on a plan that k-covers as many targets as the best, when
+no move k-covers more: a walk along the plateau, from which the next round may climb (the best plan
+seen is what the search returns)."""
+
 
 def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scenario) -> tuple[int, float, int]:
     """A plan's rating without travel: targets k-covered, reward per step, progress."""
@@ -35,12 +40,6 @@ def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scena
         float(engine.target_rewards(degree, scenario).sum()),
         int(np.minimum(degree, scenario.k).sum()),
     )
-
-
-SIDEWAYS = 2
-"""Rounds of k-completion moves that may end on a plan that k-covers as many targets as the best, when
-no move k-covers more: a walk along the plateau, from which the next round may climb (the best plan
-seen is what the search returns)."""
 
 
 def improve(
@@ -106,7 +105,7 @@ class _Search:
     """
 
     def __init__(self, covers: NDArray[np.bool_], distance: NDArray[np.int64], scenario: Scenario) -> None:
-        self.covers, self.distance, self.k = covers, distance, scenario.k
+        self.covers, self.distance, self.scenario, self.k = covers, distance, scenario, scenario.k
         self.cover_int = covers.astype(np.int16)
         self.cover_float = sparse.csr_array(covers.astype(np.float64))  # a cell covers a few targets of many
         self.gains = _gains(scenario, covers.shape[1])
@@ -124,11 +123,9 @@ class _Search:
         return added[:, 0], added[:, 1], added[:, 2]
 
     def merit(self, plan: NDArray[np.int64]) -> tuple[float, ...]:
-        degree = self.cover_int[plan].sum(0)
-        k = self.k
-        reward = float(self.gains[0] @ (degree >= 1) + self.gains[1] @ (degree >= k))
+        """:func:`rating`, then the steps the UAVs fly (fewer is better)."""
         travel = int(self.distance[np.arange(len(plan)), plan].sum())
-        return (int((degree >= k).sum()), reward, int(np.minimum(degree, k).sum()), -travel)
+        return (*rating(self.covers, plan, self.scenario), -travel)
 
     def best_cell(self, degree: NDArray[np.int16], allowed: NDArray[np.bool_], uav: int) -> int:
         """The allowed cell that adds most to a plan of degrees ``degree``: most k-covered targets, then
