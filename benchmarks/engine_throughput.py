@@ -4,8 +4,9 @@ Measures, on one core, the vectorised engine (a step, and a step plus every UAV'
 B = 1, 64, 1024, 8192 and 16384 environments for n = 1 and n = 4 UAVs (for n = 1 also on random
 layouts, a new one at every reset), beside one environment at a time through our Gymnasium
 environment (n = 1, on the fixed layout and on random layouts, reading its steps from tables and,
-interleaved with that, computing them) or our PettingZoo environment (n = 1 and 4), and beside the
-pure-Python reference implementation of the same rules (``benchmarks/reference.py``). Writes
+interleaved with that, computing them, and beside a plain Gymnasium env written over the reference
+world, the bar) or our PettingZoo environment (n = 1 and 4), and beside the pure-Python reference
+implementation of the same rules (``benchmarks/reference.py``). Writes
 ``benchmarks/results/engine.md`` and ``engine.png``.
 
     python -m benchmarks.engine_throughput            # about half a minute
@@ -67,20 +68,8 @@ def engine_rate(n: int, batch: int, seconds: float, with_obs: bool, **overrides:
     return rate(step, seconds)
 
 
-def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
-    """One step of our Gymnasium env (made as users make it) under random actions; ``tables = False``
-    makes it compute every step, as a world of one did before it read them from tables."""
-    import gymnasium as gym
-
-    import dqtcp  # noqa: F401
-    from dqtcp.world import table
-
-    entries = table.TABLE_ENTRIES
-    table.TABLE_ENTRIES = entries if tables else 0
-    try:
-        env = gym.make("dqtcp/TargetCoverage-v1", **overrides)
-    finally:
-        table.TABLE_ENTRIES = entries
+def one_at_a_time(env: Any) -> Callable[[], int]:
+    """One step of a Gymnasium env under random actions drawn beforehand, resetting at an episode's end."""
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 6, size=ACTIONS_DRAWN).tolist()
     i = 0
@@ -96,6 +85,44 @@ def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
     return step
 
 
+def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
+    """One step of our Gymnasium env (made as users make it) under random actions; ``tables = False``
+    makes it compute every step, as a world of one did before it read them from tables."""
+    import gymnasium as gym
+
+    import dqtcp  # noqa: F401
+    from dqtcp.world import table
+
+    entries = table.TABLE_ENTRIES
+    table.TABLE_ENTRIES = entries if tables else 0
+    try:
+        env = gym.make("dqtcp/TargetCoverage-v1", **overrides)
+    finally:
+        table.TABLE_ENTRIES = entries
+    return one_at_a_time(env)
+
+
+def plain_env(layout: str = "fixed") -> Callable[[], int]:
+    """One step of the plain Gymnasium env on the reference world (``benchmarks.reference.ReferenceEnv``),
+    behind the wrappers ``gymnasium.make`` puts around ours, so the two are compared alike."""
+    import gymnasium as gym
+
+    from benchmarks.reference import ReferenceEnv
+    from dqtcp.world.layouts import fixed_layout
+    from dqtcp.world.scenario import preset
+
+    sc = preset("paper-single").replace(layout=layout)
+    targets = None if layout == "random" else [(int(x), int(y)) for x, y in fixed_layout(sc)]
+    env = gym.wrappers.OrderEnforcing(gym.wrappers.PassiveEnvChecker(ReferenceEnv(sc, targets)))
+    return one_at_a_time(env)
+
+
+PLAIN_ROWS: dict[str, str] = {
+    "plain Gymnasium env on the reference world, n = 1": "fixed",
+    "plain Gymnasium env on the reference world (random layouts), n = 1": "random",
+}
+"""The bar for one environment at a time: what one would write without the engine (same observation, info keys)."""
+
 GYM_ROWS: dict[str, dict[str, Any]] = {
     "one environment at a time (Gymnasium), n = 1": {},
     "one environment at a time (Gymnasium, steps computed), n = 1": {"tables": False},
@@ -108,8 +135,9 @@ GYM_ROWS: dict[str, dict[str, Any]] = {
 
 
 def gym_rates(seconds: float, rounds: int = 3) -> dict[str, Rate]:
-    """The best of ``rounds`` interleaved measurements of each of GYM_ROWS (by wall rate)."""
+    """The best of ``rounds`` interleaved measurements of each of GYM_ROWS and PLAIN_ROWS (by wall rate)."""
     steps = {name: gym_env(**kwargs) for name, kwargs in GYM_ROWS.items()}
+    steps |= {name: plain_env(layout) for name, layout in PLAIN_ROWS.items()}
     best = dict.fromkeys(steps, Rate(0.0, 0.0))
     for _ in range(rounds):
         for name, step in steps.items():

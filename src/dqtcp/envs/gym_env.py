@@ -175,8 +175,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         info = step_info(self._world, result)
         if self.render_mode == "human":
             self.render()
-        terminated, truncated = episode_end(result)
-        return obs, float(result.reward[0]), bool(terminated[0]), bool(truncated[0]), info
+        # episode_end's rule for one environment (any end is a termination), without its two (B,) arrays
+        return obs, float(result.reward[0]), result.ended(), False, info
 
     def render(self) -> NDArray[np.uint8] | None:
         return self._render(self._world, self._last)

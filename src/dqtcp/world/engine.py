@@ -337,7 +337,7 @@ class World:
         instead of some ninety, the running sums updated element by element."""
         key = (int(self.uav_pos[0, 0, 0]) + self.scenario.width * int(self.uav_pos[0, 0, 1])) * N_ACTIONS + action
         at = slice(key, key + 1)
-        reward, agent_reward, energy, kcov, cov1, blocked, terminated = table.rows[key]
+        reward, agent_reward, energy, kcov, cov1, blocked, terminated = table.row(key)
         floats, flags = table.floats[at].copy(), table.flags[at].copy()
         self.uav_pos = table.uav_pos[at].copy()
         self.degree = table.degree[at].copy()
@@ -375,7 +375,6 @@ class World:
         assert done.energy is not None and done.lost is not None
         floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
         flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
-        columns = (*floats.T, self.last_kcov, self.last_cov1, flags[:, 1], flags[:, 2])
         return Transitions(
             sc,
             targets[None].astype(np.int64).tobytes(),
@@ -387,7 +386,7 @@ class World:
             self.radius_sq,
             floats,
             flags,
-            list(zip(*(column.tolist() for column in columns), strict=True)),
+            np.stack([self.last_kcov, self.last_cov1], axis=-1),
         )
 
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
