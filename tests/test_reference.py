@@ -96,3 +96,75 @@ def test_energy_benchmark_keeps_the_runs_a_call_did_not_measure_and_replaces_tho
     measured = {(r["policy"], r["seed"]): r["mean_k_coverage"] for r in rows}
     assert measured == {("energy learner", 0): 0.7, (blind, 0): 0.8, (seen, 0): 0.4, (blind, 1): 0.95, (seen, 1): 0.6}
     assert json.loads((tmp_path / "energy.json").read_text()) == {"runs": runs, "rows": rows}
+
+
+@pytest.mark.parametrize("layout", ["random", "fixed"])
+def test_the_plain_reference_env_observes_and_rewards_as_the_engines_env(layout):
+    """The throughput benchmark's bar for one env at a time computes what dqtcp's env computes."""
+    import gymnasium as gym
+    from benchmarks.reference import ReferenceEnv
+
+    import dqtcp
+
+    sc = dqtcp.preset("paper-single").replace(layout=layout)
+    ours, plain = gym.make(dqtcp.ENV_ID, scenario=sc), ReferenceEnv(sc)
+    rng = np.random.default_rng(3)
+    for episode in range(3):
+        obs, info = ours.reset(seed=episode)
+        plain.reset(seed=episode)
+        plain.world.targets = [tuple(c) for c in info["target_positions"].tolist()]  # the same layout
+        expected = plain._obs()
+        for _ in range(sc.max_steps):
+            np.testing.assert_array_equal(obs, expected)
+            action = int(rng.integers(6))
+            obs, reward, terminated, truncated, info = ours.step(action)
+            expected, plain_reward, plain_done, _, plain_info = plain.step(action)
+            assert (reward, terminated, truncated) == (plain_reward, plain_done, False)
+            np.testing.assert_array_equal(info["coverage_degree"], plain_info["coverage_degree"])
+            np.testing.assert_array_equal(info["uav_positions"], plain_info["uav_positions"])
+        assert terminated
+        for key, value in plain_info["metrics"].items():
+            assert info["metrics"][key] == pytest.approx(value)
+
+
+def test_swarm_engine_times_parts_exclusively_and_measures_a_rung():
+    import time
+
+    from benchmarks import swarm_engine
+
+    class Work:
+        def outer(self):
+            self.inner()
+            _spin(0.02)
+
+        def inner(self):
+            _spin(0.04)
+
+    parts = swarm_engine.Parts()
+    parts.wrap(Work, "outer", "outer")
+    parts.wrap(Work, "inner", "inner")
+    start = time.process_time()
+    Work().outer()
+    total = time.process_time() - start
+    assert parts.seconds["inner"] >= 0.04 and 0.02 <= parts.seconds["outer"] < 0.04
+    assert parts.seconds["inner"] + parts.seconds["outer"] == pytest.approx(total, abs=0.005)
+    row = swarm_engine.engine_case(8, 4, 8, 0.01)
+    assert row["rate"] > 0 and 0 < row["step_share"] < 1 and row["obs_size"] == 2 + 2 * 7 + 4 * 8 + 1
+
+
+@pytest.mark.slow
+def test_swarm_engine_trains_a_rung_in_a_child_and_shares_add_up():
+    from benchmarks import swarm_engine
+
+    row = swarm_engine.run("training", 4, 256)
+    assert row["episodes"] == 256 and row["decisions"] > 0
+    shares = [row[f"share {p}"] for p in swarm_engine.PARTS]
+    assert all(s > 0 for s in shares) and sum(shares) <= 1
+
+
+def _spin(seconds):
+    import time
+
+    end = time.process_time() + seconds
+    while time.process_time() < end:
+        pass
