@@ -5,7 +5,7 @@ run), evaluates the greedy policy every 20 episodes, and records the first evalu
 score >= 0.99 (episodes and wall time) and the final score. Writes a Markdown table to
 ``benchmarks/results/paper_single.md`` and prints it.
 
-    python -m benchmarks.paper_single                  # default agent on 10 seeds + ablations on 5
+    python -m benchmarks.paper_single                  # default agent on seeds 11-20 + ablations on 5 of them
     python -m benchmarks.paper_single --seeds 11 12 13 --variants default --workers 2
 """
 
@@ -84,8 +84,8 @@ def main() -> None:
         "--seeds",
         type=int,
         nargs="+",
-        default=list(range(10)),
-        help="seeds of the default variant (ablations run the first half); the recipe was tuned on 0-4",
+        default=list(range(11, 21)),
+        help="seeds of the default variant (ablations run the first half); default 11-20: the recipe was tuned on 0-9",
     )
     p.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--workers", type=int, default=1, help="runs at once (each on one torch thread)")
@@ -105,7 +105,7 @@ def main() -> None:
         f"# paper-single: episodes and seconds until the greedy policy scores >= 0.99\n\n"
         f"Machine: {platform.processor() or platform.machine()}, {mp.cpu_count()} cores; one torch thread per run, "
         f"{args.workers} run(s) at once; 600 training episodes per run (8 environments), greedy evaluation every 20 episodes. "
-        f"Total {clock.wall:.0f} s. Seeds {', '.join(map(str, args.seeds))} (the recipe was tuned on 0-4). "
+        f"Total {clock.wall:.0f} s. Seeds {', '.join(map(str, args.seeds))} (the recipe was tuned on 0-9). "
         f"Command: `python -m benchmarks.paper_single --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`.\n\n"
     )
     per_seed = [

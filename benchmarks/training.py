@@ -6,7 +6,8 @@ at its cap, when a failure is reported as a failure. Seconds count from the call
 learner (``train()``, SB3's ``DQN(...)``) to the evaluation that saw the score, setup included on
 both sides. Runs:
 
-- ``dqtcp default``: the trainer's defaults (8 environments, 4 gradient steps per batch step);
+- ``dqtcp default``: the preset's recipe (8 environments, 2 gradient steps per batch step, learning rate
+  2e-3, exploration over 200 episodes), tuned on seeds 0-9 by ``scripts/tune_paper_single.py``;
 - ``dqtcp throughput``: 256 environments and 2 gradient steps of 256 per batch step, which trades
   samples for wall time;
 - ``SB3 DQN``: Stable-Baselines3's DQN on our Gymnasium environment, rewards scaled by 0.01,
@@ -50,11 +51,16 @@ OURS = {
 
 
 def ours(job: tuple[str, int, int]) -> dict[str, object]:
+    name, seed, _ = job
+    return {"runner": name, **to_quality(OURS[name], seed)}
+
+
+def to_quality(overrides: list[str], seed: int) -> dict[str, object]:
+    """One dqtcp run on paper-single with these settings, stopped at 0.99: its speed and when it got there."""
     from dqtcp import config
     from dqtcp.experiments.training import train
 
-    name, seed, _ = job
-    cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *OURS[name]])
+    cfg = config.build(preset="paper-single", overrides=[f"train.seed={seed}", *overrides])
     marks: dict[float, tuple[float, float, float]] = {}
     clock = Stopwatch()  # from the call, as SB3's runs count from building the model
 
@@ -69,7 +75,6 @@ def ours(job: tuple[str, int, int]) -> dict[str, object]:
     steps = result.episodes * cfg.scenario.max_steps
     updates = sum(getattr(a, "updates", 0) for a in getattr(result.learner, "agents", []))
     return {
-        "runner": name,
         "seed": seed,
         "env_sps": steps / result.wall_time,
         "grad_sps": updates / result.wall_time,
@@ -170,19 +175,26 @@ def one_run(job: tuple[str, int, int]) -> dict[str, object]:
 
 
 def _against_tuned(rows: list[dict[str, object]]) -> str:
-    """The bar: dqtcp's default time to 0.99 as a share of tuned SB3's, medians over seeds (a run that never
-    got there counts as slower than every other)."""
+    """The bar: dqtcp's default CPU time to 0.99 as a share of tuned SB3's, medians over seeds (a run that
+    never got there counts as slower than every other); wall seconds beside them."""
 
-    def median_seconds(runner: str) -> float:
-        times = [r["seconds_99"] for r in rows if r["runner"] == runner]
+    def median(runner: str, key: str) -> float:
+        times = [r[key] for r in rows if r["runner"] == runner]
         return statistics.median(math.inf if t is None else float(t) for t in times)  # type: ignore[arg-type]
 
-    ours_s, tuned_s = median_seconds("dqtcp default"), median_seconds("SB3 DQN, RL Zoo settings")
-    if math.isinf(ours_s) or math.isinf(tuned_s):
+    ours, tuned = "dqtcp default", "SB3 DQN, RL Zoo settings"
+    if not any(r["runner"] == tuned for r in rows) or not any(r["runner"] == ours for r in rows):
+        return "dqtcp default and tuned SB3 were not both run, so there is no ratio."
+    cpu, wall = (
+        (median(ours, "cpu_99"), median(tuned, "cpu_99")),
+        (median(ours, "seconds_99"), median(tuned, "seconds_99")),
+    )
+    if math.isinf(cpu[0]) or math.isinf(cpu[1]):
         return "dqtcp default or tuned SB3 did not reach 0.99 on most seeds, so there is no ratio."
     return (
-        f"Median seconds to 0.99 (a run that never got there counts as the slowest): dqtcp default {ours_s:.1f}, "
-        f"SB3 with RL Zoo's settings {tuned_s:.1f}, a ratio of {ours_s / tuned_s:.2f} (the target is 0.33 or less)."
+        f"Median CPU-seconds to 0.99 (a run that never got there counts as the slowest): dqtcp default {cpu[0]:.2f}, "
+        f"SB3 with RL Zoo's settings {cpu[1]:.2f}, a ratio of {cpu[0] / cpu[1]:.2f} (the target is 0.33 or less); "
+        f"in wall seconds {wall[0]:.2f} against {wall[1]:.2f}, {wall[0] / wall[1]:.2f}."
     )
 
 
@@ -201,7 +213,7 @@ def main() -> None:
         type=int,
         nargs="+",
         default=[11, 12, 13, 14, 15],
-        help="seeds to run (default 11-15: the recipes were tuned on seeds 0-4, so these test them)",
+        help="seeds to run (default 11-15: dqtcp's recipe was tuned on seeds 0-9, so these test it)",
     )
     p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
     p.add_argument("--workers", type=int, default=1)
@@ -237,7 +249,7 @@ def main() -> None:
     header = (
         "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
         f"Seeds {', '.join(map(str, args.seeds))} per runner (dqtcp's recipe and RL Zoo's settings were tuned on "
-        "other seeds: dqtcp's on 0-4), "
+        "other seeds: dqtcp's on 0-9 by `scripts/tune_paper_single.py`), "
         f"{args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
         f"score of 0.99, SB3 runs are capped at {args.sb3_steps:,} steps (the RL Zoo one at its own 50,000). "
         f"Total {clock.wall:.0f} s, "

@@ -133,7 +133,10 @@ def test_a_preset_trains_with_its_recipe_unless_a_file_or_set_says_otherwise(tmp
     own = tmp_path / "own.toml"
     own.write_text('preset = "paper-kcov"\n[train]\nepisodes = 50\n')
     assert config.load(own).train.episodes == 50 and config.load(own).train.learner == "shared"
-    assert config.build(preset="paper-single").train == config.TrainConfig()  # its recipe is the defaults
+    single = config.build(preset="paper-single")
+    assert single.train == config.TrainConfig(updates_per_step=2)  # its recipe: the defaults but these
+    assert (single.agent.lr, single.agent.epsilon_decay_episodes, single.agent.target_update) == (0.002, 200, 10)
+    assert config.build(preset="paper-single", overrides=["train.updates_per_step=4"]).train == config.TrainConfig()
     for name in PRESETS:
         config.build(preset=name)
 

@@ -519,7 +519,10 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 
 RECIPES: dict[str, dict[str, dict[str, Any]]] = {
-    "paper-single": {"agent": {"target_update": 10}},
+    "paper-single": {
+        "agent": {"target_update": 10, "lr": 0.002, "epsilon_decay_episodes": 200},
+        "train": {"updates_per_step": 2},
+    },
     "paper-kcov": {
         "agent": {"lr": 0.0003, "tau": 0.005, "batch_size": 256, "epsilon_decay_episodes": 150, "demo_margin": 0.3},
         "train": {
@@ -556,7 +559,7 @@ are learning choices (credit, objective) that change no reported number; environ
 preset name (Gymnasium, PettingZoo) keep the preset's plain scenario."""
 
 RECIPE_NOTES: dict[str, str] = {
-    "paper-single": "the optimum (660) on 10 of 10 seeds, in about 150 episodes (4 s of one core)",
+    "paper-single": "the optimum (660) on 10 of 10 fresh seeds, in about 160 episodes (1.5 s of one core)",
     "paper-kcov": "every target 2-covered at the end with the last weights on 10 of 10 seeds (return 2270, "
     "the greedy teacher's), 300 episodes in about 15 s",
     "energy-single": "0.40 k-coverage at the end, return 422-482, 0.94-0.95 of the exact optimum (813), no UAV lost; "
