@@ -11,8 +11,13 @@ interleaved rounds, one torch thread, CPU seconds of this process:
   (sampling, mirroring where the config asks, the TD step, the target sync).
 - ``train()``: a whole training run in this process (environments, acting, evaluations and all),
   its gradient steps over its CPU seconds.
+- ``train() in a fresh process`` (paper-single only): the same run as a script that imports the trainer
+  and calls it, with no run folder: what the loop costs with its imports.
 - ``dqtcp train`` (paper-single only): the command as a fresh process, imports and the run folder's
-  plots included, its gradient steps over the child's CPU seconds.
+  files and plots included, its gradient steps over the child's CPU seconds; and the same with
+  ``--no-plots``, which leaves the figures to ``dqtcp plot``.
+
+The last column is each measure's share of ``train()``'s rate, the loop alone.
 
 Writes ``benchmarks/results/gradient_steps.md``.
 
@@ -52,7 +57,7 @@ from dqtcp.world.observation import observe
 REPORT = RESULTS / "gradient_steps.md"
 EXAMPLES = Path(__file__).parent.parent / "examples"
 NETWORKS: dict[str, tuple[Path | None, list[str], list[str]]] = {
-    "MLP (paper-single)": (None, [], ["train.episodes=300", "train.eval_every=20"]),
+    "MLP (paper-single)": (None, [], []),  # the default run: 600 episodes, evaluated every 40
     "relational (random-single)": (
         EXAMPLES / "random-single.toml",
         [],
@@ -151,13 +156,32 @@ def whole_run(cfg: RunConfig) -> float:
     return updates / (time.process_time() - cpu)
 
 
-def command(overrides: list[str]) -> float:
+SCRIPT = """
+import sys, torch
+from dqtcp import config
+from dqtcp.learn.train import train
+torch.set_num_threads(1)
+result = train(config.build(preset="paper-single", overrides=sys.argv[1:]), progress=False)
+print(sum(agent.updates for agent in result.learner.agents))
+"""
+
+
+def fresh_process(overrides: list[str]) -> float:
+    """Gradient steps per CPU-second of train() run by a fresh Python process (paper-single), imports included."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    done = subprocess.run([sys.executable, "-c", SCRIPT, *overrides], check=True, capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return int(done.stdout.split()[-1]) / cpu
+
+
+def command(overrides: list[str], flags: Sequence[str] = ()) -> float:
     """Gradient steps per CPU-second of ``dqtcp train`` as a fresh process (paper-single)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         dqtcp = Path(sys.executable).with_name("dqtcp")
-        args = [str(dqtcp), "train", "--preset", "paper-single", "--out", str(out), "--quiet"]
+        args = [str(dqtcp), "train", "--preset", "paper-single", "--out", str(out), "--quiet", *flags]
         subprocess.run(
             [*args, *[f"--set={o}" for o in overrides]],
             check=True,
@@ -186,7 +210,9 @@ def main() -> None:
                 "train()": functools.partial(whole_run, run_cfg),
             }
             if NETWORKS[name][0] is None:
+                measures["train() in a fresh process"] = functools.partial(fresh_process, run_extra)
                 measures["dqtcp train"] = functools.partial(command, run_extra)
+                measures["dqtcp train --no-plots"] = functools.partial(command, run_extra, ["--no-plots"])
             for what, measure in measures.items():
                 rates.setdefault((name, what), []).append(measure())
                 print(
@@ -205,15 +231,16 @@ def report(rates: dict[tuple[str, str], list[float]], args: argparse.Namespace) 
         f"thread; load average {load:.2f} on {os.cpu_count()} cores when it ended. "
         "Command: `python -m benchmarks.gradient_steps`.",
         "",
-        "| network | measure | gradient steps per CPU-s | share of bare torch |",
-        "|---|---|---|---|",
+        "| network | measure | gradient steps per CPU-s | share of bare torch | share of train() |",
+        "|---|---|---|---|---|",
     ]
     for name in NETWORKS:
         limit = statistics.median(rates[name, "bare torch"])
+        loop = statistics.median(rates[name, "train()"])
         for (net, what), values in rates.items():
             if net == name:
                 rate = statistics.median(values)
-                lines.append(f"| {name} | {what} | {rate:,.0f} | {rate / limit:.2f} |")
+                lines.append(f"| {name} | {what} | {rate:,.0f} | {rate / limit:.2f} | {rate / loop:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -27,6 +27,16 @@ def run_dir(tmp_path):
     return out
 
 
+def test_train_no_plots_saves_the_run_and_leaves_the_figures_to_plot(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", *SMALL, "--episodes", "16", "--quiet", "--no-plots", "--out", str(out)]) == 0
+    assert f"dqtcp plot {out}" in capsys.readouterr().out
+    assert (out / "checkpoint.pt").is_file() and (out / "summary.json").is_file()
+    assert not list(out.glob("*.png"))
+    assert main(["plot", str(out)]) == 0
+    assert {"reward.png", "kcoverage.png", "heatmap.png"} <= {p.name for p in out.glob("*.png")}
+
+
 def test_train_then_evaluate_json(run_dir, capsys):
     capsys.readouterr()
     assert main(["evaluate", str(run_dir), "--json", "--episodes", "3"]) == 0

@@ -144,6 +144,12 @@ def parser() -> argparse.ArgumentParser:
         help="go on with the run in DIR from its last checkpoint, exactly (its settings come from DIR)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_false",
+        help="write no figures at the end (about a second of CPU; `dqtcp plot DIR` draws them later)",
+    )
 
     p = sub.add_parser(
         "evaluate",
@@ -363,7 +369,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if given:
             raise DqtcpError(f"--resume takes every setting from the run folder; drop {', '.join(given)}")
         with _interrupt_names(args.resume):
-            return _report(resume(args.resume, progress=not args.quiet), args.resume)
+            return _report(resume(args.resume, progress=not args.quiet, plots=args.plots), args.resume, args.plots)
     extra = []
     if args.seed is not None:
         extra.append(f"train.seed={args.seed}")
@@ -381,7 +387,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise RunError(f"run folder {str(out)!r} exists; pass --force to replace it or choose another --out")
         replace_run_folder(out)
     with _interrupt_names(out):
-        return _report(train(cfg, out=out, progress=not args.quiet), out)
+        return _report(train(cfg, out=out, progress=not args.quiet, plots=args.plots), out, args.plots)
 
 
 @contextlib.contextmanager
@@ -398,7 +404,7 @@ def _interrupt_names(folder: Path) -> Iterator[None]:
         raise TrainingInterrupted(f"interrupted{where}") from None
 
 
-def _report(result: TrainResult, out: Path) -> int:
+def _report(result: TrainResult, out: Path, plots: bool = True) -> int:
     final = result.final
     print(f"trained {result.episodes} episodes in {result.wall_time:.1f} s -> {out}")
     if result.ended_by == "minutes":
@@ -410,7 +416,10 @@ def _report(result: TrainResult, out: Path) -> int:
         {k: final[k] for k in metrics.HEADLINE if k in final},
         "greedy policy",
     )
-    print(f"plots: {out / 'reward.png'}  {out / 'kcoverage.png'}")
+    if plots:
+        print(f"plots: {out / 'reward.png'}  {out / 'kcoverage.png'}")
+    else:
+        print(f"no plots (--no-plots); to draw them: dqtcp plot {out}")
     return 0
 
 

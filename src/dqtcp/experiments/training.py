@@ -23,12 +23,14 @@ def train(
     out: Path | None = None,
     progress: bool = True,
     stop: Callable[[TrainResult], bool] | None = None,
+    plots: bool = True,
 ) -> TrainResult:
     """Train the configured learner on ``config``, judged at every evaluation; write a run folder to
-    ``out`` when given. ``stop`` is asked after every evaluation and ends training when it returns true."""
-    return loop.train(config, out, progress, stop, evaluate=judged_summary)
+    ``out`` when given (with its figures unless ``plots`` is false). ``stop`` is asked after every
+    evaluation and ends training when it returns true."""
+    return loop.train(config, out, progress, stop, evaluate=judged_summary, plots=plots)
 
 
-def resume(out: Path, progress: bool = True) -> TrainResult:
+def resume(out: Path, progress: bool = True, plots: bool = True) -> TrainResult:
     """Go on with the run in ``out`` from its last checkpoint, exactly as if it had never stopped."""
-    return loop.resume(out, progress, evaluate=judged_summary)
+    return loop.resume(out, progress, evaluate=judged_summary, plots=plots)

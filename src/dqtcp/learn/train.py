@@ -214,17 +214,19 @@ def train(
     progress: bool = True,
     stop: Callable[[TrainResult], bool] | None = None,
     evaluate: Evaluator = rollout.summary,
+    plots: bool = True,
 ) -> TrainResult:
     """Train the configured learner on ``config``; write a run folder to ``out`` when given.
 
     ``stop`` is asked after every greedy evaluation and ends training early when it returns true
     (benchmarks use it to time how long a run takes to reach a quality). ``evaluate`` scores those
     evaluations: the plain means here; :func:`dqtcp.experiments.training.train` adds the judge's.
+    ``plots = False`` leaves the folder's figures to ``dqtcp plot`` (they cost a second or so of CPU).
     """
-    return Trainer(config, out, evaluate).run(progress, stop)
+    return Trainer(config, out, evaluate, plots).run(progress, stop)
 
 
-def resume(out: Path, progress: bool = True, evaluate: Evaluator = rollout.summary) -> TrainResult:
+def resume(out: Path, progress: bool = True, evaluate: Evaluator = rollout.summary, plots: bool = True) -> TrainResult:
     """Go on with the run in ``out`` from its last checkpoint, exactly as if it had never stopped.
 
     A run killed before its first checkpoint starts again from the beginning. The checkpoint is read
@@ -242,7 +244,7 @@ def resume(out: Path, progress: bool = True, evaluate: Evaluator = rollout.summa
             )
         with writing(out) as lock:
             remove_temporaries(out)
-            trainer = Trainer(config, None, evaluate)
+            trainer = Trainer(config, None, evaluate, plots)
             trainer.attach(out, None, lock)
             return trainer.run(progress)
     payload = checkpoints.load(path)
@@ -258,7 +260,7 @@ def resume(out: Path, progress: bool = True, evaluate: Evaluator = rollout.summa
         check_run_id(out, training.get("run") if isinstance(training.get("run"), str) else None)
     files = training.get("files", {})
     check_logs(out, files if isinstance(files, dict) else {}, digests=tied)
-    trainer = Trainer(config, None, evaluate)
+    trainer = Trainer(config, None, evaluate, plots)
     replay_files = ReplayFiles(out, saved=training.get("replay"), verify=tied)
     try:
         trainer.load_state_dict(payload["state"], training, replay_files)
@@ -290,11 +292,14 @@ class Trainer:
     is what makes a resumed run the same, episode for episode and weight for weight.
     """
 
-    def __init__(self, config: RunConfig, out: Path | None, evaluate: Evaluator = rollout.summary) -> None:
+    def __init__(
+        self, config: RunConfig, out: Path | None, evaluate: Evaluator = rollout.summary, plots: bool = True
+    ) -> None:
         sc, tc = config.scenario, config.train
         torch.set_num_threads(tc.threads)
         self.config = config
         self.evaluate = evaluate
+        self.plots = plots
         self.seed = seeds(tc.seed)
         self.act_rng = np.random.default_rng(self.seed["act"])
         self.replay_rng = np.random.default_rng(self.seed["replay"])
@@ -409,7 +414,8 @@ class Trainer:
         return [*found, Evaluations(self, clock, stop), Checkpoints(self, clock)]
 
     def _finish(self, start: float) -> None:
-        """After the last episode: the best weights back, the folder's summary, plots and final checkpoint."""
+        """After the last episode: the best weights back, the folder's summary and final checkpoint, then
+        the plots (off the run's clock, once the run is saved: a plot that fails loses nothing)."""
         tc, result = self.config.train, self.result
         if self.loop.best is not None:
             self._restore_best(start)
@@ -419,11 +425,12 @@ class Trainer:
             self.folder.writer.finish(
                 result.evaluations, result.wall_time, self.loop.visits, result.episodes, result.ended_by
             )
-            plot_runs([out], out)  # the lines the run recorded; `dqtcp plot` solves for more
             checkpoints.save(
                 out / checkpoints.NAME, self.config.to_toml(), tc.learner, self.learner.state_dict(), training=None
             )
             self.folder.replay.committed(None)
+            if self.plots:
+                plot_runs([out], out)  # the lines the run recorded; `dqtcp plot` solves for more
 
     def _new_task(self, values: dict[str, int] | None = None) -> engine.World:
         """A world of B environments on the next task of the distribution (or on the task ``values``)."""
