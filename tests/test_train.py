@@ -154,3 +154,45 @@ def test_a_wall_clock_budget_ends_training_with_a_last_evaluation(small, tmp_pat
     assert 0 < result.episodes < 10_000_000
     assert [e["episode"] for e in result.evaluations] == [result.episodes]
     assert (tmp_path / "run" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("preset", ["paper-single", "paper-kcov"])
+def test_the_fast_paths_change_no_number_of_a_run(preset, monkeypatch):
+    """Speed-ups keep the numbers: the same seed trained with every fast path of the engine (tables for a
+    world of one, slices for large batches, sort-based blocking) and with none gives the same evaluations
+    and weights, bit for bit (equal weights: the same transitions were learned from). The fused Adam step
+    is torch's fused Adam bit for bit (tests/test_optimizer.py); the fallback for a torch without its
+    kernels rounds differently (1e-6 here), so it is no fast path to toggle."""
+    from dqtcp.world import kernels, table
+
+    cfg = config.build(
+        preset=preset,
+        overrides=["train.episodes=48", "train.eval_every=16", "train.learning_starts=200", "train.teacher=none"],
+    )
+    runs = []
+    for fast in (True, False):
+        monkeypatch.setattr(table, "TABLE_ENTRIES", table.TABLE_ENTRIES if fast else 0)
+        monkeypatch.setattr(kernels, "SLICES_FROM", 1 if fast else 1 << 62)
+        monkeypatch.setattr(kernels, "PAIRWISE_UP_TO", 0 if fast else 16)
+        runs.append(train(cfg, progress=False))
+    quick_run, plain_run = runs
+
+    def played(run):
+        return [{k: v for k, v in e.items() if k != "wall_time"} for e in run.evaluations]
+
+    assert quick_run.episodes == plain_run.episodes and played(quick_run) == played(plain_run)
+    quick_state, plain_state = quick_run.learner.state_dict(), plain_run.learner.state_dict()
+    flat = [(k, v) for k, v in _tensors(quick_state)]
+    assert flat and flat == [(k, v) for k, v in _tensors(plain_state)]
+
+
+def _tensors(state, prefix=""):
+    """Every tensor of a nested state dict as (path, bytes), in order."""
+    if isinstance(state, torch.Tensor):
+        yield prefix, state.numpy().tobytes()
+    elif isinstance(state, dict):
+        for key, value in state.items():
+            yield from _tensors(value, f"{prefix}/{key}")
+    elif isinstance(state, list | tuple):
+        for i, value in enumerate(state):
+            yield from _tensors(value, f"{prefix}/{i}")

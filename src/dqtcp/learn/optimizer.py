@@ -9,7 +9,8 @@ numbers are bit-identical and checkpoints of either load into the other.
 
 Those kernels are torch's private API (tested here on torch 2.13). Where a torch lacks them, :class:`Adam`
 steps through ``torch.optim.Adam`` itself and clipping through ``clip_grad_norm_``: the same checkpoints,
-the cost of torch.optim (tests force this path).
+the cost of torch.optim (tests force this path), and numbers within rounding of the fused ones (its
+foreach step rounds differently: weights 2e-6 apart after a short paper-single run).
 """
 
 from __future__ import annotations

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 
 from dqtcp.world import engine
 from dqtcp.world.scenario import Scenario
@@ -106,6 +105,8 @@ class _Search:
 
     def __init__(self, covers: NDArray[np.bool_], distance: NDArray[np.int64], scenario: Scenario) -> None:
         self.covers, self.distance, self.scenario, self.k = covers, distance, scenario, scenario.k
+        from scipy import sparse  # here, not at import: every learner imports this module, few search
+
         self.cover_int = covers.astype(np.int16)
         self.cover_float = sparse.csr_array(covers.astype(np.float64))  # a cell covers a few targets of many
         self.gains = _gains(scenario, covers.shape[1])
