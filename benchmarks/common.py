@@ -68,6 +68,45 @@ def interval(values: Sequence[float], digits: int = 3) -> str:
     return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
+def iqm(strata: Sequence[Sequence[float]], resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """The interquartile mean of every score and its 95% stratified bootstrap interval, as ``rliable``
+    computes them (Agarwal et al., 2021): runs are resampled with replacement within each stratum (a task,
+    a rung), and the IQM (the mean of the middle half, ``scipy.stats.trim_mean(..., 0.25)``) is taken over
+    all of them; percentile intervals. One score gives no interval (nan)."""
+    import numpy as np
+    from scipy import stats
+
+    groups = [np.asarray(g, dtype=np.float64) for g in strata if len(g)]
+    point = float(stats.trim_mean(np.concatenate(groups), 0.25))
+    if sum(len(g) for g in groups) < 2 or all(len(g) < 2 for g in groups):
+        return point, float("nan"), float("nan")
+
+    def statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.asarray(stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis))
+
+    varied = [g for g in groups if len(g) > 1]
+    fixed = np.concatenate([g for g in groups if len(g) == 1] or [np.empty(0)])
+
+    def with_fixed(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        if not fixed.size:
+            return statistic(*samples, axis=axis)
+        shape = (*samples[0].shape[:-1], fixed.size)
+        return statistic(*samples, np.broadcast_to(fixed, shape), axis=axis)
+
+    found = stats.bootstrap(
+        varied, with_fixed, n_resamples=resamples, method="percentile", vectorized=True, rng=np.random.default_rng(seed)
+    )
+    return point, float(found.confidence_interval.low), float(found.confidence_interval.high)
+
+
+def iqm_text(strata: Sequence[Sequence[float]], digits: int = 3) -> str:
+    """'IQM [low, high]' of :func:`iqm` (the IQM alone where there is no interval)."""
+    import math
+
+    point, low, high = iqm(strata)
+    return f"{point:.{digits}f}" if math.isnan(low) else f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
 Rate = tuple[float, float]
 """Steps per wall second and per CPU second."""
 

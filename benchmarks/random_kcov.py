@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, iqm_text, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 LAYOUTS, LAYOUT_SEED = 1000, 2026
@@ -102,7 +102,12 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-kcov"))
+    parser.add_argument("--report-only", action="store_true", help="write the table again from random_kcov.json")
     args = parser.parse_args()
+    if args.report_only:
+        saved_runs = json.loads((RESULTS / "random_kcov.json").read_text())
+        report(saved_runs["runs"], saved_runs["baselines"])
+        return
     jobs = [(str(path), seed, str(args.out)) for path in args.configs for seed in args.seeds]
     rows = run_jobs(
         train_one, jobs, args.workers, lambda r: f"{r['config']} seed {r['seed']}: {r['kept']['ratio']:.3f}"
@@ -120,28 +125,31 @@ def main() -> None:
 def report(rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> None:
     """Write ``random_kcov.md`` from the runs and the baselines (``random_kcov.json`` holds both)."""
     lines = [
-        "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | mean k-coverage | episodes | minutes (CPU) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| policy | seeds | k-coverage / oracle | k-coverage: IQM over seeds | layouts at the oracle's k-coverage | return "
+        "| mean k-coverage | episodes | minutes (CPU) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in sorted({r["config"] for r in rows}):
         mine = [r for r in rows if r["config"] == name]
         for which in ("kept", "last"):
             lines.append(
                 f"| {name}, {which} weights | {len(mine)} | {interval([r[which]['ratio'] for r in mine])} "
+                f"| {iqm_text([[r[which]['ratio'] for r in mine]]) if len(mine) > 2 else '-'} "
                 f"| {interval([r[which]['full'] for r in mine])} | {interval([r[which]['return'] for r in mine], 0)} "
                 f"| {interval([r[which]['mean_k'] for r in mine])} | {sum(r['episodes'] for r in mine) / len(mine):,.0f} "
                 f"| {sum(r['minutes'] for r in mine) / len(mine):.1f} ({sum(r['cpu_minutes'] for r in mine) / len(mine):.1f}) |"
             )
     for b in base:
         lines.append(
-            f"| {b['policy']} | - | {b['ratio']:.3f} | {b['full']:.3f} | {b['return']:.0f} | {b['mean_k']:.3f} | - | - |"
+            f"| {b['policy']} | - | {b['ratio']:.3f} | - | {b['full']:.3f} | {b['return']:.0f} | {b['mean_k']:.3f} | - | - |"
         )
     header = (
         "# paper-kcov on random layouts: one policy for any layout\n\n"
         f"Each run trains with a new random layout every episode up to its `train.minutes`, two processes at a "
         f"time on this 2-core machine (one torch thread each), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}) that training never draws. k-coverage / oracle: end-of-episode "
-        "k-coverage over the oracle's maximum for the layout; intervals are 95% t-intervals over seeds. Kept "
+        "k-coverage over the oracle's maximum for the layout; intervals are 95% t-intervals over seeds, and beside "
+        "them the interquartile mean over seeds with its 95% bootstrap interval (rliable's IQM; three seeds or more). Kept "
         "weights come from keep_best on the run's own validation layouts. Written by "
         "`python -m benchmarks.random_kcov`."
     )

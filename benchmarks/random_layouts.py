@@ -25,7 +25,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, interval, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, iqm_text, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RUNS = {
@@ -99,9 +99,15 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/random-layouts"))
     parser.add_argument("--plot-only", action="store_true", help="draw the figures again from random_layouts.json")
+    parser.add_argument(
+        "--report-only", action="store_true", help="write the table and figures again from random_layouts.json"
+    )
     args = parser.parse_args()
-    if args.plot_only:
-        _figures(json.loads((RESULTS / "random_layouts.json").read_text()))
+    if args.plot_only or args.report_only:
+        saved_rows = json.loads((RESULTS / "random_layouts.json").read_text())
+        if args.report_only:
+            report(saved_rows, args.minutes)
+        _figures(saved_rows)
         return
 
     jobs = [(name, args.minutes, args.episodes, str(args.out), seed) for name in args.only for seed in args.seeds]
@@ -121,9 +127,16 @@ def main() -> None:
     )
     rows = sorted([*kept, *rows], key=lambda r: (list(RUNS).index(r["name"]), r.get("seed", 0)))
     saved.write_text(json.dumps(rows))
+    report(rows, args.minutes)
+    _figures(rows)
+
+
+def report(rows: list[dict[str, Any]], minutes_cap: float) -> None:
+    """Write ``random_layouts.md`` from the runs (``random_layouts.json`` holds them)."""
     lines = [
-        "| run | name | seeds | training (mean per seed) | policy | score | mean | median | 5th pct. | layouts >= 0.99 |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| run | name | seeds | training (mean per seed) | policy | score | mean | mean: IQM over seeds | median "
+        "| 5th pct. | layouts >= 0.99 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in dict.fromkeys(str(r["name"]) for r in rows):
         mine = [r for r in rows if r["name"] == name]
@@ -132,6 +145,7 @@ def main() -> None:
         for label in ("learned", "scan in place", "random"):
             stats: list[Any] = [r[label] for r in mine]
             cells = [interval([x[key] for x in stats]) for key in ("mean", "median", "p5")]
+            cells.insert(1, iqm_text([[x["mean"] for x in stats]]) if len(stats) > 2 else "-")
             share = interval([100 * x["at_least_0.99"] for x in stats], 0)
             lines.append(
                 f"| {WHAT[name]} | {name} | {len(mine)} | {episodes:,.0f} episodes, {minutes:.1f} min | {label} "
@@ -139,13 +153,14 @@ def main() -> None:
             )
     header = (
         "# Random layouts: scored on held-out layouts\n\n"
-        f"Each run trains with a new random layout every episode for at most {args.minutes:g} minutes on this 2-core machine "
+        f"Each run trains with a new random layout every episode for at most {minutes_cap:g} minutes on this 2-core machine "
         "(one torch thread, two runs at a time; the 5-minute recipe for its own 5 minutes on both cores, one run "
         "at a time), or for a set number of episodes where the training column "
         f"says so (`--episodes`: the same run however loaded the machine is), then plays one greedy episode on each of {LAYOUTS} "
         f"held-out layouts (seed {LAYOUT_SEED}), layouts that training never draws. Score: the optimality score "
         "against each layout's exact optimum. A row with several seeds gives the mean over seeds of each "
-        "statistic, ± the half-width of its 95% Student-t interval. Configs in `examples/`. Written by "
+        "statistic, ± the half-width of its 95% Student-t interval, and the interquartile mean of the seeds' means "
+        "with its 95% bootstrap interval (rliable's IQM; three seeds or more). Configs in `examples/`. Written by "
         "`python -m benchmarks.random_layouts`."
     )
     write_report(
@@ -155,7 +170,6 @@ def main() -> None:
         ("run", "seed", "evaluation episode", "wall time s", "held-out score"),
         [(r["name"], r.get("seed", 0), int(e), f"{w:.0f}", f"{v:.3f}") for r in rows for e, w, v in r["curve"]],
     )
-    _figures(rows)
 
 
 def _figures(rows: list[dict[str, Any]]) -> None:

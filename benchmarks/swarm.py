@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS, interval, sized
+from benchmarks.common import RESULTS, interval, iqm_text, sized
 from benchmarks.team_sizes import recipe_of, zero_shot
 
 REPORT = RESULTS / "swarm.md"
@@ -175,8 +175,28 @@ def _row(record: dict[str, Any]) -> tuple[str, ...]:
         str(seeds) if seeds > 1 else "-",
         str(record["layouts"]),
         interval(record["ratios"]),
+        iqm_text([record["ratios"]]) if seeds > 2 else "-",
         interval(record["returns"], 0),
         f"{np.mean(record['seconds']):.3f}",
+    )
+
+
+def _over_the_ladder(records: list[dict[str, Any]]) -> str:
+    """Each recipe of three seeds or more: its k-coverage IQM over every rung it played (its largest count
+    of each), stratified by rung, with the stratified bootstrap interval."""
+    strata: dict[str, dict[int, tuple[int, list[float]]]] = {}
+    for r in records:
+        if len(r["ratios"]) > 2:  # two runs give an interval no wider than their span
+            mine = strata.setdefault(r["policy"], {})
+            if r["layouts"] > mine.get(r["n"], (0, []))[0]:
+                mine[r["n"]] = (r["layouts"], r["ratios"])
+    parts = [
+        f"{policy} {iqm_text([ratios for _, ratios in rungs.values()])} ({len(rungs)} rungs)"
+        for policy, rungs in strata.items()
+    ]
+    return (
+        "Over the ladder, the interquartile mean of k-coverage / oracle over every (seed, rung), runs resampled "
+        "within each rung (the stratified bootstrap of rliable, 95% percentile interval): " + "; ".join(parts) + "."
     )
 
 
@@ -193,13 +213,14 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
         + ", ".join(f"{n} UAVs: {' and '.join(map(str, c))}" for n, c in counts.items())
         + "; a count below a rung's first is a part played apart, such as the multi-start rows with the "
         "baselines beside them), the same for every policy on the same count. A recipe's "
-        "row is the mean over its seeds ± the half-width of the 95% Student-t interval. Decision seconds are "
+        "row is the mean over its seeds ± the half-width of the 95% Student-t interval, and beside it the "
+        "interquartile mean over the seeds with its 95% bootstrap interval (rliable's IQM; three seeds or more). Decision seconds are "
         "CPU-seconds per layout of the policy's own calls over the whole episode (the greedy baseline's integer "
         "program and the plan search included, the engine's steps not). Written by `python -m benchmarks.swarm RUN...`."
     )
     table = (
-        "| rung | policy | seeds | layouts | k-coverage / oracle | return | decision CPU-s per layout |\n"
-        "|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(_row(r)) + " |" for r in records)
+        "| rung | policy | seeds | layouts | k-coverage / oracle | k-coverage IQM | return | decision CPU-s per layout |\n"
+        "|---|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(_row(r)) + " |" for r in records)
     )
     curves: dict[str, list[tuple[int, float, float]]] = {}
     most = {}  # a policy played twice on a rung (on fewer layouts, beside another part) is drawn once
@@ -210,7 +231,7 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
             curves.setdefault(r["policy"], []).append(
                 (r["n"], float(np.mean(r["ratios"])), float(np.mean(r["returns"])) / r["scale"])
             )
-    REPORT.write_text(f"{header}\n\n{table}\n\n![the ladder](swarm.png)\n")
+    REPORT.write_text(f"{header}\n\n{_over_the_ladder(records)}\n\n{table}\n\n![the ladder](swarm.png)\n")
     CURVES.write_text(json.dumps(curves, indent=1) + "\n")
     plot(curves)
     print(f"wrote {REPORT} and {FIGURE}")

@@ -1,0 +1,28 @@
+import math
+
+import numpy as np
+import pytest
+from benchmarks.common import iqm, iqm_text
+
+
+def test_the_iqm_is_the_mean_of_the_middle_half_and_its_interval_holds_it():
+    scores = [0.2, 0.9, 0.5, 0.4, 0.7, 0.1, 0.8, 0.6]
+    point, low, high = iqm([scores])
+    assert point == pytest.approx(np.mean([0.4, 0.5, 0.6, 0.7]))
+    assert low <= point <= high and (low, high) != (point, point)
+    assert iqm([scores]) == (point, low, high)  # a fixed seed: the same interval every time
+
+
+def test_strata_are_resampled_apart_so_a_constant_task_adds_no_width():
+    varied = [0.5, 0.7, 0.9, 0.6, 0.8]
+    _, low_alone, high_alone = iqm([varied])
+    point, low, high = iqm([varied, [1.0] * 5])
+    assert point == pytest.approx(np.mean(sorted(varied + [1.0] * 5)[2:8]))
+    assert high - low < high_alone - low_alone  # the constant stratum never moves
+    assert iqm([varied, [1.0]])[0] == pytest.approx(np.mean(sorted([*varied, 1.0])[1:5]))
+
+
+def test_one_score_has_no_interval():
+    point, low, high = iqm([[0.97]])
+    assert point == 0.97 and math.isnan(low) and math.isnan(high)
+    assert iqm_text([[0.97]]) == "0.970" and iqm_text([[1.0, 1.0]]) == "1.000 [1.000, 1.000]"
