@@ -15,6 +15,10 @@ both sides. Runs:
 - ``SB3 DQN, RL Zoo settings``: the same with RL Zoo's tuned DQN settings for CartPole-v1 (a small
   discrete task like ours: 2.3e-3, batch 64, 128 gradient steps every 256 steps, target update every
   10, exploration over 16% of its 50,000 steps to 0.04, a [256, 256] MLP): SB3 at its strongest.
+- ``SB3 PPO, RL Zoo settings``: Stable-Baselines3's PPO with RL Zoo's tuned CartPole-v1 settings (8
+  environments, 32 steps each per rollout, 20 epochs of batches of 256, GAE 0.8, gamma 0.98, learning
+  rate and clip range falling linearly from 1e-3 and 0.2 over 100,000 steps). Four variants of it
+  (``PPO_RUNS``) were tried on seeds 0-4; the table keeps the zoo's, which none beat there.
 
 Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3`` for the SB3 rows.
 
@@ -101,27 +105,54 @@ SB3: dict[str, dict[str, Any]] = {
     },
 }
 """Stable-Baselines3's settings per runner (RL Zoo's hyperparams/dqn.yml, CartPole-v1, for the tuned one)."""
-SB3_STEPS = {"SB3 DQN, RL Zoo settings": 50_000}
+PPO_ZOO: dict[str, Any] = {
+    "n_envs": 8,
+    "n_steps": 32,
+    "batch_size": 256,
+    "gae_lambda": 0.8,
+    "gamma": 0.98,
+    "n_epochs": 20,
+    "ent_coef": 0.0,
+    "learning_rate": ("linear", 1e-3),
+    "clip_range": ("linear", 0.2),
+}
+"""RL Zoo's tuned PPO settings for CartPole-v1 (hyperparams/ppo.yml, 100,000 steps); ("linear", x) falls
+from x to 0 over the run, as the zoo's ``lin_x``."""
+PPO_RUNS: dict[str, dict[str, Any]] = {
+    "SB3 PPO, RL Zoo settings": PPO_ZOO,
+    "SB3 PPO, entropy 0.01": {**PPO_ZOO, "ent_coef": 0.01},
+    "SB3 PPO, entropy 0.05": {**PPO_ZOO, "ent_coef": 0.05},
+    "SB3 PPO, gamma 0.99, GAE 0.95": {**PPO_ZOO, "gamma": 0.99, "gae_lambda": 0.95},
+    "SB3 PPO, lr 3e-3": {**PPO_ZOO, "learning_rate": ("linear", 3e-3)},
+}
+"""Stable-Baselines3's PPO per runner: RL Zoo's CartPole-v1 settings, and the variants the tuning sweep
+tried on seeds 0-4 (``--runners`` picks them; ``scripts/tune_paper_single.py`` does not run them)."""
+SB3_STEPS = {"SB3 DQN, RL Zoo settings": 50_000, **dict.fromkeys(PPO_RUNS, 100_000)}
 """Runs whose schedule is set by their own step budget (RL Zoo's n_timesteps) rather than --sb3-steps."""
+DEFAULT_RUNNERS = ["dqtcp default", "dqtcp throughput", "SB3 DQN", "SB3 DQN, RL Zoo settings", "SB3 PPO, RL Zoo settings"]
 
 
 def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     import gymnasium as gym
     import torch
-    from stable_baselines3 import DQN
+    from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
 
     import dqtcp
     from dqtcp.judge import oracle
     from dqtcp.world.engine import optimality_score
 
     name, seed, cap = job
-    settings = SB3[name]
+    settings = dict(SB3.get(name) or PPO_RUNS[name])
     cap = SB3_STEPS.get(name, cap)
     torch.set_num_threads(1)
     scenario = dqtcp.preset("paper-single")
     optimum = oracle.optimal_return(scenario)
-    env = gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v1", scenario=scenario), lambda r: 0.01 * r)
+
+    def scaled() -> gym.Env[Any, Any]:
+        return gym.wrappers.TransformReward(gym.make("dqtcp/TargetCoverage-v1", scenario=scenario), lambda r: 0.01 * r)
+
     probe = gym.make("dqtcp/TargetCoverage-v1", scenario=scenario)
     marks: dict[float, tuple[float, float, float]] = {}
     clock = Stopwatch()
@@ -144,17 +175,28 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
             self.last_score = score
             return score < 0.99
 
-    model = DQN("MlpPolicy", env, seed=seed, verbose=0, **settings)
+    if name in PPO_RUNS:
+        n_envs = settings.pop("n_envs")
+        for key in ("learning_rate", "clip_range"):
+            _, start = settings[key]
+            settings[key] = lambda left, start=start: left * start  # SB3 passes the share of the run left
+        model: Any = PPO("MlpPolicy", make_vec_env(scaled, n_envs=n_envs, seed=seed), seed=seed, verbose=0, **settings)
+    else:
+        model = DQN("MlpPolicy", scaled(), seed=seed, verbose=0, **settings)
     probe_cb = Probe()
     model.learn(total_timesteps=cap, callback=probe_cb)
     wall = clock.wall
     steps = model.num_timesteps
-    learned = max(0, steps - settings["learning_starts"])
+    if name in PPO_RUNS:
+        rollout = model.n_steps * model.n_envs
+        grads = steps // rollout * model.n_epochs * -(-rollout // model.batch_size)
+    else:
+        grads = max(0, steps - settings["learning_starts"]) // settings["train_freq"] * settings["gradient_steps"]
     return {
         "runner": name,
         "seed": seed,
         "env_sps": steps / wall,
-        "grad_sps": learned // settings["train_freq"] * settings["gradient_steps"] / wall,
+        "grad_sps": grads / wall,
         **_marks(marks),
         "final": getattr(probe_cb, "last_score", float("nan")),
         "wall": wall,
@@ -171,7 +213,7 @@ def _marks(marks: dict[float, tuple[float, float, float]]) -> dict[str, float | 
 
 
 def one_run(job: tuple[str, int, int]) -> dict[str, object]:
-    return sb3(job) if job[0] in SB3 else ours(job)
+    return sb3(job) if job[0] in SB3 or job[0] in PPO_RUNS else ours(job)
 
 
 def _against_tuned(rows: list[dict[str, object]]) -> str:
@@ -218,7 +260,7 @@ def main() -> None:
     p.add_argument("--sb3-steps", type=int, default=100_000, help="cap of each SB3 run in environment steps")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPORT)
-    p.add_argument("--runners", nargs="+", choices=[*OURS, *SB3], default=[*OURS, *SB3], metavar="RUNNER")
+    p.add_argument("--runners", nargs="+", choices=[*OURS, *SB3, *PPO_RUNS], default=DEFAULT_RUNNERS, metavar="RUNNER")
     args = p.parse_args()
     runners = args.runners
     # Interleaved, seed by seed, so that a change in the machine's load falls on every runner alike.
