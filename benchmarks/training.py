@@ -18,7 +18,8 @@ both sides. Runs:
 - ``SB3 PPO, RL Zoo settings``: Stable-Baselines3's PPO with RL Zoo's tuned CartPole-v1 settings (8
   environments, 32 steps each per rollout, 20 epochs of batches of 256, GAE 0.8, gamma 0.98, learning
   rate and clip range falling linearly from 1e-3 and 0.2 over 100,000 steps). Four variants of it
-  (``PPO_RUNS``) were tried on seeds 0-4; the table keeps the zoo's, which none beat there.
+  (``PPO_RUNS``: entropy 0.01 and 0.05, gamma 0.99 with GAE 0.95, a learning rate of 3e-3) were tried
+  on seeds 0-4 (``results/ppo_tuning.md``): none reached 0.99 there, so the table keeps the zoo's.
 
 Writes ``benchmarks/results/training.md``. Needs ``pip install stable-baselines3`` for the SB3 rows.
 
@@ -129,7 +130,13 @@ PPO_RUNS: dict[str, dict[str, Any]] = {
 tried on seeds 0-4 (``--runners`` picks them; ``scripts/tune_paper_single.py`` does not run them)."""
 SB3_STEPS = {"SB3 DQN, RL Zoo settings": 50_000, **dict.fromkeys(PPO_RUNS, 100_000)}
 """Runs whose schedule is set by their own step budget (RL Zoo's n_timesteps) rather than --sb3-steps."""
-DEFAULT_RUNNERS = ["dqtcp default", "dqtcp throughput", "SB3 DQN", "SB3 DQN, RL Zoo settings", "SB3 PPO, RL Zoo settings"]
+DEFAULT_RUNNERS = [
+    "dqtcp default",
+    "dqtcp throughput",
+    "SB3 DQN",
+    "SB3 DQN, RL Zoo settings",
+    "SB3 PPO, RL Zoo settings",
+]
 
 
 def sb3(job: tuple[str, int, int]) -> dict[str, object]:
@@ -286,10 +293,11 @@ def main() -> None:
             f"| {_median([r['episodes_95'] for r in rs])} | {_median([r['episodes_99'] for r in rs])} "
             f"| {_median([r['seconds_95'] for r in rs])} | {_median([r['seconds_99'] for r in rs])} "
             f"| {_median([r['cpu_99'] for r in rs])} "
-            f"| {statistics.mean(float(r['final']) for r in rs):.3f} | {sps / sb3_sps:.1f}x |"  # type: ignore[arg-type]
+            f"| {statistics.mean(float(r['final']) for r in rs):.3f} "  # type: ignore[arg-type]
+            f"| {'-' if math.isnan(sb3_sps) else f'{sps / sb3_sps:.1f}x'} |"
         )
     header = (
-        "# Training on paper-single: dqtcp against Stable-Baselines3 DQN\n\n"
+        "# Training on paper-single: dqtcp against Stable-Baselines3 DQN and PPO\n\n"
         f"Seeds {', '.join(map(str, args.seeds))} per runner (dqtcp's recipe and RL Zoo's settings were tuned on "
         "other seeds: dqtcp's on 0-9 by `scripts/tune_paper_single.py`), "
         f"{args.workers} run(s) at once, one torch thread each; runs stop at an optimality "
@@ -297,7 +305,10 @@ def main() -> None:
         f"Total {clock.wall:.0f} s, "
         f"the runners interleaved seed by seed; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
         "when it ended. "
-        f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}`. "
+        f"Command: `python -m benchmarks.training --workers {args.workers} --seeds {' '.join(map(str, args.seeds))}"
+        + ("" if runners == DEFAULT_RUNNERS else " --runners " + " ".join(f'"{r}"' for r in runners))
+        + ("" if args.out == REPORT else f" --out {args.out}")
+        + "`. "
         "The env reports the step limit as terminated (time left is observed), so SB3 does not bootstrap "
         "there, as dqtcp does not.\n\n" + _against_tuned(rows)
     )
