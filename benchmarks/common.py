@@ -78,23 +78,17 @@ def iqm(strata: Sequence[Sequence[float]], resamples: int = 10_000, seed: int = 
 
     groups = [np.asarray(g, dtype=np.float64) for g in strata if len(g)]
     point = float(stats.trim_mean(np.concatenate(groups), 0.25))
-    if sum(len(g) for g in groups) < 2 or all(len(g) < 2 for g in groups):
+    varied = [g for g in groups if len(g) > 1]  # a stratum of one run is the same in every resample
+    if not varied:
         return point, float("nan"), float("nan")
-
-    def statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
-        return np.asarray(stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis))
-
-    varied = [g for g in groups if len(g) > 1]
     fixed = np.concatenate([g for g in groups if len(g) == 1] or [np.empty(0)])
 
-    def with_fixed(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
-        if not fixed.size:
-            return statistic(*samples, axis=axis)
-        shape = (*samples[0].shape[:-1], fixed.size)
-        return statistic(*samples, np.broadcast_to(fixed, shape), axis=axis)
+    def statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        every = (*samples, np.broadcast_to(fixed, (*samples[0].shape[:-1], fixed.size)))
+        return np.asarray(stats.trim_mean(np.concatenate(every, axis=axis), 0.25, axis=axis))
 
     found = stats.bootstrap(
-        varied, with_fixed, n_resamples=resamples, method="percentile", vectorized=True, rng=np.random.default_rng(seed)
+        varied, statistic, n_resamples=resamples, method="percentile", vectorized=True, rng=np.random.default_rng(seed)
     )
     return point, float(found.confidence_interval.low), float(found.confidence_interval.high)
 

@@ -92,7 +92,8 @@ class Parts:
     """Exclusive CPU seconds of wrapped methods: time in a wrapped call that another wrapped call spent
     counts for the inner one only."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.process_time) -> None:
+        self.clock = clock
         self.seconds: dict[str, float] = {}
         self._stack: list[float] = []
 
@@ -107,12 +108,12 @@ class Parts:
 
     @contextmanager
     def _timing(self, part: str) -> Iterator[None]:
-        start = time.process_time()
+        start = self.clock()
         self._stack.append(0.0)
         try:
             yield
         finally:
-            spent = time.process_time() - start
+            spent = self.clock() - start
             nested = self._stack.pop()
             self.seconds[part] = self.seconds.get(part, 0.0) + spent - nested
             if self._stack:

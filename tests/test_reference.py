@@ -128,26 +128,25 @@ def test_the_plain_reference_env_observes_and_rewards_as_the_engines_env(layout)
 
 
 def test_swarm_engine_times_parts_exclusively_and_measures_a_rung():
-    import time
-
     from benchmarks import swarm_engine
+
+    now = [0.0]
 
     class Work:
         def outer(self):
+            now[0] += 1.0
             self.inner()
-            _spin(0.02)
+            now[0] += 2.0
 
         def inner(self):
-            _spin(0.04)
+            now[0] += 4.0
 
-    parts = swarm_engine.Parts()
+    parts = swarm_engine.Parts(clock=lambda: now[0])
     parts.wrap(Work, "outer", "outer")
     parts.wrap(Work, "inner", "inner")
-    start = time.process_time()
     Work().outer()
-    total = time.process_time() - start
-    assert parts.seconds["inner"] >= 0.04 and 0.02 <= parts.seconds["outer"] < 0.04
-    assert parts.seconds["inner"] + parts.seconds["outer"] == pytest.approx(total, abs=0.005)
+    Work().inner()
+    assert parts.seconds == {"outer": 3.0, "inner": 8.0}  # the inner call's time counted once, for inner
     row = swarm_engine.engine_case(8, 4, 8, 0.01)
     assert row["rate"] > 0 and 0 < row["step_share"] < 1 and row["obs_size"] == 2 + 2 * 7 + 4 * 8 + 1
 
@@ -160,11 +159,3 @@ def test_swarm_engine_trains_a_rung_in_a_child_and_shares_add_up():
     assert row["episodes"] == 256 and row["decisions"] > 0
     shares = [row[f"share {p}"] for p in swarm_engine.PARTS]
     assert all(s > 0 for s in shares) and sum(shares) <= 1
-
-
-def _spin(seconds):
-    import time
-
-    end = time.process_time() + seconds
-    while time.process_time() < end:
-        pass

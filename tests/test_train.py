@@ -162,13 +162,14 @@ def test_the_fast_paths_change_no_number_of_a_run(preset, monkeypatch):
     world of one, slices for large batches, sort-based blocking) and with none gives the same evaluations
     and weights, bit for bit (equal weights: the same transitions were learned from). The fused Adam step
     is torch's fused Adam bit for bit (tests/test_optimizer.py); the fallback for a torch without its
-    kernels rounds differently (1e-6 here), so it is no fast path to toggle."""
+    kernels rounds differently (2e-6 here), so it is no fast path to toggle."""
     from dqtcp.world import kernels, table
 
     cfg = config.build(
         preset=preset,
         overrides=["train.episodes=48", "train.eval_every=16", "train.learning_starts=200", "train.teacher=none"],
     )
+    assert table.tabulates(cfg.scenario) == (preset == "paper-single")  # its greedy evaluations read tables
     runs = []
     for fast in (True, False):
         monkeypatch.setattr(table, "TABLE_ENTRIES", table.TABLE_ENTRIES if fast else 0)
@@ -182,8 +183,8 @@ def test_the_fast_paths_change_no_number_of_a_run(preset, monkeypatch):
 
     assert quick_run.episodes == plain_run.episodes and played(quick_run) == played(plain_run)
     quick_state, plain_state = quick_run.learner.state_dict(), plain_run.learner.state_dict()
-    flat = [(k, v) for k, v in _tensors(quick_state)]
-    assert flat and flat == [(k, v) for k, v in _tensors(plain_state)]
+    flat = list(_tensors(quick_state))
+    assert flat and flat == list(_tensors(plain_state))
 
 
 def _tensors(state, prefix=""):

@@ -36,6 +36,11 @@ def episode_end(result: engine.StepResult) -> tuple[NDArray[np.bool_], NDArray[n
     return result.terminated | result.truncated, np.zeros_like(result.truncated)
 
 
+def episode_end_of(result: engine.StepResult, index: int = 0) -> tuple[bool, bool]:
+    """:func:`episode_end` for environment ``index`` alone, without building its two (B,) arrays."""
+    return result.ended(index), False
+
+
 def step_info(world: engine.World, result: engine.StepResult | None, index: int = 0) -> dict[str, Any]:
     """What every step reports about environment ``index`` of ``world``, so users can see the world."""
     degree = world.degree[index].copy()
@@ -175,8 +180,8 @@ class TargetCoverageEnv(gym.Env[NDArray[np.float32], np.int64]):
         info = step_info(self._world, result)
         if self.render_mode == "human":
             self.render()
-        # episode_end's rule for one environment (any end is a termination), without its two (B,) arrays
-        return obs, float(result.reward[0]), result.ended(), False, info
+        terminated, truncated = episode_end_of(result)
+        return obs, float(result.reward[0]), terminated, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         return self._render(self._world, self._last)

@@ -337,8 +337,10 @@ class World:
         instead of some ninety, the running sums updated element by element."""
         key = (int(self.uav_pos[0, 0, 0]) + self.scenario.width * int(self.uav_pos[0, 0, 1])) * N_ACTIONS + action
         at = slice(key, key + 1)
-        reward, agent_reward, energy, kcov, cov1, blocked, terminated = table.row(key)
         floats, flags = table.floats[at].copy(), table.flags[at].copy()
+        reward, agent_reward, energy = floats[0].tolist()
+        _, blocked, terminated, _ = flags[0].tolist()
+        kcov, cov1 = table.shares[key].tolist()
         self.uav_pos = table.uav_pos[at].copy()
         self.degree = table.degree[at].copy()
         self.t[0] += 1

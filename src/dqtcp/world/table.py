@@ -56,16 +56,9 @@ class Transitions:
     flags: BoolArray
     """(E, 4) whether it sensed, was blocked, ended the episode by full coverage, and was lost."""
     shares: FloatArray
-    """(E, 2) the k-coverage and 1-coverage after the step, as shares of the targets."""
-
-    def row(self, key: int) -> tuple[float, float, float, float, float, bool, bool]:
-        """Entry ``key`` as Python numbers: team reward, own reward, energy, k-coverage, 1-coverage, blocked,
-        terminated. Read per step, not listed per table: a random layout's table is read some 30 times of
-        its W H N_ACTIONS entries, and listing them all cost a third of building it."""
-        reward, own, energy = self.floats[key].tolist()
-        kcov, cov1 = self.shares[key].tolist()
-        _, blocked, terminated, _ = self.flags[key].tolist()
-        return reward, own, energy, kcov, cov1, blocked, terminated
+    """(E, 2) the k-coverage and 1-coverage after the step, as shares of the targets. A step reads its entry
+    as Python numbers from these arrays; listing every entry as numbers when the table is built cost a third
+    of the build, and a random layout's table is read only some 30 times of its W H N_ACTIONS entries."""
 
     @property
     def batch(self) -> int:
