@@ -85,8 +85,19 @@ def main() -> None:
         type=int,
         help="play only the recipes, each decoding this many plans per layout (the best flown), as its own rows",
     )
+    parser.add_argument(
+        "--searched-only",
+        action="store_true",
+        help="play only the rows the plan search decides (the recipes with agent.plan_search, the untrained networks)",
+    )
     parser.add_argument("--part", type=Path, help="write this run's rungs to a JSON file, for --combine, and no table")
-    parser.add_argument("--combine", type=Path, nargs="+", help="write the table and figure from --part files")
+    parser.add_argument(
+        "--combine",
+        type=Path,
+        nargs="+",
+        help="write the table and figure from --part files (a later file's row replaces an earlier one's of the "
+        "same rung, policy and layout count)",
+    )
     parser.add_argument("--plot-only", action="store_true", help=f"draw {FIGURE.name} again from {CURVES.name}")
     args = parser.parse_args()
     if args.plot_only:
@@ -94,7 +105,7 @@ def main() -> None:
         return
     if args.combine:
         parts = [json.loads(path.read_text()) for path in args.combine]
-        write([r for part in parts for r in part["records"]], parts[0]["seed"])
+        write(combined(parts), parts[0]["seed"])
         return
     import torch
 
@@ -122,14 +133,17 @@ def main() -> None:
                     zero_shot(run, sc, plan_samples=args.plan_samples) for run in runs
                 ]
                 continue
+            searched = any(load_config(run).agent.plan_search for run in runs)
+            if args.searched_only and not searched:
+                continue
             policies[name] = [zero_shot(run, sc) for run in runs]
-            if any(load_config(run).agent.plan_search for run in runs):  # what the search adds
+            if searched and not args.searched_only:  # what the search adds
                 policies[f"{name}, plan alone"] = [zero_shot(run, sc, plan_search=False) for run in runs]
         if args.untrained:  # what the learning adds: the same search from an untrained network's plans
             policies["plan search, untrained network"] = [untrained(sc, s) for s in range(1, args.untrained + 1)]
         step = PlacementPolicy(sc, "k_coverage")  # solves each layout's placement program once for both
         planned = PlacementPolicy(sc, "k_coverage", pilot="planned", placements=step.placements)
-        if not args.plan_samples:
+        if not args.plan_samples and not args.searched_only:
             policies["greedy placement, step pilot"] = [step]
             policies["greedy placement, planned pilot"] = [planned]
             policies["scan in place"] = [ScanInPlacePolicy()]
@@ -165,6 +179,16 @@ def main() -> None:
         print(f"wrote {args.part}")
         return
     write(records, args.seed)
+
+
+def combined(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records of several parts, in order, a later record replacing an earlier one of the same rung,
+    policy and layout count (where it stood)."""
+    records: dict[tuple[int, str, int], dict[str, Any]] = {}
+    for part in parts:
+        for r in part["records"]:
+            records[(r["n"], r["policy"], r["layouts"])] = r
+    return list(records.values())
 
 
 def _row(record: dict[str, Any]) -> tuple[str, ...]:

@@ -26,3 +26,15 @@ def test_one_score_has_no_interval():
     point, low, high = iqm([[0.97]])
     assert point == 0.97 and math.isnan(low) and math.isnan(high)
     assert iqm_text([[0.97]]) == "0.970" and iqm_text([[1.0, 1.0]]) == "1.000 [1.000, 1.000]"
+
+
+def test_swarm_parts_combine_with_a_later_row_replacing_an_earlier_one_where_it_stood():
+    from benchmarks import swarm
+
+    def record(n: int, policy: str, ratio: float) -> dict:
+        return {"n": n, "policy": policy, "layouts": 200, "ratios": [ratio]}
+
+    old = {"records": [record(4, "learned", 0.9), record(4, "greedy", 1.0), record(8, "learned", 0.8)]}
+    new = {"records": [record(4, "learned", 1.0), record(8, "untrained", 0.7)]}
+    rows = [(r["n"], r["policy"], r["ratios"][0]) for r in swarm.combined([old, new])]
+    assert rows == [(4, "learned", 1.0), (4, "greedy", 1.0), (8, "learned", 0.8), (8, "untrained", 0.7)]

@@ -71,3 +71,22 @@ def test_an_assign_policy_with_search_k_covers_at_least_what_it_does_without() -
     best = [max_k_covered(sc, t) for t in layouts]
     assert all(a >= b for a, b in zip(after, before))
     assert sum(after) >= 0.9 * sum(best) > sum(before)  # most of the gap to the maximum closed
+
+
+def test_the_weighted_search_reaches_the_maximum_where_single_and_completion_moves_stop_short() -> None:
+    # 16 UAVs, k = 3: completing a target takes three UAVs, and every single move loses what it gains.
+    sc = Scenario(n_uavs=16, k=3, n_targets=30, width=40, height=40, max_steps=60, layout="random", objective="k_coverage")
+    planner = Planner(sc)
+    rng = np.random.default_rng(3)
+    short = 0
+    for targets in heldout.heldout_layouts(sc, 6, seed=11):
+        cells, covers, _ = planner.plan_cells(targets, np.array(sc.start_cells))
+        start = rng.choice(len(cells), size=sc.n_uavs, replace=False)
+        distance = planner._distances(cells)
+        best = max_k_covered(sc, targets)
+        without = rating(covers, improve(covers, distance, start, sc, breakout=0), sc)[0]
+        plan = improve(covers, distance, start, sc)
+        assert len(set(plan.tolist())) == sc.n_uavs
+        assert rating(covers, plan, sc)[0] == best
+        short += without < best
+    assert short >= 3  # the layouts are ones where the moves before it stop short

@@ -183,7 +183,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--plan-search",
         action=argparse.BooleanOptionalAction,
-        help="finish an assign run's plans by local search, one UAV at a time (default: the run's agent.plan_search)",
+        help="finish an assign run's plans by local search (default: the run's agent.plan_search)",
     )
     p.add_argument(
         "--episodes",

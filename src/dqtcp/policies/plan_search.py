@@ -10,8 +10,19 @@ sweep over the UAVs moves none), and, for a target short of k, as many UAVs as i
 cover it, taken from where they are missed least, followed by a climb (which escapes the plateaus
 where no single move completes a target).
 
+Then a weighted search, the breakout method of constraint satisfaction (Morris, 1993) as SAT solvers
+weight clauses: every target carries a weight, and each UAV in turn moves to the free cell that adds
+most to a weighted count in which a target's i-th UAV (i < k) counts 3^i times its weight, so that
+completing a target pays more than starting one. After every sweep the targets still short of k gain
+weight and every weight decays toward 1, so the targets the plan keeps missing pull UAVs until one is
+completed or another is given up: the way off the plateaus where every single move loses as much as
+it gains, and where k = 3 needs three UAVs to move for one target to count. The best plan by the
+rating is kept; a walk that finds none better for ``STALE`` sweeps goes back to it. It stops after
+``BREAKOUT`` sweeps, a work limit (the same plan on any machine), or as soon as every target that enough
+cells cover is k-covered. A last climb polishes the best plan's reward and travel.
+
 It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
-search repairs what one UAV alone can repair. Its cost grows with UAVs x cells x targets per sweep.
+search repairs it. Its cost grows with UAVs x cells x targets per sweep.
 """
 
 from __future__ import annotations
@@ -29,6 +40,15 @@ SIDEWAYS = 2
 """Rounds of k-completion moves that may end on a plan that k-covers as many targets as the best, when
 no move k-covers more: a walk along the plateau, from which the next round may climb (the best plan
 seen is what the search returns)."""
+
+BREAKOUT = 1000
+"""Sweeps of the weighted search, a work limit (tuned on layouts of seed 7, not the benchmarks' 2026)."""
+
+STALE = 30
+"""Sweeps of the weighted search without a better plan before it goes back to the best one."""
+
+DECAY = 0.8
+"""Each sweep, every target's weight above 1 keeps this share: a weight stays below 1 + 1 / (1 - DECAY)."""
 
 
 def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scenario) -> tuple[int, float, int]:
@@ -48,46 +68,23 @@ def improve(
     scenario: Scenario,
     sweeps: int = SWEEPS,
     sideways: int = SIDEWAYS,
+    breakout: int = BREAKOUT,
 ) -> NDArray[np.int64]:
     """The plan ``chosen`` (n,) (each UAV's cell, an index into the rows of ``covers`` (C, m)) after
     local search: hill climbing by single moves, then rounds of k-completion moves, each followed by a
     climb: for each target short of k, as many UAVs as it lacks onto cells that cover it (those whose
     leaving costs least). A round keeps every move that rates better; a round that finds none may take
     its best move that k-covers as many targets as the best plan (``sideways`` such rounds at most).
+    Then ``breakout`` sweeps of the weighted search, and a last climb.
     ``distance`` (n, C) holds each UAV's steps to each cell, the last key of the rating."""
     plan = np.asarray(chosen, dtype=np.int64).copy()
     if len(plan) == 0 or covers.shape[1] == 0:
         return plan
     search = _Search(covers, distance, scenario)
-    plan = search.climb(plan, sweeps)
-    best_plan, best = plan, search.merit(plan)
-    current, seen = best, {_key(plan)}
-    while True:
-        improved, level = False, None
-        degree = search.cover_int[plan].sum(0)
-        for target in np.argsort(-degree, kind="stable"):
-            if degree[target] >= scenario.k:
-                continue
-            tried = search.complete(plan, int(target))
-            if tried is None:
-                continue
-            tried = search.climb(tried, sweeps)
-            merit = search.merit(tried)
-            if _better(merit, current):
-                plan, current, improved = tried, merit, True
-                degree = search.cover_int[plan].sum(0)
-            elif merit[0] == current[0] and _key(tried) not in seen and (level is None or _better(merit, level[0])):
-                level = (merit, tried)
-        if _better(current, best):
-            best_plan, best = plan, current
-        if improved:
-            seen.add(_key(plan))
-            continue
-        if level is None or sideways <= 0:
-            return best_plan
-        sideways -= 1
-        current, plan = level
-        seen.add(_key(plan))
+    plan = search.completed(search.climb(plan, sweeps), sweeps, sideways)
+    if breakout > 0:
+        plan = search.climb(search.breakout(plan, breakout), sweeps)
+    return plan
 
 
 def _key(plan: NDArray[np.int64]) -> bytes:
@@ -140,6 +137,74 @@ class _Search:
             if len(rows) == 1:
                 break
         return int(rows[0])
+
+    def completed(self, plan: NDArray[np.int64], sweeps: int, sideways: int) -> NDArray[np.int64]:
+        """``plan`` after rounds of k-completion moves, each followed by a climb (see :func:`improve`)."""
+        best_plan, best = plan, self.merit(plan)
+        current, seen = best, {_key(plan)}
+        while True:
+            improved, level = False, None
+            degree = self.cover_int[plan].sum(0)
+            for target in np.argsort(-degree, kind="stable"):
+                if degree[target] >= self.k:
+                    continue
+                tried = self.complete(plan, int(target))
+                if tried is None:
+                    continue
+                tried = self.climb(tried, sweeps)
+                merit = self.merit(tried)
+                if _better(merit, current):
+                    plan, current, improved = tried, merit, True
+                    degree = self.cover_int[plan].sum(0)
+                elif merit[0] == current[0] and _key(tried) not in seen and (level is None or _better(merit, level[0])):
+                    level = (merit, tried)
+            if _better(current, best):
+                best_plan, best = plan, current
+            if improved:
+                seen.add(_key(plan))
+                continue
+            if level is None or sideways <= 0:
+                return best_plan
+            sideways -= 1
+            current, plan = level
+            seen.add(_key(plan))
+
+    def breakout(self, plan: NDArray[np.int64], sweeps: int) -> NDArray[np.int64]:
+        """The best plan by the rating that ``sweeps`` sweeps of the weighted search meet from ``plan``."""
+        k, n = self.k, len(plan)
+        counted = 3.0 ** np.arange(k + 1)
+        counted[k] = 0.0  # what a target's next UAV adds, by the UAVs it has (a (k+1)-th adds nothing)
+        weight = np.ones(self.covers.shape[1])
+        coverable = int((self.cover_int.sum(0) >= k).sum())
+        plan = plan.copy()
+        degree = self.cover_int[plan].sum(0)
+        best_plan, best = plan.copy(), self.merit(plan)
+        stale = 0
+        for _ in range(sweeps):
+            if best[0] >= coverable:
+                break
+            for i in range(n):
+                here = int(plan[i])
+                without = degree - self.cover_int[here]
+                value = self.cover_float @ (weight * counted[np.minimum(without, k)])
+                own = value[here]
+                value[plan] = -np.inf
+                top = value.max()
+                if top <= own + 1e-9 * max(1.0, abs(top)):
+                    continue
+                rows = np.flatnonzero(value >= top - 1e-9 * max(1.0, abs(top)))
+                plan[i] = rows[np.argmin(self.distance[i, rows])]
+                degree = without + self.cover_int[plan[i]]
+            merit = self.merit(plan)
+            stale += 1
+            if _better(merit, best):
+                best_plan, best, stale = plan.copy(), merit, 0
+            elif stale >= STALE:
+                plan, stale = best_plan.copy(), 0
+                degree = self.cover_int[plan].sum(0)
+            weight[degree < k] += 1.0
+            weight = 1.0 + (weight - 1.0) * DECAY
+        return best_plan
 
     def climb(self, plan: NDArray[np.int64], sweeps: int) -> NDArray[np.int64]:
         """Single moves, each UAV in turn to the free cell that rates best, until a sweep moves none."""
