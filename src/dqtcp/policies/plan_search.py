@@ -18,8 +18,8 @@ weight and every weight decays toward 1, so the targets the plan keeps missing p
 completed or another is given up: the way off the plateaus where every single move loses as much as
 it gains, and where k = 3 needs three UAVs to move for one target to count. The best plan by the
 rating is kept; a walk that finds none better for ``STALE`` sweeps goes back to it. It stops after
-``BREAKOUT`` sweeps, a work limit (the same plan on any machine), or as soon as every target that enough
-cells cover is k-covered. A last climb polishes the best plan's reward and travel.
+``PER_UAV`` sweeps per UAV (``BREAKOUT`` at most), a work limit (the same plan on any machine), or as soon
+as every target that enough cells cover is k-covered. A last climb polishes the best plan's reward and travel.
 
 It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
 search repairs it. Its cost grows with UAVs x cells x targets per sweep.
@@ -42,7 +42,12 @@ no move k-covers more: a walk along the plateau, from which the next round may c
 seen is what the search returns)."""
 
 BREAKOUT = 1000
-"""Sweeps of the weighted search, a work limit (tuned on layouts of seed 7, not the benchmarks' 2026)."""
+"""Most sweeps of the weighted search, a work limit (tuned on layouts of seed 7, not the benchmarks' 2026)."""
+
+PER_UAV = 32
+"""Sweeps of the weighted search per UAV, below ``BREAKOUT``: a sweep moves each UAV once at most, so a
+larger team needs more of them. On layouts of seed 7 the last better plan came at sweep 1 with 8 UAVs,
+21 with 12, 120 with 16, 280 with 24 and 863 with 32."""
 
 STALE = 30
 """Sweeps of the weighted search without a better plan before it goes back to the best one."""
@@ -68,20 +73,22 @@ def improve(
     scenario: Scenario,
     sweeps: int = SWEEPS,
     sideways: int = SIDEWAYS,
-    breakout: int = BREAKOUT,
+    breakout: int | None = None,
 ) -> NDArray[np.int64]:
     """The plan ``chosen`` (n,) (each UAV's cell, an index into the rows of ``covers`` (C, m)) after
     local search: hill climbing by single moves, then rounds of k-completion moves, each followed by a
     climb: for each target short of k, as many UAVs as it lacks onto cells that cover it (those whose
     leaving costs least). A round keeps every move that rates better; a round that finds none may take
     its best move that k-covers as many targets as the best plan (``sideways`` such rounds at most).
-    Then ``breakout`` sweeps of the weighted search, and a last climb.
+    Then ``breakout`` sweeps of the weighted search (default ``PER_UAV`` per UAV, ``BREAKOUT`` at most;
+    0 = none), and a last climb.
     ``distance`` (n, C) holds each UAV's steps to each cell, the last key of the rating."""
     plan = np.asarray(chosen, dtype=np.int64).copy()
     if len(plan) == 0 or covers.shape[1] == 0:
         return plan
     search = _Search(covers, distance, scenario)
     plan = search.completed(search.climb(plan, sweeps), sweeps, sideways)
+    breakout = min(BREAKOUT, PER_UAV * len(plan)) if breakout is None else breakout
     if breakout > 0:
         plan = search.climb(search.breakout(plan, breakout), sweeps)
     return plan
