@@ -75,7 +75,9 @@ def test_an_assign_policy_with_search_k_covers_at_least_what_it_does_without() -
 
 def test_the_weighted_search_reaches_the_maximum_where_single_and_completion_moves_stop_short() -> None:
     # 16 UAVs, k = 3: completing a target takes three UAVs, and every single move loses what it gains.
-    sc = Scenario(n_uavs=16, k=3, n_targets=30, width=40, height=40, max_steps=60, layout="random", objective="k_coverage")
+    sc = Scenario(
+        n_uavs=16, k=3, n_targets=30, width=40, height=40, max_steps=60, layout="random", objective="k_coverage"
+    )
     planner = Planner(sc)
     rng = np.random.default_rng(3)
     short = 0
