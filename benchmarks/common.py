@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
@@ -60,8 +61,6 @@ def write_report(
 
 def interval(values: Sequence[float], digits: int = 3) -> str:
     """'mean ± half-width of its 95% Student-t interval' over seeds (the mean alone for one value)."""
-    import math
-
     from dqtcp.world.metrics import mean_interval
 
     mean, half = mean_interval(values)
@@ -95,8 +94,6 @@ def iqm(strata: Sequence[Sequence[float]], resamples: int = 10_000, seed: int = 
 
 def iqm_text(strata: Sequence[Sequence[float]], digits: int = 3) -> str:
     """'IQM [low, high]' of :func:`iqm` (the IQM alone where there is no interval)."""
-    import math
-
     point, low, high = iqm(strata)
     return f"{point:.{digits}f}" if math.isnan(low) else f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 

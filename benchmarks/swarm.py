@@ -235,8 +235,8 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
         "# Swarms: the ladder from 4 to 64 UAVs\n\n"
         f"Held-out layouts of each rung (seed {seed}; "
         + ", ".join(f"{n} UAVs: {' and '.join(map(str, c))}" for n, c in counts.items())
-        + "; a count below a rung's first is a part played apart, such as the multi-start rows with the "
-        "baselines beside them), the same for every policy on the same count. A recipe's "
+        + "; a second count on a rung is a part played apart, such as multi-start rows with the baselines "
+        "beside them), the same for every policy on the same count. A recipe's "
         "row is the mean over its seeds ± the half-width of the 95% Student-t interval, and beside it the "
         "interquartile mean over the seeds with its 95% bootstrap interval (rliable's IQM; three seeds or more). Decision seconds are "
         "CPU-seconds per layout of the policy's own calls over the whole episode (the greedy baseline's integer "

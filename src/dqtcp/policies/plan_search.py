@@ -140,7 +140,7 @@ class _Search:
         for key in keys:
             values = key[rows]
             top = values.max()
-            rows = rows[values >= top - 1e-9 * max(1.0, abs(top))]
+            rows = rows[values >= top - _slack(top)]
             if len(rows) == 1:
                 break
         return int(rows[0])
@@ -197,9 +197,9 @@ class _Search:
                 own = value[here]
                 value[plan] = -np.inf
                 top = value.max()
-                if top <= own + 1e-9 * max(1.0, abs(top)):
+                if top <= own + _slack(top):
                     continue
-                rows = np.flatnonzero(value >= top - 1e-9 * max(1.0, abs(top)))
+                rows = np.flatnonzero(value >= top - _slack(top))
                 plan[i] = rows[np.argmin(self.distance[i, rows])]
                 degree = without + self.cover_int[plan[i]]
             merit = self.merit(plan)
@@ -274,6 +274,11 @@ def _gains(scenario: Scenario, m: int) -> tuple[NDArray[np.float64], NDArray[np.
 def _better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     """Whether rating ``a`` beats ``b``, reward compared with a tolerance for float sums."""
     for x, y in zip(a, b):
-        if abs(x - y) > 1e-9 * max(1.0, abs(x), abs(y)):
+        if abs(x - y) > _slack(x, y):
             return x > y
     return False
+
+
+def _slack(*values: float) -> float:
+    """How far apart two float sums of the same terms may lie and still count as equal."""
+    return 1e-9 * max(1.0, *(abs(v) for v in values))
