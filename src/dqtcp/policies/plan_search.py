@@ -19,7 +19,14 @@ completed or another is given up: the way off the plateaus where every single mo
 it gains, and where k = 3 needs three UAVs to move for one target to count. The best plan by the
 rating is kept; a walk that finds none better for ``STALE`` sweeps goes back to it. It stops after
 ``PER_UAV`` sweeps per UAV (``BREAKOUT`` at most), a work limit (the same plan on any machine), or as soon
-as every target that enough cells cover is k-covered. A last climb polishes the best plan's reward and travel.
+as every target that enough cells cover is k-covered. Rounds of k-completion moves and a climb polish the best
+plan's reward and travel.
+
+Last, kicks (iterated local search): ``KICKED`` UAVs drawn at random move onto free cells, drawn at
+random, that cover a target still short of k, and the search runs again from there, a short weighted
+search included; a kicked plan is kept only where it rates better. A weighted walk is deterministic and
+can circle: on layouts of seed 7 with 12 UAVs, twenty thousand sweeps stop where one kick goes on.
+The draws are seeded, so a plan is the same on any machine.
 
 It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
 search repairs it. Its cost grows with UAVs x cells x targets per sweep.
@@ -55,6 +62,16 @@ STALE = 30
 DECAY = 0.8
 """Each sweep, every target's weight above 1 keeps this share: a weight stays below 1 + 1 / (1 - DECAY)."""
 
+KICKS = 320
+"""The kicks' work limit: n UAVs get ``KICKS // n`` kicks (at least one), since a kick costs more the larger
+the team. On layouts of seed 7 with 32 UAVs, every better count came by the tenth kick."""
+
+KICKED = 3
+"""UAVs a kick moves: as many as a target lacks at k = 3 (two did worse on seed 7)."""
+
+KICK_SWEEPS = 2
+"""Sweeps per UAV of the weighted search after a kick."""
+
 
 def rating(covers: NDArray[np.bool_], chosen: NDArray[np.int64], scenario: Scenario) -> tuple[int, float, int]:
     """A plan's rating without travel: targets k-covered, reward per step, progress."""
@@ -74,6 +91,7 @@ def improve(
     sweeps: int = SWEEPS,
     sideways: int = SIDEWAYS,
     breakout: int | None = None,
+    kicks: int | None = None,
 ) -> NDArray[np.int64]:
     """The plan ``chosen`` (n,) (each UAV's cell, an index into the rows of ``covers`` (C, m)) after
     local search: hill climbing by single moves, then rounds of k-completion moves, each followed by a
@@ -81,16 +99,18 @@ def improve(
     leaving costs least). A round keeps every move that rates better; a round that finds none may take
     its best move that k-covers as many targets as the best plan (``sideways`` such rounds at most).
     Then ``breakout`` sweeps of the weighted search (default ``PER_UAV`` per UAV, ``BREAKOUT`` at most;
-    0 = none), and a last climb.
+    0 = none and no kicks), polished by completion rounds and climbs, and ``kicks`` kicks (default
+    ``KICKS // n``; 0 = none).
     ``distance`` (n, C) holds each UAV's steps to each cell, the last key of the rating."""
     plan = np.asarray(chosen, dtype=np.int64).copy()
     if len(plan) == 0 or covers.shape[1] == 0:
         return plan
-    search = _Search(covers, distance, scenario)
-    plan = search.completed(search.climb(plan, sweeps), sweeps, sideways)
+    search = _Search(covers, distance, scenario, sweeps, sideways)
+    plan = search.completed(search.climb(plan))
     breakout = min(BREAKOUT, PER_UAV * len(plan)) if breakout is None else breakout
     if breakout > 0:
-        plan = search.climb(search.breakout(plan, breakout), sweeps)
+        kicks = max(1, KICKS // len(plan)) if kicks is None else kicks
+        plan = search.kicked(search.polished(search.breakout(plan, breakout)), kicks)
     return plan
 
 
@@ -107,8 +127,16 @@ class _Search:
     none, and progress where it had fewer than k. So one product (C, m) x (m, 3) rates every cell.
     """
 
-    def __init__(self, covers: NDArray[np.bool_], distance: NDArray[np.int64], scenario: Scenario) -> None:
+    def __init__(
+        self,
+        covers: NDArray[np.bool_],
+        distance: NDArray[np.int64],
+        scenario: Scenario,
+        sweeps: int = SWEEPS,
+        sideways: int = SIDEWAYS,
+    ) -> None:
         self.covers, self.distance, self.scenario, self.k = covers, distance, scenario, scenario.k
+        self.sweeps, self.sideways = sweeps, sideways
         from scipy import sparse  # here, not at import: every learner imports this module, few search
 
         self.cover_int = covers.astype(np.int16)
@@ -145,8 +173,9 @@ class _Search:
                 break
         return int(rows[0])
 
-    def completed(self, plan: NDArray[np.int64], sweeps: int, sideways: int) -> NDArray[np.int64]:
+    def completed(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
         """``plan`` after rounds of k-completion moves, each followed by a climb (see :func:`improve`)."""
+        sideways = self.sideways
         best_plan, best = plan, self.merit(plan)
         current, seen = best, {_key(plan)}
         while True:
@@ -158,7 +187,7 @@ class _Search:
                 tried = self.complete(plan, int(target))
                 if tried is None:
                     continue
-                tried = self.climb(tried, sweeps)
+                tried = self.climb(tried)
                 merit = self.merit(tried)
                 if _better(merit, current):
                     plan, current, improved = tried, merit, True
@@ -213,13 +242,39 @@ class _Search:
             weight = 1.0 + (weight - 1.0) * DECAY
         return best_plan
 
-    def climb(self, plan: NDArray[np.int64], sweeps: int) -> NDArray[np.int64]:
+    def polished(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
+        """``plan`` after a climb, rounds of k-completion moves and a climb: a weighted walk's best plan
+        is the best it met by the rating, not a local optimum of it."""
+        return self.climb(self.completed(self.climb(plan)))
+
+    def kicked(self, plan: NDArray[np.int64], kicks: int) -> NDArray[np.int64]:
+        """The best plan by the rating that ``kicks`` kicks from ``plan`` reach (see :func:`improve`)."""
+        rng = np.random.default_rng(0)
+        coverable = self.cover_int.sum(0) >= self.k
+        best, n = self.merit(plan), len(plan)
+        for _ in range(kicks):
+            short = np.flatnonzero((self.cover_int[plan].sum(0) < self.k) & coverable)
+            if len(short) == 0:
+                break
+            free = np.setdiff1d(np.flatnonzero(self.covers[:, rng.choice(short)]), plan)
+            movers = rng.choice(n, size=min(KICKED, n), replace=False)
+            if len(free) < len(movers):
+                continue
+            tried = plan.copy()
+            tried[movers] = rng.choice(free, size=len(movers), replace=False)
+            tried = self.climb(self.breakout(self.polished(tried), KICK_SWEEPS * n))
+            merit = self.merit(tried)
+            if _better(merit, best):
+                plan, best = tried, merit
+        return plan
+
+    def climb(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
         """Single moves, each UAV in turn to the free cell that rates best, until a sweep moves none."""
         plan = plan.copy()
         degree = self.cover_int[plan].sum(0)
         free = np.ones(len(self.covers), dtype=bool)
         free[plan] = False
-        for _ in range(sweeps):
+        for _ in range(self.sweeps):
             moved = False
             for i in range(len(plan)):
                 here = int(plan[i])
