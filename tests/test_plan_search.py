@@ -92,3 +92,26 @@ def test_the_weighted_search_reaches_the_maximum_where_single_and_completion_mov
         assert rating(covers, plan, sc)[0] == best
         short += without < best
     assert short >= 3  # the layouts are ones where the moves before it stop short
+
+
+@pytest.mark.parametrize("seed, layout", [(22, 3), (27, 11)])
+def test_kicks_reach_the_maximum_where_the_weighted_search_circles(seed: int, layout: int) -> None:
+    # 12 UAVs, k = 3 on 15 targets: the maximum needs most UAVs to watch three targets at once, and the
+    # deterministic walk settles one target short; a kick moves three UAVs and lets the search go on.
+    sc = Scenario(
+        n_uavs=12, k=3, n_targets=15, width=32, height=32, max_steps=50, layout="random", objective="k_coverage"
+    )
+    planner = Planner(sc)
+    rng = np.random.default_rng(3)
+    for e, targets in enumerate(heldout.heldout_layouts(sc, 20, seed=seed)[: layout + 1]):
+        cells, covers, _ = planner.plan_cells(targets, np.array(sc.start_cells))
+        start = rng.choice(len(cells), size=sc.n_uavs, replace=False)  # the same draws as the layouts before
+        if e < layout:
+            continue
+        distance = planner._distances(cells)
+        best = max_k_covered(sc, targets)
+        unkicked = improve(covers, distance, start, sc, kicks=0)
+        kicked = improve(covers, distance, start, sc)
+        assert rating(covers, unkicked, sc)[0] < best == rating(covers, kicked, sc)[0]
+        assert len(set(kicked.tolist())) == sc.n_uavs
+        assert np.array_equal(kicked, improve(covers, distance, start, sc))  # seeded: the same plan again

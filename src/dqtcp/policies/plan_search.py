@@ -24,7 +24,8 @@ plan's reward and travel.
 
 Last, kicks (iterated local search): ``KICKED`` UAVs drawn at random move onto free cells, drawn at
 random, that cover a target still short of k, and the search runs again from there, a short weighted
-search included; a kicked plan is kept only where it rates better. A weighted walk is deterministic and
+search included; a kicked plan is kept only where it rates better. The kicks stop after
+``KICK_PATIENCE`` in a row find nothing better, or after ``KICKS // n``. A weighted walk is deterministic and
 can circle: on layouts of seed 7 with 12 UAVs, twenty thousand sweeps stop where one kick goes on.
 The draws are seeded, so a plan is the same on any machine.
 
@@ -65,6 +66,10 @@ DECAY = 0.8
 KICKS = 320
 """The kicks' work limit: n UAVs get ``KICKS // n`` kicks (at least one), since a kick costs more the larger
 the team. On layouts of seed 7 with 32 UAVs, every better count came by the tenth kick."""
+
+KICK_PATIENCE = 10
+"""Kicks in a row without a better plan after which the kicks stop: a small team gets many kicks, and
+where its plan is already the best, all of them would be spent for nothing."""
 
 KICKED = 3
 """UAVs a kick moves: as many as a target lacks at k = 3 (two did worse on seed 7)."""
@@ -252,7 +257,11 @@ class _Search:
         rng = np.random.default_rng(0)
         coverable = self.cover_int.sum(0) >= self.k
         best, n = self.merit(plan), len(plan)
+        idle = 0
         for _ in range(kicks):
+            if idle >= KICK_PATIENCE:
+                break
+            idle += 1
             short = np.flatnonzero((self.cover_int[plan].sum(0) < self.k) & coverable)
             if len(short) == 0:
                 break
@@ -265,7 +274,7 @@ class _Search:
             tried = self.climb(self.breakout(self.polished(tried), KICK_SWEEPS * n))
             merit = self.merit(tried)
             if _better(merit, best):
-                plan, best = tried, merit
+                plan, best, idle = tried, merit, 0
         return plan
 
     def climb(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
