@@ -67,9 +67,10 @@ KICKS = 320
 """The kicks' work limit: n UAVs get ``KICKS // n`` kicks (at least one), since a kick costs more the larger
 the team. On layouts of seed 7 with 32 UAVs, every better count came by the tenth kick."""
 
-KICK_PATIENCE = 10
+KICK_PATIENCE = 15
 """Kicks in a row without a better plan after which the kicks stop: a small team gets many kicks, and
-where its plan is already the best, all of them would be spent for nothing."""
+where its plan is already the best, all of them would be spent for nothing. Ten stopped one 12-UAV
+layout of the tests (seed 22) a kick short of its maximum."""
 
 KICKED = 3
 """UAVs a kick moves: as many as a target lacks at k = 3 (two did worse on seed 7)."""
