@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from dqtcp.errors import ConfigError
-from dqtcp.judge import team_oracle
+from dqtcp.judge import heldout, team_oracle
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.oracle import best_placement
 from dqtcp.judge.oracle_policy import OraclePolicy
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum, reachable_k_covered
 from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
+from dqtcp.policies.placement import max_k_covered
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
 
@@ -227,3 +228,21 @@ def test_optima_are_kept_on_disk_where_any_machine_would_give_them_again(tmp_pat
     monkeypatch.setenv(optima_cache.ENV, "off")
     optima_cache.kept(sc, targets, "episode:reward", 5000, solve)
     assert len(solved) == 6 and optima_cache.folder() is None
+
+
+def test_the_most_k_coverable_targets_of_a_layout_are_kept_on_disk(tmp_path, monkeypatch):
+    from dqtcp.judge import evaluate, optima_cache
+
+    monkeypatch.setenv(optima_cache.ENV, str(tmp_path))
+    sc = Scenario(n_uavs=4, k=2, n_targets=5, width=20, height=20, layout="random", objective="k_coverage")
+    targets = heldout.heldout_layouts(sc, 1, seed=4)[0]
+    best = max_k_covered(sc, targets)
+    assert optima_cache.kept_count(sc, targets, "max_k_covered", lambda: best) == best
+    assert optima_cache.kept_count(sc, targets, "max_k_covered", lambda: pytest.fail("solved again")) == best
+    (entry,) = (tmp_path / "optima").glob("*.json")
+    entry.write_text("{not json")
+    assert optima_cache.kept_count(sc, targets, "max_k_covered", lambda: best + 1) == best + 1  # solved again
+    entry.unlink()
+    evaluate._k_max.cache_clear()
+    assert evaluate._k_max(sc, targets.tobytes()) == best / sc.n_targets
+    assert len(list((tmp_path / "optima").glob("*.json"))) == 1  # the judge keeps what it solved

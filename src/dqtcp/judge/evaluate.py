@@ -204,8 +204,10 @@ def _optimal_return(scenario: Scenario, layout: bytes) -> float:
 
 @functools.lru_cache(maxsize=4096)
 def _k_max(scenario: Scenario, layout: bytes) -> float:
-    """The largest k-coverable fraction of a layout, kept like the optimum."""
-    return oracle.max_k_covered(scenario, _layout(scenario, layout)) / max(1, scenario.n_targets)
+    """The largest k-coverable fraction of a layout, kept (in memory and on disk) like the optimum."""
+    targets = _layout(scenario, layout)
+    count = optima_cache.kept_count(scenario, targets, "max_k_covered", lambda: oracle.max_k_covered(scenario, targets))
+    return count / max(1, scenario.n_targets)
 
 
 @functools.lru_cache(maxsize=1024)

@@ -13,6 +13,7 @@ import json
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,25 +52,52 @@ def kept(
 ) -> TeamPlan:
     """The kept answer of ``program`` on ``layout``, or ``solve()``'s, kept where any machine would
     give it again."""
-    where = folder()
-    if where is None:
+    path = _path(scenario, layout, program, node_limit)
+    if path is None:
         return solve()
-    path = where / "optima" / f"{key(scenario, layout, program, node_limit)}.json"
     found = _read(path)
     if found is not None:
-        return found
+        try:
+            return TeamPlan.from_dict(found)
+        except (ValueError, KeyError, TypeError):
+            pass
     plan = solve()
     if plan.stopped_by in KEPT:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write(path, json.dumps(plan.to_dict()).encode())
-        except OSError:  # a read-only home or a full disk: the answer stands, unkept
-            pass
+        _write(path, plan.to_dict())
     return plan
 
 
-def _read(path: Path) -> TeamPlan | None:
+def kept_count(scenario: Scenario, layout: NDArray[np.int64], program: str, solve: Callable[[], int]) -> int:
+    """The kept answer of ``program``, an exact count with no limit (so any machine gives it again), on
+    ``layout``, or ``solve()``'s, kept: the most targets a team can k-cover takes 13 s a layout at 64 UAVs."""
+    path = _path(scenario, layout, program, 0)
+    if path is None:
+        return solve()
+    found = _read(path)
+    if found is not None and isinstance(found.get("count"), int):
+        return int(found["count"])
+    count = int(solve())
+    _write(path, {"count": count})
+    return count
+
+
+def _path(scenario: Scenario, layout: NDArray[np.int64], program: str, node_limit: int) -> Path | None:
+    where = folder()
+    return None if where is None else where / "optima" / f"{key(scenario, layout, program, node_limit)}.json"
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    """An entry's data, or None where it is missing or cannot be read (then it is solved again)."""
     try:
-        return TeamPlan.from_dict(json.loads(read_bytes(path, ENTRY_LIMIT)))
-    except (FileRefused, OSError, ValueError, KeyError, TypeError):
+        found = json.loads(read_bytes(path, ENTRY_LIMIT))
+    except (FileRefused, OSError, ValueError):
         return None
+    return found if isinstance(found, dict) else None
+
+
+def _write(path: Path, data: dict[str, Any]) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, json.dumps(data).encode())
+    except OSError:  # a read-only home or a full disk: the answer stands, unkept
+        pass
