@@ -108,7 +108,8 @@ class AgentConfig:
         "assign learner's greedy play: finish each decoded plan by local search, one UAV at a time moving to the "
         "free cell that k-covers more (then earns more per step, then reaches more of k, then flies less), with the "
         "UAVs on their cells at once, then as many UAVs as a target lacks, then a weighted search that draws UAVs "
-        "to the targets the plan keeps missing (a work limit of sweeps); training is unchanged",
+        "to the targets the plan keeps missing, then seeded kicks that move three UAVs and search again (work limits, "
+        "so the same plan on any machine); training is unchanged",
     )
     demo_margin: float = setting(
         0.1,
