@@ -261,6 +261,11 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
     print(f"wrote {REPORT} and {FIGURE}")
 
 
+def _learned(label: str) -> bool:
+    """Whether a curve is a learned policy with its plan search: the rows the ladder is about."""
+    return label.endswith("(zero-shot)") and "plan alone" not in label
+
+
 def plot(curves: dict[str, Any]) -> None:
     import matplotlib
 
@@ -271,7 +276,11 @@ def plot(curves: dict[str, Any]) -> None:
     colours = plt.get_cmap("tab10")
     for i, (label, points) in enumerate(curves.items()):
         ns, ratios, returns = zip(*points)
-        style = {"marker": "osD^v<>PX*"[i % 10], "color": colours(i % 10)}
+        style: dict[str, Any] = {"marker": "osD^v<>PX*"[i % 10], "color": colours(i % 10)}
+        if _learned(label):  # on top, where the baselines reach the same score
+            style.update(linewidth=2.4, markersize=8, zorder=3)
+        else:
+            style.update(linewidth=1.2, markersize=5, linestyle="--", zorder=2)
         left.plot(ns, ratios, label=label, **style)
         right.plot(ns, returns, label=label, **style)
     left.set(xlabel="UAVs n", ylabel="k-coverage / oracle maximum", title="(a) k-coverage at the episode's end")

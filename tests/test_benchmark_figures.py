@@ -85,3 +85,6 @@ def test_the_swarm_ladder_has_both_scores_against_n_and_a_legend_below(drawn):
     assert len({str(line.get_color()) for line in left.lines}) == len(curves)
     fig.canvas.draw()
     assert fig.legends[0].get_window_extent().y1 <= left.get_window_extent().y0  # under the panels
+    learned = [line for line in left.lines if swarm._learned(str(line.get_label()))]
+    others = [line for line in left.lines if line not in learned]
+    assert learned and min(line.get_zorder() for line in learned) > max(line.get_zorder() for line in others)
