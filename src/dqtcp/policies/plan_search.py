@@ -26,7 +26,8 @@ Last, kicks (iterated local search): ``KICKED`` UAVs drawn at random move onto f
 random, that cover a target still short of k, and the search runs again from there, a short weighted
 search included; a kicked plan is kept only where it rates better. The kicks stop after
 ``KICK_PATIENCE`` in a row find nothing better, or after ``KICKS // n``. A weighted walk is deterministic and
-can circle: on layouts of seed 7 with 12 UAVs, twenty thousand sweeps stop where one kick goes on.
+can circle: on two 12-UAV layouts of seed 7, twenty thousand sweeps stop a target short, where the kicks
+reach the maximum.
 The draws are seeded, so a plan is the same on any machine.
 
 It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
@@ -146,6 +147,7 @@ class _Search:
         from scipy import sparse  # here, not at import: every learner imports this module, few search
 
         self.cover_int = covers.astype(np.int16)
+        self.coverable = self.cover_int.sum(0) >= self.k  # (m,) the targets enough cells cover to k-cover
         self.cover_float = sparse.csr_array(covers.astype(np.float64))  # a cell covers a few targets of many
         self.gains = _gains(scenario, covers.shape[1])
 
@@ -217,7 +219,7 @@ class _Search:
         counted = 3.0 ** np.arange(k + 1)
         counted[k] = 0.0  # what a target's next UAV adds, by the UAVs it has (a (k+1)-th adds nothing)
         weight = np.ones(self.covers.shape[1])
-        coverable = int((self.cover_int.sum(0) >= k).sum())
+        coverable = int(self.coverable.sum())
         plan = plan.copy()
         degree = self.cover_int[plan].sum(0)
         best_plan, best = plan.copy(), self.merit(plan)
@@ -256,14 +258,13 @@ class _Search:
     def kicked(self, plan: NDArray[np.int64], kicks: int) -> NDArray[np.int64]:
         """The best plan by the rating that ``kicks`` kicks from ``plan`` reach (see :func:`improve`)."""
         rng = np.random.default_rng(0)
-        coverable = self.cover_int.sum(0) >= self.k
         best, n = self.merit(plan), len(plan)
         idle = 0
         for _ in range(kicks):
             if idle >= KICK_PATIENCE:
                 break
             idle += 1
-            short = np.flatnonzero((self.cover_int[plan].sum(0) < self.k) & coverable)
+            short = np.flatnonzero((self.cover_int[plan].sum(0) < self.k) & self.coverable)
             if len(short) == 0:
                 break
             free = np.setdiff1d(np.flatnonzero(self.covers[:, rng.choice(short)]), plan)
