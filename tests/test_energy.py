@@ -128,6 +128,19 @@ def test_the_greedy_baseline_goes_home_to_recharge_and_loses_no_uav(name):
     assert world.ep_kcov_sum[0] / sc.max_steps > 0.2
 
 
+def test_a_landed_uav_tops_up_only_what_the_rest_of_the_episode_costs():
+    # Staying landed until full left each UAV of energy-kcov 37-43 units it never used, and the team
+    # away from its targets two steps longer.
+    sc = preset("energy-kcov")
+    world = engine.World(sc, batch=1)
+    policy = PlacementPolicy(sc, objective="k_coverage")
+    for _ in range(sc.max_steps):
+        world.step(policy.act(observe(world)))
+    assert not world.lost.any()
+    assert world.battery.max() < sc.recharge, world.battery
+    assert world.ep_kcov_sum[0] / sc.max_steps > 0.83
+
+
 def test_the_paper_presets_have_no_energy_model_and_energy_is_still_measured():
     for name in ("paper-single", "paper-kcov"):
         assert not preset(name).energy and preset(name).no_fly_mask is None

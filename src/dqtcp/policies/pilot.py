@@ -39,8 +39,9 @@ class StepPilot:
     once there; when every shortening step is held by another UAV, it takes the shortest way around the
     UAVs already parked on their goals, and of two UAVs head-on the later one steps aside. Around no-fly
     zones it only takes steps that shorten its path. With batteries it flies back to the nearest charging
-    cell when what is left would barely bring it home, and stays landed there until full. Large teams can
-    block each other for good (see :class:`PlannedPilot`)."""
+    cell when what is left would barely bring it home, and stays landed there until it holds what the rest
+    of the episode can cost, or is full. Large teams can block each other for good (see
+    :class:`PlannedPilot`)."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
@@ -53,7 +54,7 @@ class StepPilot:
         own = world.uav_pos
         placed = goals
         if sc.energy:
-            goals = self._recharge(goals, own, world.battery)
+            goals, landed = self._recharge(goals, own, world.battery, world.t)
         homing = (goals != placed).any(-1)
         delta = goals - own
         actions = np.full(own.shape[:2], engine.SCAN, dtype=np.int64)
@@ -82,35 +83,50 @@ class StepPilot:
             if free:  # claimed: a later UAV will not move into it too (both moves would be blocked)
                 held.add((b, *(own[b, i] + engine.MOVES[free[0]]).tolist()))
         if sc.energy:
-            home = engine.charger_mask(sc)[own[..., 0], own[..., 1]] & (goals == own).all(-1)
-            actions[home & (world.battery < sc.battery)] = engine.STAY
+            actions[landed] = engine.STAY
         return actions
 
     def _recharge(
-        self, goals: NDArray[np.int64], own: NDArray[np.int64], battery: NDArray[np.float64]
-    ) -> NDArray[np.int64]:
-        """Goals with a charger put in for UAVs that must recharge (or are recharging): the nearest
-        charger that no other UAV holds or heads for, lowest battery first."""
+        self,
+        goals: NDArray[np.int64],
+        own: NDArray[np.int64],
+        battery: NDArray[np.float64],
+        t: NDArray[np.int64],
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Goals with a charger put in for UAVs that must recharge, and which UAVs stay landed.
+
+        A UAV flies home when what is left would barely bring it back and would not last the episode; it
+        takes the nearest charger that no other UAV holds or heads for, lowest battery first. A landed UAV
+        stays until it holds what the rest of the episode can cost, or is full: a UAV that tops up only
+        that much is back over its targets sooner than one that waits to be full."""
         sc = self.scenario
         out = goals.copy()
-        margin = (2 + sc.n_uavs) * max(sc.cost_move, sc.cost_stay, sc.cost_scan)
+        landed = np.zeros(own.shape[:2], dtype=bool)
+        step_cost = max(sc.cost_move, sc.cost_stay, sc.cost_scan)
+        margin = (2 + sc.n_uavs) * step_cost
         on_charger = engine.charger_mask(sc)[own[..., 0], own[..., 1]]
         for b in range(own.shape[0]):
-            home = [self._nearest_charger(own[b, i], ())[1] for i in range(sc.n_uavs)]
-            need = [
-                i
-                for i in range(sc.n_uavs)
-                if (on_charger[b, i] and battery[b, i] < sc.battery) or battery[b, i] <= home[i] * sc.cost_move + margin
-            ]
+            to_end = (sc.max_steps - int(t[b])) * step_cost  # a battery emptied at the last step still loses its UAV
+            need = []
+            for i in range(sc.n_uavs):
+                if on_charger[b, i]:
+                    if battery[b, i] < sc.battery and battery[b, i] <= to_end:
+                        need.append(i)
+                elif (
+                    battery[b, i] <= to_end
+                    and battery[b, i] <= self._nearest_charger(own[b, i], ())[1] * sc.cost_move + margin
+                ):
+                    need.append(i)
             taken = {(int(x), int(y)) for i, (x, y) in enumerate(own[b]) if i not in need or on_charger[b, i]}
             for i in need:
                 if on_charger[b, i]:
                     out[b, i] = own[b, i]  # recharging where it is
+                    landed[b, i] = True
             for i in sorted((i for i in need if not on_charger[b, i]), key=lambda i: battery[b, i]):
                 charger, _ = self._nearest_charger(own[b, i], taken)
                 out[b, i] = charger
                 taken.add((int(charger[0]), int(charger[1])))
-        return out
+        return out, landed
 
     def _nearest_charger(
         self, cell: NDArray[np.int64], taken: Collection[tuple[int, int]]
