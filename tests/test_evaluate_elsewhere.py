@@ -59,6 +59,13 @@ def test_a_run_plays_another_team_size_zero_shot(assign_run, capsys, tmp_path):
     assert searched["k_coverage_ratio"]["mean"] > 0.9
 
 
+def test_a_run_plays_a_preset_with_batteries_and_its_pilot_recharges(assign_run, capsys):
+    report = evaluate_json(capsys, str(assign_run), "--preset", "energy-kcov", "--episodes", "1", "--plan-search")
+    assert report["scenario"]["max_steps"] == 120  # the preset's, not the run's 30
+    assert report["uavs_lost"] == 0 and report["energy"] > 0
+    assert report["mean_k_coverage"] > 0.5  # every UAV flies home once in 120 steps and comes back
+
+
 def test_baselines_are_scored_by_name_on_any_scenario(capsys, tmp_path):
     base = ["--preset", "paper-kcov", "--set", "objective=k_coverage", "--layouts", "heldout", "--count", "8"]
     scores = {
@@ -85,6 +92,7 @@ def test_baselines_are_scored_by_name_on_any_scenario(capsys, tmp_path):
         (["--pilot", "planned"], "is for the assign learner's plans"),
         (["--plan-search"], "is for the assign learner's plans"),
         (["--policy", "scan"], "brings its own policy"),
+        (["--preset", "paper-single"], "cannot play this scenario"),
         (["--set", "k=9"], "config key 'k'"),
     ],
 )

@@ -168,7 +168,7 @@ def parser() -> argparse.ArgumentParser:
         p,
         "change the scenario, e.g. n_uavs=32 (repeatable): a run's weights play it unchanged; a grid of another "
         "size moves a centred base to its centre, and new target counts or grids draw random layouts",
-        base="with --policy: ",
+        base="the scenario to play, in place of a run's own: ",
     )
     p.add_argument(
         "--pilot",
@@ -466,10 +466,12 @@ def _evaluated(args: argparse.Namespace) -> tuple[Any, Any, bool]:
         from dqtcp.learn.train import load_learner
         from dqtcp.rundir.runs import load_config
 
-        if args.policy is not None or args.preset or args.config:
-            raise DqtcpError("a run folder brings its own policy and scenario; drop --policy, --preset and --config")
+        if args.policy is not None:
+            raise DqtcpError("a run folder brings its own policy; drop --policy")
         trained = load_config(args.run)
-        scenario = config_mod.scenario_with(trained.scenario, args.overrides, random_layouts)
+        elsewhere = args.preset is not None or args.config is not None
+        base = config_mod.load(args.config, preset=args.preset).scenario if elsewhere else trained.scenario
+        scenario = config_mod.scenario_with(base, args.overrides, random_layouts)
         for flag, value in (
             ("--pilot", args.pilot),
             ("--plan-samples", args.plan_samples),
@@ -580,6 +582,11 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         f"largest fraction of targets {sc.k}-covered at once: {most['k_fraction']:.0%} ({most['k_covered']} of {sc.n_targets}){unproven}"
     )
     print(f"no episode can return more than {report['return_bound']:g} ({sc.max_steps} steps at the best placement)")
+    if "return_bound_reach" in report:
+        print(
+            f"nor more than {report['return_bound_reach']:g}, the way out included (each step at the best "
+            "placement of the cells the team can reach by then)"
+        )
     if "episode" in report:
         best, most_end = report["episode"], report["episode_k_coverage"]
         limit = {"nodes": "the node limit", "time": "the time cap", "solver": "the solver"}.get(best["stopped_by"], "")
