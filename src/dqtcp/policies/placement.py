@@ -156,6 +156,8 @@ def best_placement(
     objective: str = "reward",
     time_limit: float | None = None,
     useful_only: bool = False,
+    allowed: NDArray[np.bool_] | None = None,
+    node_limit: int | None = None,
 ) -> Placement:
     """The exact best static placement of the scenario's n UAVs, by an integer program (HiGHS).
 
@@ -169,6 +171,11 @@ def best_placement(
     on 200 targets of a 40 x 40 grid need minutes to prove. ``useful_only`` solves over
     :func:`useful_cells` alone (monotone rewards): the same optimum, sooner, though a tie may then
     land on other cells than the full program's, which the greedy baseline's paths follow.
+
+    ``allowed`` (C,), over :func:`cover_matrix`'s cells, is where UAVs may sense from (the others cover
+    nothing): the cells a team can reach by some step, for a bound on that step. ``node_limit`` caps the
+    branch-and-bound nodes, a work limit that gives the same answer on any machine; a program it stops
+    answers as one stopped by ``time_limit`` does.
     """
     from scipy import sparse
     from scipy.optimize import Bounds, LinearConstraint, milp
@@ -178,6 +185,8 @@ def best_placement(
     started = time.perf_counter()
     layout = _placement_layout(scenario, targets)
     cells, covers = cover_matrix(scenario, layout)
+    if allowed is not None:
+        covers = covers & allowed[:, None]
     n, k, m = scenario.n_uavs, scenario.k, len(layout)
     reduced = useful_only and rewards_grow_with_coverage(scenario)
     cand = useful_cells(covers, n) if reduced else np.flatnonzero(covers.any(1))
@@ -218,6 +227,8 @@ def best_placement(
     options: dict[str, object] = {"disp": False}
     if time_limit is not None:  # the whole call's budget: building the program counts too
         options["time_limit"] = max(0.05, float(time_limit) - (time.perf_counter() - started) - 0.05)
+    if node_limit is not None:
+        options["node_limit"] = int(node_limit)
     res = milp(
         c,
         constraints=LinearConstraint(matrix, lo, hi),
@@ -228,7 +239,7 @@ def best_placement(
     if res.status == 0:
         chosen = [int(cand[i]) for i in np.flatnonzero(res.x[:nc] > 0.5)]
         return _placement(scenario, layout, chosen, cells, covers)
-    if time_limit is None or res.status != 1:  # pragma: no cover - HiGHS solves these programs exactly
+    if (time_limit is None and node_limit is None) or res.status != 1:  # pragma: no cover - HiGHS solves these exactly
         raise RuntimeError(f"placement program not solved: {res.message}")
     found = [_placement(scenario, layout, greedy_cells(scenario, covers, objective), cells, covers)]
     if res.x is not None:
