@@ -5,8 +5,10 @@ learner on the preset without batteries or energy cost (the "no-energy learner")
 episode of each policy: the energy learner and the greedy baseline on the preset, and the no-energy
 learner both without batteries (what it reaches there) and with them. Reports the k-coverage
 achievement at the end of the episode, the mean k-coverage over it, the energy spent, the UAVs lost
-and the return over the preset's limit: the exact optimum for one UAV (the battery DP), the placement
-bound for a team. Each is a mean over seeds with its 95% interval. Writes
+and the return over the preset's limit: the exact optimum for one UAV (the battery DP), the reach
+bound for a team (:mod:`dqtcp.judge.episode_bound`, batteries ignored). ``--assign RUN...`` adds assign
+runs played zero-shot on the team preset, their plans flown by the pilot, which recharges. Each is a
+mean over seeds with its 95% interval. Writes
 ``benchmarks/results/energy.md`` and ``energy.png``.
 
 Every run's measurements are kept in ``benchmarks/results/energy.json``, and the report is built from
@@ -92,7 +94,7 @@ DIGITS = (2, 3, 0, 1, 0)
 @dataclasses.dataclass(frozen=True)
 class Ruler:
     """A scenario's limit: the exact optimum's episode (one UAV, the battery DP) or, for a team, only
-    the placement bound on the return (batteries ignored)."""
+    the reach bound on the return (batteries ignored)."""
 
     scenario: Any
     best: dict[str, float] | None
@@ -118,12 +120,16 @@ def limit(sc: Any) -> Ruler:
         best = measure(sc, OraclePolicy(sc))
         dp = "a DP over cell, charge and step" if sc.battery > 0 else "a DP over cell and step"
         return Ruler(sc, best, best["return"], f"the exact optimum ({dp}) is {best['return']:.0f}")
-    bound = oracle.best_placement(sc).step_reward * sc.max_steps
+    from dqtcp.judge.episode_bound import episode_bound
+
+    static = oracle.best_placement(sc).step_reward * sc.max_steps
+    bound = episode_bound(sc).value
     return Ruler(
         sc,
         None,
         bound,
-        f"no exact optimum for a team here; the return is at most {bound:.0f} (the best placement every step)",
+        f"no exact optimum for a team here; the return is at most {bound:.0f}, each step at the best placement "
+        f"of the cells the team can reach by then, batteries ignored (the best placement every step: {static:.0f})",
     )
 
 
@@ -145,6 +151,16 @@ def main() -> None:
         metavar="PRESET=SEEDS",
         help="the no-energy learner's seeds for a preset, e.g. energy-kcov=0,1 or energy-kcov= for none "
         "(default: the preset's seeds)",
+    )
+    parser.add_argument(
+        "--assign",
+        type=Path,
+        nargs="*",
+        default=None,
+        metavar="RUN",
+        help="assign runs (seeds as NAME-SEED; the swarm recipe's are trained without batteries) played "
+        "zero-shot on the team presets, their plans flown by the pilot, which recharges (default: the "
+        "rows an earlier call measured)",
     )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/energy"))
@@ -187,7 +203,7 @@ def main() -> None:
             rows += [
                 {"preset": name, "policy": p, "seed": r["seed"], **m} for p, m in zip(PLAYED[bool(r["energy"])], played)
             ]
-    runs, rows = _with_saved(runs, rows)
+    runs, rows = _with_saved(runs, rows, None if args.assign is None else _assigned(args.assign))
     for name in PRESETS:
         sc = preset(name)
         rows.append({"preset": name, "policy": "greedy baseline", "seed": "", **measure(sc, PlacementPolicy(sc))})
@@ -253,7 +269,11 @@ def main() -> None:
         f"`python -m benchmarks.energy --seeds {' '.join(map(str, args.seeds))}"
         + "".join(
             f" {o} {' '.join(v)}"
-            for o, v in (("--preset-seeds", args.preset_seeds), ("--reference-seeds", args.reference_seeds))
+            for o, v in (
+                ("--preset-seeds", args.preset_seeds),
+                ("--reference-seeds", args.reference_seeds),
+                ("--assign", [str(run) for run in args.assign or ()]),
+            )
             if v
         )
         + "`, with the runs of earlier calls read back from `energy.json`.\n\n"
@@ -272,11 +292,34 @@ def main() -> None:
     _figure(summary)
 
 
+def _assigned(runs: list[Path]) -> list[dict[str, Any]]:
+    """One episode of each assign run on each team preset, its weights unchanged."""
+    from benchmarks.team_sizes import recipe_of, zero_shot
+    from dqtcp.world.scenario import preset
+
+    rows = []
+    for name in PRESETS:
+        sc = preset(name)
+        if sc.n_uavs > 1:
+            for run in runs:
+                policy = f"assign learner ({recipe_of(run)}), zero-shot"
+                rows.append(
+                    {
+                        "preset": name,
+                        "policy": policy,
+                        "seed": int(run.name.rsplit("-", 1)[-1]),
+                        **measure(sc, zero_shot(run, sc)),
+                    }
+                )
+    return rows
+
+
 def _with_saved(
-    runs: list[dict[str, Any]], rows: list[dict[str, Any]]
+    runs: list[dict[str, Any]], rows: list[dict[str, Any]], assigned: list[dict[str, Any]] | None
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """This call's runs and rows, and those of earlier calls for every run this call did not measure;
-    all of them saved back to :data:`SAVED`."""
+    the assign runs' rows (an earlier call's where ``assigned`` is None); all of them saved back to
+    :data:`SAVED`."""
 
     def key(run: dict[str, Any]) -> tuple[str, bool, int]:
         return run["name"], bool(run["energy"]), int(run["seed"])
@@ -287,8 +330,9 @@ def _with_saved(
     of_kept = {(r["name"], p, r["seed"]) for r in kept for p in PLAYED[bool(r["energy"])]}
     runs = sorted([*kept, *runs], key=lambda r: (PRESETS.index(r["name"]), not r["energy"], r["seed"]))
     rows = [*(r for r in saved["rows"] if (r["preset"], r["policy"], r["seed"]) in of_kept), *rows]
-    SAVED.write_text(json.dumps({**saved, "runs": runs, "rows": rows}, indent=1) + "\n")
-    return runs, rows
+    assigned = saved.get("assigned", []) if assigned is None else assigned
+    SAVED.write_text(json.dumps({**saved, "runs": runs, "rows": rows, "assigned": assigned}, indent=1) + "\n")
+    return runs, [*rows, *assigned]
 
 
 def _seeds(runs: list[dict[str, Any]]) -> str:
@@ -324,6 +368,8 @@ def _figure(summary: list[dict[str, Any]]) -> None:
         colours = [
             "tab:green"
             if s["policy"] == "energy learner"
+            else "tab:blue"
+            if s["policy"].startswith("assign learner")
             else "tab:red"
             if s["policy"] == "exact optimum"
             else "tab:grey"
