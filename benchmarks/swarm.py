@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +93,12 @@ def main() -> None:
     )
     parser.add_argument("--part", type=Path, help="write this run's rungs to a JSON file, for --combine, and no table")
     parser.add_argument(
+        "--bounds",
+        type=Path,
+        help="with --combine: read each rung's reach bound on the episode return from this file (written by "
+        "--bound-part) for a column of each return's share of it; alone: compute them and write this file",
+    )
+    parser.add_argument(
         "--combine",
         type=Path,
         nargs="+",
@@ -105,7 +112,11 @@ def main() -> None:
         return
     if args.combine:
         parts = [json.loads(path.read_text()) for path in args.combine]
-        write(combined(parts), parts[0]["seed"])
+        bounds = json.loads(args.bounds.read_text())["bounds"] if args.bounds else []
+        write(combined(parts), parts[0]["seed"], bounds)
+        return
+    if args.bounds:
+        write_bounds(args.bounds, args.rungs, args.layouts, args.largest, args.seed)
         return
     import torch
 
@@ -181,6 +192,41 @@ def main() -> None:
     write(records, args.seed)
 
 
+def write_bounds(path: Path, rungs: list[int] | None, layouts: int, largest: int, seed: int) -> None:
+    """Each rung's reach bound (:mod:`dqtcp.judge.episode_bound`) on every held-out layout, and their mean."""
+    from dqtcp.judge import heldout
+    from dqtcp.judge.episode_bound import episode_bound
+    from dqtcp.world.scenario import Scenario
+
+    base = Scenario(layout="random", objective="k_coverage")
+    out = []
+    for n, k, m, size, steps in LADDER:
+        if rungs and n not in rungs:
+            continue
+        sc = sized(base, n, k, m, size, steps)
+        count = largest if n >= 64 else layouts
+        started = time.process_time()
+        found = [episode_bound(sc, layout) for layout in heldout.heldout_layouts(sc, count, seed)]
+        seconds = (time.process_time() - started) / count
+        values = [b.value for b in found]
+        out.append(
+            {
+                "n": n,
+                "layouts": count,
+                "mean": float(np.mean(values)),
+                "no_coverage": sc.no_coverage_return,
+                "proven": sum(b.proven for b in found),
+                "cpu_seconds": seconds,
+                "values": values,
+            }
+        )
+        print(
+            f"{n} UAVs: mean bound {out[-1]['mean']:.0f} on {count} layouts, {seconds:.2f} CPU-s a layout", flush=True
+        )
+    path.write_text(json.dumps({"seed": seed, "bounds": out}, indent=1) + "\n")
+    print(f"wrote {path}")
+
+
 def combined(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The records of several parts, in order, a later record replacing an earlier one of the same rung,
     policy and layout count (where it stood)."""
@@ -191,7 +237,7 @@ def combined(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return list(records.values())
 
 
-def _row(record: dict[str, Any]) -> tuple[str, ...]:
+def _row(record: dict[str, Any], bounds: Sequence[dict[str, Any]] = ()) -> tuple[str, ...]:
     seeds = len(record["ratios"])
     return (
         record["rung"],
@@ -201,8 +247,19 @@ def _row(record: dict[str, Any]) -> tuple[str, ...]:
         interval(record["ratios"]),
         iqm_text([record["ratios"]]) if seeds > 2 else "-",
         interval(record["returns"], 0),
+        _share(record, bounds),
         f"{np.mean(record['seconds']):.3f}",
     )
+
+
+def _share(record: dict[str, Any], bounds: Sequence[dict[str, Any]]) -> str:
+    """The return's share of the reach bound on the same layouts, measured from never sensing anything:
+    (mean return - R0) / (mean bound - R0), per seed."""
+    for b in bounds:
+        if (b["n"], b["layouts"]) == (record["n"], record["layouts"]):
+            r0 = b["no_coverage"]
+            return interval([(r - r0) / (b["mean"] - r0) for r in record["returns"]])
+    return "-"
 
 
 def _over_the_ladder(records: list[dict[str, Any]]) -> str:
@@ -224,7 +281,7 @@ def _over_the_ladder(records: list[dict[str, Any]]) -> str:
     )
 
 
-def write(records: list[dict[str, Any]], seed: int) -> None:
+def write(records: list[dict[str, Any]], seed: int, bounds: Sequence[dict[str, Any]] = ()) -> None:
     """The table, the figure's points and the figure, from every rung's records (in ladder order)."""
     records = sorted(records, key=lambda r: r["n"])  # stable: each rung keeps its policies' order
     counts: dict[int, list[int]] = {}
@@ -240,11 +297,15 @@ def write(records: list[dict[str, Any]], seed: int) -> None:
         "row is the mean over its seeds ± the half-width of the 95% Student-t interval, and beside it the "
         "interquartile mean over the seeds with its 95% bootstrap interval (rliable's IQM; three seeds or more). Decision seconds are "
         "CPU-seconds per layout of the policy's own calls over the whole episode (the greedy baseline's integer "
-        "program and the plan search included, the engine's steps not). Written by `python -m benchmarks.swarm RUN...`."
+        "program and the plan search included, the engine's steps not). The return's share of the reach bound "
+        "(dqtcp.judge.episode_bound: each step's best placement on the cells the team can reach by then, an upper "
+        "bound on any plan's return) is (return - R0) / (bound - R0) over the same layouts, R0 the return of never "
+        "sensing. Written by `python -m benchmarks.swarm RUN...`."
     )
     table = (
-        "| rung | policy | seeds | layouts | k-coverage / oracle | k-coverage IQM | return | decision CPU-s per layout |\n"
-        "|---|---|---|---|---|---|---|---|\n" + "\n".join("| " + " | ".join(_row(r)) + " |" for r in records)
+        "| rung | policy | seeds | layouts | k-coverage / oracle | k-coverage IQM | return | return / reach bound | decision CPU-s per layout |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
+        + "\n".join("| " + " | ".join(_row(r, bounds)) + " |" for r in records)
     )
     curves: dict[str, list[tuple[int, float, float]]] = {}
     most = {}  # a policy played twice on a rung (on fewer layouts, beside another part) is drawn once

@@ -38,3 +38,12 @@ def test_swarm_parts_combine_with_a_later_row_replacing_an_earlier_one_where_it_
     new = {"records": [record(4, "learned", 1.0), record(8, "untrained", 0.7)]}
     rows = [(r["n"], r["policy"], r["ratios"][0]) for r in swarm.combined([old, new])]
     assert rows == [(4, "learned", 1.0), (4, "greedy", 1.0), (8, "learned", 0.8), (8, "untrained", 0.7)]
+
+
+def test_a_swarm_rows_share_of_the_reach_bound_is_measured_from_never_sensing():
+    from benchmarks import swarm
+
+    record = {"n": 4, "layouts": 200, "returns": [600.0, 800.0]}
+    bounds = [{"n": 4, "layouts": 200, "mean": 1000.0, "no_coverage": -1000.0}]
+    assert swarm._share(record, bounds) == swarm.interval([0.8, 0.9])  # (600 + 1000) / 2000, (800 + 1000) / 2000
+    assert swarm._share(record, [{**bounds[0], "layouts": 50}]) == "-"  # a bound on other layouts says nothing
