@@ -1,5 +1,5 @@
 """The team's episode optimum as a specification: equal to exhaustive search where that is possible,
-never beaten by any policy, and its plan earns what it says."""
+never beaten by any policy, and its plan earns what it says; and the reach bound, never below it."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import pytest
 
 from dqtcp.errors import ConfigError
 from dqtcp.judge import heldout, team_oracle
+from dqtcp.judge.episode_bound import episode_bound
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.oracle import best_placement
 from dqtcp.judge.oracle_policy import OraclePolicy
@@ -29,11 +30,14 @@ def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("sensing", ["scan", "always"])
 @pytest.mark.parametrize("k", [1, 2])
-def test_equals_exhaustive_search_on_tiny_worlds(sensing, k):
+def test_equals_exhaustive_search_on_tiny_worlds_and_the_reach_bound_lies_above(sensing, k):
     sc = TINY.replace(sensing=sensing, k=k)
-    for targets in layouts(sc, 4, seed=k):
+    for targets in layouts(sc, 6, seed=k):
         plan = episode_optimum(sc, targets)
         assert plan.optimal and plan.value == exhaustive_optimum(sc, targets)
+        bound = episode_bound(sc, targets)
+        assert plan.value <= bound.value <= best_placement(sc, targets, "reward").step_reward * sc.max_steps
+        assert bound.proven and bound.value == bound.per_step.sum()
 
 
 def test_a_hand_worked_optimum():
@@ -61,6 +65,33 @@ def test_a_hand_worked_optimum():
     assert plan.actions[0, 1] == 3 and (plan.actions[1:, 1] == 4).all()  # right, then scan, scan, scan
     most = episode_optimum(sc, objective="k_coverage")
     assert most.k_covered_end == 1 and most.episode_return == 10.0  # the 2-cover at the end costs 10
+    # The reach bound counts the cells the nearer start reaches: (2, 0) in 1 move, (3, 0) in 2, the
+    # others in 3. Scanning, step t senses from cells t moves out: none at step 0, one UAV at step 1,
+    # two from step 2 on: -10 + 10 + 20 + 20 = 40, twice the optimum, which must queue along the row.
+    # Moving and sensing in one step, every step reaches a move further: 10 + 20 + 20 + 20.
+    bound = episode_bound(sc)
+    assert bound.per_step.tolist() == [-10.0, 10.0, 20.0, 20.0] and bound.value == 40.0
+    assert episode_bound(sc.replace(sensing="always")).value == 70.0
+
+
+def test_no_policy_earns_more_than_the_reach_bound_on_a_larger_team():
+    sc = Scenario(width=16, height=16, n_uavs=8, k=2, n_targets=10, radius=3.0, max_steps=24, layout="random")
+    for i, targets in enumerate(layouts(sc, 3, seed=4)):
+        bound = episode_bound(sc, targets)
+        fixed = sc.replace(layout="explicit", targets=[list(map(int, t)) for t in targets])
+        for policy in (
+            PlacementPolicy(fixed, "reward", pilot="planned"),
+            PlacementPolicy(fixed, "k_coverage"),
+            RandomPolicy(i),
+        ):
+            played = run_episodes(fixed, policy, 2, seed=i, with_oracle=False).metrics["return"]
+            assert played.max() <= bound.value + 1e-9
+        assert bound.value < best_placement(sc, targets, "reward").step_reward * sc.max_steps  # the way out counts
+
+
+def test_the_reach_bound_refuses_rewards_that_do_not_grow_with_coverage_by_name():
+    with pytest.raises(ConfigError, match="reward_partial"):
+        episode_bound(TINY.replace(layout="fixed", reward_partial=30.0))
 
 
 def test_no_policy_beats_it_and_the_k_coverage_objective_reaches_the_most_at_the_end():
