@@ -28,7 +28,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, interval, run_jobs, write_report
+from benchmarks.common import RESULTS, interval, iqm_text, run_jobs, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PRESETS = ("energy-single", "energy-kcov")
@@ -217,8 +217,8 @@ def main() -> None:
             }
         )
     lines = [
-        "| preset | policy | seeds | " + " | ".join(HEADS) + " | optimality score |",
-        "|---|---|---|" + "---|" * (len(HEADS) + 1),
+        "| preset | policy | seeds | " + " | ".join(HEADS) + " | optimality score | score IQM |",
+        "|---|---|---|" + "---|" * (len(HEADS) + 2),
     ]
     bullets, summary = [], []
     for name in PRESETS:
@@ -232,12 +232,13 @@ def main() -> None:
         for policy, group in groups:
             ruler = rulers["no batteries" in policy]
             cells = [interval([float(r[k]) for r in group], d) for k, d in zip(KEYS, DIGITS)]
-            scores = interval([ruler.score(r["return"]) for r in group], 3)
+            values = [ruler.score(r["return"]) for r in group]
             count = len(group) if group[0]["seed"] != "" else "-"
             lines.append(
                 f"| {name} | {policy} | {count} | "
                 + " | ".join(cells)
-                + f" | {scores}{'' if ruler.exact else ' (bound)'} |"
+                + f" | {interval(values, 3)}{'' if ruler.exact else ' (bound)'}"
+                + f" | {iqm_text([values]) if len(values) > 2 else '-'} |"
             )
             summary.append({"preset": name, "policy": policy, "rows": group, "ruler": ruler})
         mine = [r for r in rows if r["preset"] == name and r["policy"] == "energy learner"]
@@ -263,7 +264,8 @@ def main() -> None:
     header = (
         "# Energy: batteries, recharging and no-fly zones\n\n"
         "One greedy episode per policy and seed (the layouts are fixed); each cell is the mean over seeds "
-        "± the half-width of its 95% Student-t interval. 'No batteries' is the same preset with battery = 0, "
+        "± the half-width of its 95% Student-t interval, and the last the interquartile mean of the scores "
+        "with its 95% bootstrap interval (rliable's IQM; three seeds or more). 'No batteries' is the same preset with battery = 0, "
         "energy_cost = 0 and penalty_lost = 0; energy is counted there too, with the same per-action "
         f"costs. Seeds of the energy learner and of the no-energy learner: {_seeds(runs)}. Last written by "
         f"`python -m benchmarks.energy --seeds {' '.join(map(str, args.seeds))}"
