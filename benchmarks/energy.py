@@ -317,7 +317,7 @@ def _assigned(runs: list[Path]) -> list[dict[str, Any]]:
 
 
 def _with_saved(
-    runs: list[dict[str, Any]], rows: list[dict[str, Any]], assigned: list[dict[str, Any]] | None
+    runs: list[dict[str, Any]], rows: list[dict[str, Any]], assigned: list[dict[str, Any]] | None = None
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """This call's runs and rows, and those of earlier calls for every run this call did not measure;
     the assign runs' rows (an earlier call's where ``assigned`` is None); all of them saved back to

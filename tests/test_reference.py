@@ -95,7 +95,11 @@ def test_energy_benchmark_keeps_the_runs_a_call_did_not_measure_and_replaces_tho
     ]
     measured = {(r["policy"], r["seed"]): r["mean_k_coverage"] for r in rows}
     assert measured == {("energy learner", 0): 0.7, (blind, 0): 0.8, (seen, 0): 0.4, (blind, 1): 0.95, (seen, 1): 0.6}
-    assert json.loads((tmp_path / "energy.json").read_text()) == {"runs": runs, "rows": rows}
+    assert json.loads((tmp_path / "energy.json").read_text()) == {"runs": runs, "rows": rows, "assigned": []}
+    assign = [row("energy-kcov", "assign learner (swarm-kcov), zero-shot", 3, 0.85)]
+    _, with_assign = energy._with_saved([], [], assign)
+    _, kept = energy._with_saved([], [])  # a call without --assign keeps the assign rows measured before
+    assert assign[0] in with_assign and assign[0] in kept and len(kept) == len(rows) + 1
 
 
 @pytest.mark.parametrize("layout", ["random", "fixed"])
