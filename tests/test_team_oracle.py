@@ -277,3 +277,16 @@ def test_the_most_k_coverable_targets_of_a_layout_are_kept_on_disk(tmp_path, mon
     evaluate._k_max.cache_clear()
     assert evaluate._k_max(sc, targets.tobytes()) == best / sc.n_targets
     assert len(list((tmp_path / "optima").glob("*.json"))) == 1  # the judge keeps what it solved
+
+
+def test_what_highs_prints_of_its_own_stays_off_standard_output(capfd):
+    # On this layout HiGHS writes two lines to the process's standard output, which would break the
+    # JSON of dqtcp oracle --json; they go to standard error.
+    sc = Scenario(
+        width=24, height=24, n_uavs=8, k=3, n_targets=10, max_steps=40, layout="random", objective="k_coverage"
+    )
+    layout = np.array([[6, 6], [16, 22], [1, 19], [5, 4], [21, 0], [1, 17], [11, 23], [9, 6], [5, 21], [8, 20]])
+    capfd.readouterr()
+    episode_bound(sc, layout)
+    out, err = capfd.readouterr()
+    assert out == "" and "Highs" in err

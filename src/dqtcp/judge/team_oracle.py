@@ -145,7 +145,9 @@ def episode_optimum(
     anywhere) or, as a last cap, after ``time_limit`` seconds; :attr:`TeamPlan.stopped_by` says which.
     """
     from scipy import sparse
-    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.optimize import Bounds, LinearConstraint
+
+    from dqtcp.policies.highs import milp
 
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")

@@ -178,7 +178,9 @@ def best_placement(
     answers as one stopped by ``time_limit`` does.
     """
     from scipy import sparse
-    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.optimize import Bounds, LinearConstraint
+
+    from dqtcp.policies.highs import milp
 
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be 'reward' or 'k_coverage', got {objective!r}")
