@@ -296,7 +296,7 @@ def main() -> None:
 
 def _assigned(runs: list[Path]) -> list[dict[str, Any]]:
     """One episode of each assign run on each team preset, its weights unchanged."""
-    from benchmarks.team_sizes import recipe_of, zero_shot
+    from benchmarks.team_sizes import recipe_of, seed_of, zero_shot
     from dqtcp.world.scenario import preset
 
     rows = []
@@ -309,7 +309,7 @@ def _assigned(runs: list[Path]) -> list[dict[str, Any]]:
                     {
                         "preset": name,
                         "policy": policy,
-                        "seed": int(run.name.rsplit("-", 1)[-1]),
+                        "seed": seed_of(run),
                         **measure(sc, zero_shot(run, sc)),
                     }
                 )

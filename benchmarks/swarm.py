@@ -95,8 +95,8 @@ def main() -> None:
     parser.add_argument(
         "--bounds",
         type=Path,
-        help="with --combine: read each rung's reach bound on the episode return from this file (written by "
-        "--bound-part) for a column of each return's share of it; alone: compute them and write this file",
+        help="alone: compute each rung's reach bound on the episode return on its held-out layouts and write "
+        "them to this file; with --combine: read them from it, for a column of each return's share of the bound",
     )
     parser.add_argument(
         "--combine",

@@ -47,6 +47,14 @@ def recipe_of(run: Path) -> str:
     return re.sub(r"-\d+$", "", run.name)
 
 
+def seed_of(run: Path) -> int:
+    """The seed a run folder's name ends in (``NAME-SEED``)."""
+    found = re.search(r"-(\d+)$", run.name)
+    if found is None:
+        raise SystemExit(f"run folder {str(run)!r} does not end in -SEED (e.g. runs/swarm-kcov-1)")
+    return int(found.group(1))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+", help="run folders of the assign learner or the team network")

@@ -87,6 +87,10 @@ def test_no_policy_earns_more_than_the_reach_bound_on_a_larger_team():
             played = run_episodes(fixed, policy, 2, seed=i, with_oracle=False).metrics["return"]
             assert played.max() <= bound.value + 1e-9
         assert bound.value < best_placement(sc, targets, "reward").step_reward * sc.max_steps  # the way out counts
+        # An episode that ends once every target is k-covered earns a prefix of the steps' sums.
+        ending = fixed.replace(terminate_on_full_coverage=True)
+        played = run_episodes(ending, PlacementPolicy(ending, "k_coverage"), 1, with_oracle=False).metrics["return"]
+        assert played.max() <= episode_bound(ending).value + 1e-9
 
 
 def test_the_reach_bound_refuses_rewards_that_do_not_grow_with_coverage_by_name():

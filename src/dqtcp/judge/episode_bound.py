@@ -15,15 +15,13 @@ UAVs only take away, so the bound holds with them too.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.errors import ConfigError
-from dqtcp.judge.team_oracle import NODE_LIMIT
+from dqtcp.judge.team_oracle import NODE_LIMIT, need_growing_rewards
 from dqtcp.policies.pilot import grid_distances
-from dqtcp.policies.placement import best_placement, cover_matrix, rewards_grow_with_coverage
+from dqtcp.policies.placement import best_placement, cover_matrix
 from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Scenario
 
@@ -39,21 +37,13 @@ class EpisodeBound:
     proven: bool
     """Every placement program was solved to optimality; where the work limit stopped one, its proven
     bound stands in (the bound still holds, a little looser)."""
-    programs: int
-    """Placement programs solved (one per distinct set of reachable cells that covers a target)."""
-    seconds: float
 
 
 def episode_bound(
     scenario: Scenario, targets: NDArray[np.integer] | None = None, node_limit: int = NODE_LIMIT
 ) -> EpisodeBound:
     """The reach bound on the team's episode return on ``targets`` (the scenario's own layout by default)."""
-    if not rewards_grow_with_coverage(scenario):
-        raise ConfigError(
-            "reward_partial",
-            "the episode bound needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
-        )
-    started = time.perf_counter()
+    need_growing_rewards(scenario, "the episode bound")
     sc = scenario
     layout = np.asarray(fixed_layout(sc) if targets is None else targets, dtype=np.int64).reshape(-1, 2)
     cells, covers = cover_matrix(sc, layout)
@@ -76,10 +66,4 @@ def episode_bound(
     value = float(per_step.sum())
     if sc.terminate_on_full_coverage:  # an episode that ends early earns one of the sums up to its end
         value = float(np.cumsum(per_step).max())
-    return EpisodeBound(
-        value,
-        per_step,
-        all(proven for _, proven in solved.values()),
-        sum(count > 0 for count in solved),
-        time.perf_counter() - started,
-    )
+    return EpisodeBound(value, per_step, all(proven for _, proven in solved.values()))

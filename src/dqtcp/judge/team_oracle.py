@@ -118,14 +118,20 @@ def _pinned(scenario: Scenario, layout: NDArray[np.int64]) -> Scenario:
     return scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
 
 
-def _check(scenario: Scenario) -> None:
-    if scenario.battery > 0 or scenario.energy_cost != 0:
-        raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
+def need_growing_rewards(scenario: Scenario, who: str) -> None:
+    """Refuse, by name, rewards under which more coverage can earn less: the team programs and bounds
+    here drop cells and constraints that only such rewards make safe to drop."""
     if not rewards_grow_with_coverage(scenario):
         raise ConfigError(
             "reward_partial",
-            "the team episode oracle needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
+            f"{who} needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
         )
+
+
+def _check(scenario: Scenario) -> None:
+    if scenario.battery > 0 or scenario.energy_cost != 0:
+        raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
+    need_growing_rewards(scenario, "the team episode oracle")
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the team episode oracle plans episodes of max_steps steps")
 

@@ -101,27 +101,25 @@ class StepPilot:
         that much is back over its targets sooner than one that waits to be full."""
         sc = self.scenario
         out = goals.copy()
-        landed = np.zeros(own.shape[:2], dtype=bool)
         step_cost = max(sc.cost_move, sc.cost_stay, sc.cost_scan)
         margin = (2 + sc.n_uavs) * step_cost
         on_charger = engine.charger_mask(sc)[own[..., 0], own[..., 1]]
+        # a battery emptied at the last step still loses its UAV, so "lasts" is strictly more than the rest costs
+        lasts = battery > ((sc.max_steps - t) * step_cost)[:, None]
+        landed = on_charger & ~lasts & (battery < sc.battery)
         for b in range(own.shape[0]):
-            to_end = (sc.max_steps - int(t[b])) * step_cost  # a battery emptied at the last step still loses its UAV
-            need = []
-            for i in range(sc.n_uavs):
-                if on_charger[b, i]:
-                    if battery[b, i] < sc.battery and battery[b, i] <= to_end:
-                        need.append(i)
-                elif (
-                    battery[b, i] <= to_end
+            need = [
+                i
+                for i in range(sc.n_uavs)
+                if landed[b, i]
+                or (
+                    not on_charger[b, i]
+                    and not lasts[b, i]
                     and battery[b, i] <= self._nearest_charger(own[b, i], ())[1] * sc.cost_move + margin
-                ):
-                    need.append(i)
+                )
+            ]
             taken = {(int(x), int(y)) for i, (x, y) in enumerate(own[b]) if i not in need or on_charger[b, i]}
-            for i in need:
-                if on_charger[b, i]:
-                    out[b, i] = own[b, i]  # recharging where it is
-                    landed[b, i] = True
+            out[b, landed[b]] = own[b, landed[b]]  # recharging where they are
             for i in sorted((i for i in need if not on_charger[b, i]), key=lambda i: battery[b, i]):
                 charger, _ = self._nearest_charger(own[b, i], taken)
                 out[b, i] = charger
