@@ -140,12 +140,13 @@ def test_oracle_plans_a_teams_whole_episode(capsys):
     report = json.loads(capsys.readouterr().out)
     best, most = report["episode"], report["episode_k_coverage"]
     assert best["optimal"] and best["value"] <= report["return_bound_reach"] <= report["return_bound"]
+    assert best["value"] <= report["return_bound_paths"] + 1e-9 and report["return_bound_paths_converged"]
     assert len(best["actions"]) == 5 and len(best["actions"][0]) == 4
     assert most["value"] <= report["k_coverage_placement"]["k_covered"]
     assert main(["oracle", *small, "--episode"]) == 0
     text = capsys.readouterr().out
     assert "best episode return, travel included" in text and "uav_3:" in text
-    assert "the way out included" in text
+    assert "the way out included" in text and "along paths" in text
 
 
 def test_evaluate_scores_a_team_against_its_episode_optimum(tmp_path, capsys):

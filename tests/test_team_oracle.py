@@ -29,9 +29,10 @@ def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
 
 
 @pytest.mark.parametrize("sensing", ["scan", "always"])
-@pytest.mark.parametrize("k", [1, 2])
-def test_equals_exhaustive_search_on_tiny_worlds_and_the_reach_bound_lies_above(sensing, k):
-    sc = TINY.replace(sensing=sensing, k=k)
+@pytest.mark.parametrize(("k", "partial"), [(1, 10.0), (2, 10.0), (2, -5.0)])
+def test_equals_exhaustive_search_on_tiny_worlds_and_the_reach_bound_lies_above(sensing, k, partial):
+    # partial = -5: a reward not concave in the degree, which the program carries with indicators
+    sc = TINY.replace(sensing=sensing, k=k, reward_partial=partial)
     for targets in layouts(sc, 6, seed=k):
         plan = episode_optimum(sc, targets)
         assert plan.optimal and plan.value == exhaustive_optimum(sc, targets)
@@ -136,7 +137,7 @@ def test_the_reachable_k_coverage_equals_the_program_with_or_without_its_shortcu
 
 def test_a_time_limit_reports_the_bound_and_the_gap():
     sc = preset("paper-kcov")
-    plan = episode_optimum(sc, time_limit=0.5)  # the proof takes minutes (2400, docs/results.md)
+    plan = episode_optimum(sc, time_limit=0.5)  # the proof takes about 5 s (2400, docs/results.md)
     assert not plan.optimal and plan.gap > 0 and plan.actions.shape == (30, 4)
     assert plan.value >= 2270  # at worst the greedy baseline's plan, which it falls back to
     assert plan.value < plan.bound <= 30 * 100  # never above the static bound: 30 steps at the best placement
@@ -216,7 +217,7 @@ def test_a_node_limit_gives_the_same_answer_twice_and_says_it_stopped_the_solve(
     sc = Scenario(
         width=10, height=10, n_uavs=4, k=3, n_targets=6, radius=2.0, max_steps=10, layout="random", base=(5, 5)
     )
-    targets = np.array([[4, 2], [9, 7], [1, 9], [3, 8], [4, 7], [9, 1]])
+    targets = np.array([[4, 7], [8, 4], [3, 9], [3, 4], [3, 1], [3, 0]])
     first, again = (team_oracle.episode_optimum(sc, targets, node_limit=1, time_limit=600) for _ in range(2))
     assert first.stopped_by == again.stopped_by == "nodes" and not first.optimal
     assert (first.value, first.bound) == (again.value, again.bound) and first.value < first.bound

@@ -587,6 +587,12 @@ def cmd_oracle(args: argparse.Namespace) -> int:
             f"nor more than {report['return_bound_reach']:g}, the way out included (each step at the best "
             "placement of the cells the team can reach by then)"
         )
+    if "return_bound_paths" in report:
+        converged = "" if report["return_bound_paths_converged"] else ", stopped at the round limit"
+        print(
+            f"nor more than {report['return_bound_paths']:.6g}, along paths (each UAV's path, blocking left "
+            f"out{converged})"
+        )
     if "episode" in report:
         best, most_end = report["episode"], report["episode_k_coverage"]
         limit = {"nodes": "the node limit", "time": "the time cap", "solver": "the solver"}.get(best["stopped_by"], "")

@@ -19,7 +19,8 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
-from dqtcp.judge.team_oracle import NODE_LIMIT, need_growing_rewards
+from dqtcp.judge.degree_reward import need_growing_rewards
+from dqtcp.judge.team_oracle import NODE_LIMIT
 from dqtcp.policies.pilot import grid_distances
 from dqtcp.policies.placement import best_placement, cover_matrix
 from dqtcp.world.layouts import fixed_layout

@@ -198,7 +198,7 @@ ENERGY_UNITS = (1, 2, 4, 5, 10, 20, 25, 50, 100)
 """Steps of charge the battery program tries: 1/q of a unit, the coarsest that holds every amount."""
 
 
-def _charge_unit(scenario: Scenario) -> int:
+def charge_unit(scenario: Scenario) -> int:
     """The q for which the capacity, every cost and the recharge are whole multiples of 1 / q."""
     amounts = (scenario.battery, scenario.cost_move, scenario.cost_stay, scenario.cost_scan, scenario.recharge)
     for q in ENERGY_UNITS:
@@ -226,7 +226,7 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
         raise ConfigError("battery", "the battery program needs a battery (battery > 0); use solve_single")
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the battery program plans episodes of max_steps steps")
-    q = _charge_unit(scenario)
+    q = charge_unit(scenario)
     moves = _moves(scenario)
     n_cells, n_act = moves.nxt.shape
     r2 = engine.radius_sq_cells(scenario.radius)

@@ -16,6 +16,7 @@ from dqtcp.files import atomic_write
 from dqtcp.judge import heldout, optima_cache, oracle, team_oracle
 from dqtcp.judge.episode_bound import episode_bound
 from dqtcp.judge.evaluate import Episodes, run_episodes
+from dqtcp.judge.path_bound import path_bound
 from dqtcp.policies.placement import rewards_grow_with_coverage
 from dqtcp.policies.protocol import Policy
 from dqtcp.world import metrics
@@ -84,8 +85,9 @@ def write_layout_scores(path: Path, name: str, values: NDArray[np.float64], play
 
 def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) -> dict[str, Any]:
     """What the oracles say of one scenario: the best static placements (by reward, by k-coverage), the
-    return bound they give, the single UAV's exact plan, or for a team the reach bound (travel included,
-    :mod:`dqtcp.judge.episode_bound`) and with ``episode`` its episode optima. ``time_limit`` caps each program, in seconds."""
+    return bound they give, the single UAV's exact plan, or for a team the reach and path bounds (travel
+    included, :mod:`dqtcp.judge.episode_bound`, :mod:`dqtcp.judge.path_bound`) and with ``episode`` its
+    episode optima. ``time_limit`` caps each program, in seconds."""
     placement = oracle.best_placement(scenario, time_limit=time_limit)
     most = oracle.best_placement(scenario, objective="k_coverage", time_limit=time_limit)
     step = placement.step_reward if placement.bound is None else placement.bound
@@ -102,6 +104,10 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
         reach = episode_bound(scenario)
         report["return_bound_reach"] = reach.value
         report["return_bound_reach_proven"] = reach.proven
+        if not scenario.terminate_on_full_coverage:
+            paths = path_bound(scenario)
+            report["return_bound_paths"] = paths.value
+            report["return_bound_paths_converged"] = paths.converged
     if scenario.n_uavs > 1 and episode:
         layout = fixed_layout(scenario)
         for name, objective in (("episode", "reward"), ("episode_k_coverage", "k_coverage")):

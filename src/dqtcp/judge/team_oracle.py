@@ -28,8 +28,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
+from dqtcp.judge.degree_reward import hull_values, need_growing_rewards, reward_gains, upper_hull
+from dqtcp.judge.path_bound import path_bound
 from dqtcp.policies.baselines import PlacementPolicy
-from dqtcp.policies.placement import best_placement, cover_matrix, rewards_grow_with_coverage
+from dqtcp.policies.placement import best_placement, cover_matrix
 from dqtcp.world import engine
 from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.observation import observe
@@ -118,16 +120,6 @@ def _pinned(scenario: Scenario, layout: NDArray[np.int64]) -> Scenario:
     return scenario.replace(layout="explicit", targets=[list(map(int, t)) for t in layout])
 
 
-def need_growing_rewards(scenario: Scenario, who: str) -> None:
-    """Refuse, by name, rewards under which more coverage can earn less: the team programs and bounds
-    here drop cells and constraints that only such rewards make safe to drop."""
-    if not rewards_grow_with_coverage(scenario):
-        raise ConfigError(
-            "reward_partial",
-            f"{who} needs rewards that grow with coverage (penalty_uncovered <= reward_partial <= reward_k)",
-        )
-
-
 def _check(scenario: Scenario) -> None:
     if scenario.battery > 0 or scenario.energy_cost != 0:
         raise ConfigError("battery", "the team episode oracle plans without energy (battery = 0, energy_cost = 0)")
@@ -160,6 +152,13 @@ def episode_optimum(
     _check(scenario)
     started = time.perf_counter()
     layout = _layout(scenario, targets)
+    relaxed = None
+    if objective == "reward":  # the path bound is quick; where its own plan earns it, nothing is left to prove
+        relaxed = path_bound(scenario, layout)
+        paths = relaxed.paths.T
+        earned, k_end = replay(scenario, layout, paths)
+        if earned >= relaxed.value - 1e-9 * max(1.0, abs(relaxed.value)):
+            return TeamPlan(earned, earned, paths, earned, k_end, time.perf_counter() - started)
     cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
     n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
     index = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
@@ -177,7 +176,7 @@ def episode_optimum(
     starts = [index[(int(x), int(y))] for x, y in scenario.start_cells]
     reach = _reachable(options, starts, steps)  # (T + 1, C) cells some UAV can hold at time t
 
-    # Variable numbering: X[c, t] for reachable (c, t), then F[c, a, t], then z1[j, t], zk[j, t].
+    # Variable numbering: X[c, t] for reachable (c, t), then F[c, a, t], then the reward terms.
     x_id = -np.ones((steps + 1, n_cells), dtype=np.int64)
     x_id[reach] = np.arange(int(reach.sum()))
     count = int(reach.sum())
@@ -192,11 +191,23 @@ def episode_optimum(
                     count += 1
     f = np.array(f_rows, dtype=np.int64).reshape(-1, 4)
     acts = np.array(f_action, dtype=np.int64)
-    z1 = count + np.arange(steps * m).reshape(steps, m)
+    # Per target and step the reward above uncovered, g(degree), concave in the paper's rewards: then
+    # one continuous w[t, j] under the lines of g's upper hull is exact at integer flows, and the
+    # program's relaxation is tight. Where g is not concave, indicators (covered, k-covered) carry it
+    # and the hull still cuts their relaxation.
+    gain = reward_gains(scenario)
+    hull = upper_hull(gain)
+    concave = all(h <= g + 1e-9 for h, g in zip(hull_values(gain), gain))
+    w = count + np.arange(steps * m).reshape(steps, m)
     count += steps * m
-    two_levels = k > 1
-    zk = count + np.arange(steps * m).reshape(steps, m) if two_levels else z1
-    count += steps * m if two_levels else 0
+    levels = not concave and k > 1
+    if not concave:
+        z1 = count + np.arange(steps * m).reshape(steps, m)
+        count += steps * m
+        zk = count + np.arange(steps * m).reshape(steps, m) if levels else z1
+        count += steps * m if levels else 0
+    last = count + np.arange(m) if objective == "k_coverage" else None  # k-covered at the last step
+    count += m if last is not None else 0
 
     rows: list[int] = []
     cols: list[int] = []
@@ -236,42 +247,50 @@ def episode_optimum(
                 constraint([(xv, 1.0)] + [(v, 1.0) for v in arrivals.get((t, int(c)), [])], 0.0, 1.0)
             if t > 0:  # the UAVs on c at t came from step t - 1
                 constraint([(xv, 1.0)] + [(v, -1.0) for v in by_dest.get((t - 1, int(c)), [])], 0.0, 0.0)
+    upper = np.ones(count)
+    upper[w.ravel()] = gain[-1]
     for t in range(steps):
         for j in range(m):
             degree = [(v, 1.0) for c in np.flatnonzero(covers[:, j]) for v in sensing.get((t, int(c)), [])]
-            constraint([*degree, (int(z1[t, j]), -1.0)], 0.0, np.inf)  # covered only if degree >= 1
-            if two_levels:
-                constraint([*degree, (int(zk[t, j]), -float(k))], 0.0, np.inf)  # k-covered only if degree >= k
-                constraint([(int(zk[t, j]), 1.0), (int(z1[t, j]), -1.0)], -np.inf, 0.0)
+            for intercept, slope in hull:  # w <= intercept + slope * degree
+                if slope > 0:
+                    constraint([(int(w[t, j]), 1.0)] + [(v, -slope) for v, _ in degree], -np.inf, intercept)
+            if not concave:  # w is what the indicators earn
+                z_terms = [(int(z1[t, j]), -(gain[1] if levels else gain[-1]))]
+                z_terms += [(int(zk[t, j]), -(gain[-1] - gain[1]))] if levels else []
+                constraint([(int(w[t, j]), 1.0), *z_terms], -np.inf, 0.0)
+                constraint([*degree, (int(z1[t, j]), -1.0)], 0.0, np.inf)  # covered only if degree >= 1
+                if levels:
+                    constraint([*degree, (int(zk[t, j]), -float(k))], 0.0, np.inf)  # k-covered only if degree >= k
+                    constraint([(int(zk[t, j]), 1.0), (int(z1[t, j]), -1.0)], -np.inf, 0.0)
+            if last is not None and t == steps - 1:
+                constraint([*degree, (int(last[j]), -float(k))], 0.0, np.inf)
 
-    gain_partial = scenario.reward_partial - scenario.penalty_uncovered
-    gain_k = scenario.reward_k - scenario.reward_partial
     reward = np.zeros(count)
-    if two_levels:
-        reward[z1.ravel()] = gain_partial
-        reward[zk.ravel()] = gain_k
-    else:
-        reward[z1.ravel()] = scenario.reward_k - scenario.penalty_uncovered
+    reward[w.ravel()] = 1.0
     base = steps * m * scenario.penalty_uncovered
+    integral = np.ones(count)
+    integral[w.ravel()] = 0.0  # integer wherever the flows are
     if objective == "reward":
         cost = -reward
     else:
-        scale = 0.5 / (float(np.abs(reward).sum()) + 1.0)  # the whole return counts less than one target
+        scale = 0.5 / (float(gain[-1]) * steps * m + 1.0)  # the whole return counts less than one target
         cost = -scale * reward
-        cost[zk[-1]] -= 1.0
+        cost[last] -= 1.0
     matrix = sparse.csr_array((vals, (rows, cols)), shape=(len(lo), count))
     res = milp(
         cost,
         constraints=LinearConstraint(matrix, lo, hi),
-        integrality=np.ones(count),
-        bounds=Bounds(0, 1),
+        integrality=integral,
+        bounds=Bounds(0, upper),
         options={"time_limit": float(time_limit), "node_limit": int(node_limit), "disp": False},
     )
     solved = res.status == 0
     candidates = [] if res.x is None else [_read_plan(f, acts, res.x > 0.5, starts, steps)]
-    if not solved:  # out of time: the greedy baseline's episode may be the better plan
-        candidates.append(_greedy_plan(scenario, layout, objective))
-    scored = [(_replay(scenario, layout, plan), plan) for plan in candidates]
+    if not solved:  # stopped early: the greedy baseline's episode, or the path bound's, may be the better plan
+        candidates.append(greedy_plan(scenario, layout, objective))
+        candidates += [relaxed.paths.T] if relaxed is not None else []
+    scored = [(replay(scenario, layout, plan), plan) for plan in candidates]
     (episode_return, k_end), plan = max(scored, key=lambda s: s[0][0] if objective == "reward" else (s[0][1], s[0][0]))
     raw = getattr(res, "mip_dual_bound", None)
     dual = float(raw) if raw is not None and np.isfinite(raw) else np.nan
@@ -279,6 +298,7 @@ def episode_optimum(
     if objective == "reward":
         value = episode_return
         bound = min(base - dual if np.isfinite(dual) else np.inf, static.step_reward * steps)
+        bound = min(bound, relaxed.value) if relaxed is not None else bound
     else:  # the scaled return adds less than one target, so the k-covered count is at most -dual
         value = float(k_end)
         bound = min(float(np.floor(-dual + 1e-6)) if np.isfinite(dual) else np.inf, float(static.k_covered))
@@ -304,8 +324,8 @@ def reachable_k_covered(
     started = time.perf_counter()
     layout = _layout(scenario, targets)
     static = best_placement(scenario, layout, "k_coverage").k_covered
-    plan = _greedy_plan(scenario, layout, "k_coverage")
-    episode_return, k_end = _replay(scenario, layout, plan)
+    plan = greedy_plan(scenario, layout, "k_coverage")
+    episode_return, k_end = replay(scenario, layout, plan)
     if k_end >= static:
         return TeamPlan(float(k_end), float(static), plan, episode_return, k_end, time.perf_counter() - started)
     return episode_optimum(scenario, layout, "k_coverage", time_limit, node_limit)
@@ -336,7 +356,7 @@ def _read_plan(
     return plan
 
 
-def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) -> NDArray[np.int64]:
+def greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) -> NDArray[np.int64]:
     """The greedy placement baseline's joint actions on this layout (a feasible plan, if not a good one)."""
     fixed = _pinned(scenario, layout)
     world, policy = engine.World(fixed, batch=1), PlacementPolicy(fixed, objective)
@@ -347,7 +367,7 @@ def _greedy_plan(scenario: Scenario, layout: NDArray[np.int64], objective: str) 
     return plan
 
 
-def _replay(scenario: Scenario, layout: NDArray[np.int64], plan: NDArray[np.int64]) -> tuple[float, int]:
+def replay(scenario: Scenario, layout: NDArray[np.int64], plan: NDArray[np.int64]) -> tuple[float, int]:
     """The plan played in the engine: its return and the targets k-covered at the last step."""
     world = engine.World(_pinned(scenario, layout), batch=1)
     for actions in plan:
