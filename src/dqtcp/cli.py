@@ -241,7 +241,8 @@ def parser() -> argparse.ArgumentParser:
         "--episode",
         action="store_true",
         help="with several UAVs, also plan the whole episode (travel and blocking included): the team's "
-        "optimal return and the most targets k-covered at the last step, by an integer program",
+        "optimal return and the most targets k-covered at the last step, by an integer program; with "
+        "batteries, count the charge in the path bound instead (minutes on energy-kcov)",
     )
     p.add_argument(
         "--time-limit",
@@ -589,9 +590,14 @@ def cmd_oracle(args: argparse.Namespace) -> int:
         )
     if "return_bound_paths" in report:
         converged = "" if report["return_bound_paths_converged"] else ", stopped at the round limit"
+        charge = (
+            ", batteries counted"
+            if report["return_bound_paths_batteries"]
+            else (", batteries left out (--episode counts them)" if sc.energy else "")
+        )
         print(
             f"nor more than {report['return_bound_paths']:.6g}, along paths (each UAV's path, blocking left "
-            f"out{converged})"
+            f"out{charge}{converged})"
         )
     if "episode" in report:
         best, most_end = report["episode"], report["episode_k_coverage"]

@@ -38,6 +38,9 @@ from dqtcp.world.scenario import Scenario
 
 ROUNDS = 200
 """Pricing rounds the column generation may take: a work limit, the same answer on any machine."""
+BATTERY_ROUNDS = 40
+"""The rounds where the charge is counted, each a dynamic program over every (cell, charge level, step):
+on energy-kcov (801 levels a cell, 120 steps) about 3 CPU-s a round."""
 SMOOTHING = 0.5
 """How far each round's second prices lie towards the best bound's (Wentges's smoothing)."""
 TOLERANCE = 1e-6
@@ -223,9 +226,13 @@ def _flights(scenario: Scenario, layout: NDArray[np.int64]) -> _Flights:
     )
 
 
-def path_bound(scenario: Scenario, targets: NDArray[np.integer] | None = None, rounds: int = ROUNDS) -> PathBound:
+def path_bound(
+    scenario: Scenario, targets: NDArray[np.integer] | None = None, rounds: int = ROUNDS, progress: bool = False
+) -> PathBound:
     """The path bound on the team's episode return on ``targets`` (the scenario's own layout by default),
-    after at most ``rounds`` pricing rounds."""
+    after at most ``rounds`` pricing rounds (``progress``: a bar of the rounds and the bound so far)."""
+    from tqdm import tqdm
+
     need_growing_rewards(scenario, "the path bound")
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the path bound bounds episodes of max_steps steps")
@@ -258,12 +265,15 @@ def path_bound(scenario: Scenario, targets: NDArray[np.integer] | None = None, r
     first = np.full((steps, m), lines[0][1] if lines else 0.0)
     best_bound, choice = lagrangian(first)
     best_prices = first
-    if scenario.energy:  # the same team without batteries can do all it can, and its bound comes cheap
-        best_bound = min(best_bound, path_bound(scenario.replace(battery=0.0), layout, rounds).value - nothing)
+    cap = np.inf  # the same team without batteries can do all it can, and its bound comes cheap
+    if scenario.energy:
+        cap = path_bound(scenario.replace(battery=0.0), layout, rounds).value - nothing
     add_paths(choice)
     relaxed, converged, done = -np.inf, False, 0
+    bar = tqdm(total=rounds, desc="path bound", unit="round", disable=not progress, leave=False)
     while done < rounds:
         done += 1
+        bar.update()
         relaxed, prices = master.solve()
         prices = prices.reshape(steps, m)
         # Price at the program's prices and, to damp their swings, partway to the best bound's prices
@@ -274,15 +284,17 @@ def path_bound(scenario: Scenario, targets: NDArray[np.integer] | None = None, r
             choices.append(choice)
             if bound < best_bound:
                 best_bound, best_prices = bound, trial
-        if best_bound - relaxed <= TOLERANCE * max(1.0, abs(relaxed)):
+        bar.set_postfix(bound=f"{nothing + min(best_bound, cap):.6g}", paths=f"{nothing + relaxed:.6g}")
+        if min(best_bound, cap) - relaxed <= TOLERANCE * max(1.0, abs(relaxed)):
             converged = True
             break
         for choice in choices:
             add_paths(choice)
+    bar.close()
     weights = master.weights()
     heaviest: dict[int, tuple[float, NDArray[np.int64]]] = {}
     for (u, actions), weight in zip(columns, np.r_[weights, np.zeros(len(columns) - len(weights))]):
         if u not in heaviest or weight > heaviest[u][0]:
             heaviest[u] = (weight, actions)
     paths = np.stack([heaviest[u][1] for u in range(n)])
-    return PathBound(nothing + best_bound, nothing + relaxed, done, converged, paths)
+    return PathBound(nothing + min(best_bound, cap), nothing + relaxed, done, converged, paths)

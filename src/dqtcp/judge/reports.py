@@ -16,7 +16,7 @@ from dqtcp.files import atomic_write
 from dqtcp.judge import heldout, optima_cache, oracle, team_oracle
 from dqtcp.judge.episode_bound import episode_bound
 from dqtcp.judge.evaluate import Episodes, run_episodes
-from dqtcp.judge.path_bound import path_bound
+from dqtcp.judge.path_bound import BATTERY_ROUNDS, path_bound
 from dqtcp.policies.placement import rewards_grow_with_coverage
 from dqtcp.policies.protocol import Policy
 from dqtcp.world import metrics
@@ -87,7 +87,8 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
     """What the oracles say of one scenario: the best static placements (by reward, by k-coverage), the
     return bound they give, the single UAV's exact plan, or for a team the reach and path bounds (travel
     included, :mod:`dqtcp.judge.episode_bound`, :mod:`dqtcp.judge.path_bound`) and with ``episode`` its
-    episode optima. ``time_limit`` caps each program, in seconds."""
+    episode optima (with batteries, the path bound with the charge counted instead). ``time_limit`` caps
+    each program, in seconds."""
     placement = oracle.best_placement(scenario, time_limit=time_limit)
     most = oracle.best_placement(scenario, objective="k_coverage", time_limit=time_limit)
     step = placement.step_reward if placement.bound is None else placement.bound
@@ -105,10 +106,18 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
         report["return_bound_reach"] = reach.value
         report["return_bound_reach_proven"] = reach.proven
         if not scenario.terminate_on_full_coverage:
-            paths = path_bound(scenario)
+            # Counting the charge takes minutes where it is fine-grained (energy-kcov: 801 levels a cell),
+            # so batteries are counted on request (episode); without them the bound holds too, only looser.
+            counted = episode or not scenario.energy
+            paths = (
+                path_bound(scenario, rounds=BATTERY_ROUNDS, progress=True)
+                if counted and scenario.energy
+                else path_bound(scenario if counted else scenario.replace(battery=0.0))
+            )
             report["return_bound_paths"] = paths.value
             report["return_bound_paths_converged"] = paths.converged
-    if scenario.n_uavs > 1 and episode:
+            report["return_bound_paths_batteries"] = bool(scenario.energy and counted)
+    if scenario.n_uavs > 1 and episode and not scenario.energy:
         layout = fixed_layout(scenario)
         for name, objective in (("episode", "reward"), ("episode_k_coverage", "k_coverage")):
             report[name] = _episode_plan(scenario, layout, objective, time_limit).to_dict()
