@@ -5,8 +5,8 @@ learner on the preset without batteries or energy cost (the "no-energy learner")
 episode of each policy: the energy learner and the greedy baseline on the preset, and the no-energy
 learner both without batteries (what it reaches there) and with them. Reports the k-coverage
 achievement at the end of the episode, the mean k-coverage over it, the energy spent, the UAVs lost
-and the return over the preset's limit: the exact optimum for one UAV (the battery DP), the reach
-bound for a team (:mod:`dqtcp.judge.episode_bound`, batteries ignored). ``--assign RUN...`` adds assign
+and the return over the preset's limit: the exact optimum for one UAV (the battery DP), the path
+bound for a team (:mod:`dqtcp.judge.path_bound`, batteries counted; about two minutes on energy-kcov). ``--assign RUN...`` adds assign
 runs played zero-shot on the team preset, their plans flown by the pilot, which recharges. Each is a
 mean over seeds with its 95% interval. Writes
 ``benchmarks/results/energy.md`` and ``energy.png``.
@@ -94,7 +94,7 @@ DIGITS = (2, 3, 0, 1, 0)
 @dataclasses.dataclass(frozen=True)
 class Ruler:
     """A scenario's limit: the exact optimum's episode (one UAV, the battery DP) or, for a team, only
-    the reach bound on the return (batteries ignored)."""
+    a bound on the return (the path bound, batteries counted)."""
 
     scenario: Any
     best: dict[str, float] | None
@@ -121,15 +121,19 @@ def limit(sc: Any) -> Ruler:
         dp = "a DP over cell, charge and step" if sc.battery > 0 else "a DP over cell and step"
         return Ruler(sc, best, best["return"], f"the exact optimum ({dp}) is {best['return']:.0f}")
     from dqtcp.judge.episode_bound import episode_bound
+    from dqtcp.judge.path_bound import BATTERY_ROUNDS, ROUNDS, path_bound
 
     static = oracle.best_placement(sc).step_reward * sc.max_steps
-    bound = episode_bound(sc).value
+    reach = episode_bound(sc).value
+    rounds = BATTERY_ROUNDS if sc.energy else ROUNDS
+    bound = min(reach, path_bound(sc, rounds=rounds, progress=True).value)
+    counted = f"with the batteries counted ({rounds} rounds)" if sc.energy else f"({rounds} rounds at most)"
     return Ruler(
         sc,
         None,
         bound,
-        f"no exact optimum for a team here; the return is at most {bound:.0f}, each step at the best placement "
-        f"of the cells the team can reach by then, batteries ignored (the best placement every step: {static:.0f})",
+        f"no exact optimum for a team here; the return is at most {bound:.0f}, the path bound {counted}; the "
+        f"reach bound says {reach:.0f}, the best placement every step {static:.0f}",
     )
 
 

@@ -112,7 +112,7 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
             paths = (
                 path_bound(scenario, rounds=BATTERY_ROUNDS, progress=True)
                 if counted and scenario.energy
-                else path_bound(scenario if counted else scenario.replace(battery=0.0))
+                else path_bound(scenario if counted else scenario.replace(battery=0.0), progress=True)
             )
             report["return_bound_paths"] = paths.value
             report["return_bound_paths_converged"] = paths.converged
