@@ -14,24 +14,12 @@ from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum, replay
 from dqtcp.world.layouts import draw_targets
 from dqtcp.world.scenario import Scenario, preset
 
-TINY = Scenario(width=4, height=4, n_uavs=2, k=2, n_targets=2, radius=1.0, max_steps=3, layout="random", base=(0, 0))
+TINY = Scenario(width=4, height=4, n_uavs=2, k=2, n_targets=2, radius=1.0, max_steps=3, layout="fixed", base=(0, 0))
 
 
 def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
+    """Layouts the tests draw (never-below-exhaustive-search on tiny worlds is in tests/test_team_oracle.py)."""
     return list(draw_targets(scenario, np.random.default_rng(seed), count, pool="train"))
-
-
-@pytest.mark.parametrize("sensing", ["scan", "always"])
-@pytest.mark.parametrize(("k", "partial"), [(1, 10.0), (2, 10.0), (2, -5.0)])
-def test_never_below_the_exhaustive_optimum_on_tiny_worlds(sensing, k, partial):
-    # partial = -5 makes the reward not concave in the degree (5 for one UAV, 30 for two): the hull pays more
-    sc = TINY.replace(sensing=sensing, k=k, reward_partial=partial)
-    for targets in layouts(sc, 6, seed=k):
-        bound = path_bound(sc, targets)
-        best = exhaustive_optimum(sc, targets)
-        assert bound.converged and bound.value >= best - 1e-9
-        assert bound.value >= bound.relaxed - 1e-9 >= best - 1e-9
-        assert replay(sc, targets, bound.paths.T)[0] <= best  # its plan is a real plan
 
 
 def test_one_uav_gets_the_single_oracles_optimum():
@@ -78,9 +66,9 @@ def test_the_hull_is_the_reward_where_it_is_concave_and_above_it_where_not():
 
 def test_scenarios_it_cannot_bound_are_refused_by_name():
     with pytest.raises(ConfigError, match="reward_partial"):
-        path_bound(TINY.replace(reward_partial=30.0, layout="fixed"))
+        path_bound(TINY.replace(reward_partial=30.0))
     with pytest.raises(ConfigError, match="terminate_on_full_coverage"):
-        path_bound(TINY.replace(terminate_on_full_coverage=True, layout="fixed"))
+        path_bound(TINY.replace(terminate_on_full_coverage=True))
 
 
 @pytest.mark.slow

@@ -1,5 +1,5 @@
 """The team's episode optimum as a specification: equal to exhaustive search where that is possible,
-never beaten by any policy, and its plan earns what it says; and the reach bound, never below it."""
+never beaten by any policy, and its plan earns what it says; and the reach and path bounds, never below it."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from dqtcp.judge.episode_bound import episode_bound
 from dqtcp.judge.evaluate import run_episodes
 from dqtcp.judge.oracle import best_placement
 from dqtcp.judge.oracle_policy import OraclePolicy
+from dqtcp.judge.path_bound import path_bound
 from dqtcp.judge.team_oracle import episode_optimum, exhaustive_optimum, reachable_k_covered
 from dqtcp.policies.baselines import PlacementPolicy, RandomPolicy
 from dqtcp.policies.placement import max_k_covered
@@ -30,7 +31,7 @@ def layouts(scenario: Scenario, count: int, seed: int) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("sensing", ["scan", "always"])
 @pytest.mark.parametrize(("k", "partial"), [(1, 10.0), (2, 10.0), (2, -5.0)])
-def test_equals_exhaustive_search_on_tiny_worlds_and_the_reach_bound_lies_above(sensing, k, partial):
+def test_equals_exhaustive_search_on_tiny_worlds_and_the_bounds_lie_above(sensing, k, partial):
     # partial = -5: a reward not concave in the degree, which the program carries with indicators
     sc = TINY.replace(sensing=sensing, k=k, reward_partial=partial)
     for targets in layouts(sc, 6, seed=k):
@@ -39,6 +40,9 @@ def test_equals_exhaustive_search_on_tiny_worlds_and_the_reach_bound_lies_above(
         bound = episode_bound(sc, targets)
         assert plan.value <= bound.value <= best_placement(sc, targets, "reward").step_reward * sc.max_steps
         assert bound.proven and bound.value == bound.per_step.sum()
+        paths = path_bound(sc, targets)  # never below the optimum, and its own plan a real one
+        assert paths.converged and paths.value >= paths.relaxed - 1e-9 >= plan.value - 1e-9
+        assert team_oracle.replay(sc, targets, paths.paths.T)[0] <= plan.value
 
 
 def test_a_hand_worked_optimum():

@@ -78,9 +78,11 @@ class _Moves:
     """(C, A) the energy the action costs there (before a battery caps it)."""
 
 
-def _moves(scenario: Scenario) -> _Moves:
+def cell_moves(scenario: Scenario, cells: NDArray[np.int64] | None = None) -> _Moves:
+    """What every (cell, action) pair does, from one engine step over all of them: over ``cells`` (grid
+    ids, ascending), by default those one UAV can reach from its start in an episode."""
     w, h = scenario.width, scenario.height
-    cells = reachable_cells(scenario)
+    cells = reachable_cells(scenario) if cells is None else np.asarray(cells, dtype=np.int64)
     pos = np.stack([cells % w, cells // w], axis=-1)  # (C, 2)
     pos = np.repeat(pos, engine.N_ACTIONS, axis=0)[:, None, :]  # (C*A, 1, 2)
     actions = np.tile(np.arange(engine.N_ACTIONS), len(cells))[:, None]  # (C*A, 1)
@@ -108,7 +110,7 @@ def _transitions(
     """For layouts (L, m, 2), over the reachable cells (C, their grid ids): the ids, the next cell's
     index (C, A), reward (L, C, A) and full-coverage flag (L, C, A). A move from a cell at the edge of
     the reach leads out of it only at a time no plan is there; it is kept in place."""
-    moves = _moves(scenario)
+    moves = cell_moves(scenario)
     energy_cost = scenario.energy_cost * moves.energy.ravel()
     r2 = engine.radius_sq_cells(scenario.radius)
     layouts, size = targets.shape[0], moves.new_pos.shape[0]
@@ -211,6 +213,18 @@ def charge_unit(scenario: Scenario) -> int:
     )
 
 
+def charge_steps(
+    moves: _Moves, capacity: int, recharge: int, q: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    """Each (cell, action, charge level) with the charge in steps of 1 / q: what the step spends (never
+    more than is left), the level after it (a charging cell recharges, up to the capacity) and whether
+    it loses the UAV (empty off a charging cell). Each (C, A, L)."""
+    charge = np.arange(capacity + 1)
+    spent = np.minimum(np.rint(moves.energy * q).astype(np.int64)[:, :, None], charge)
+    after = np.minimum(charge - spent + np.where(moves.on_charger, recharge, 0)[:, :, None], capacity)
+    return spent, after, (after <= 0) & ~moves.on_charger[:, :, None]
+
+
 def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None) -> SinglePlan:
     """An optimal plan of one UAV with a battery: dynamic programming over (cell, charge, step).
 
@@ -227,20 +241,14 @@ def solve_battery(scenario: Scenario, targets: NDArray[np.integer] | None = None
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the battery program plans episodes of max_steps steps")
     q = charge_unit(scenario)
-    moves = _moves(scenario)
+    moves = cell_moves(scenario)
     n_cells, n_act = moves.nxt.shape
     r2 = engine.radius_sq_cells(scenario.radius)
     degree = engine.sensed(moves.new_pos, moves.sensing, layouts[0][None], r2)[1]
     coverage_reward = engine.target_rewards(degree, scenario).sum(-1).reshape(n_cells, n_act)
     idle = float(engine.target_rewards(np.zeros((1, scenario.n_targets), dtype=np.int64), scenario).sum())
-    capacity = round(scenario.battery * q)
-    charge = np.arange(capacity + 1)  # (L,) charge in steps of 1 / q
-    cost = np.rint(moves.energy * q).astype(np.int64)[:, :, None]  # (C, A, 1)
-    spent = np.minimum(cost, charge[None, None, :])  # (C, A, L)
-    recharge = round(scenario.recharge * q)
-    gain = np.where(moves.on_charger, recharge, 0)[:, :, None]
-    after = np.minimum(charge[None, None, :] - spent + gain, capacity)
-    lost = (after <= 0) & ~moves.on_charger[:, :, None]
+    capacity, recharge = round(scenario.battery * q), round(scenario.recharge * q)
+    spent, after, lost = charge_steps(moves, capacity, recharge, q)
     reward = coverage_reward[:, :, None] - scenario.energy_cost * spent / q + scenario.penalty_lost * lost
     # An empty UAV (on a charging cell; off one it is lost) stays, senses nothing and recharges.
     home = engine.charger_mask(scenario).ravel()[moves.cells]  # (C,)

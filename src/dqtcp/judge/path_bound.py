@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from dqtcp.errors import ConfigError
 from dqtcp.judge.degree_reward import hull_values, need_growing_rewards, reward_gains, upper_hull
+from dqtcp.judge.oracle import cell_moves, charge_steps, charge_unit
 from dqtcp.policies.placement import cover_matrix
 from dqtcp.world import engine
 from dqtcp.world.layouts import fixed_layout
@@ -190,35 +191,26 @@ class _Master:
 
 
 def _flights(scenario: Scenario, layout: NDArray[np.int64]) -> _Flights:
-    from dqtcp.judge.oracle import charge_unit
-
-    w, h = scenario.width, scenario.height
-    cells, covers = cover_matrix(scenario, layout)  # every cell a UAV may fly to
-    index = -np.ones((w, h), dtype=np.int64)
-    index[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
-    pos = np.repeat(cells, engine.N_ACTIONS, axis=0)[:, None, :]  # (C A, 1, 2)
-    actions = np.tile(np.arange(engine.N_ACTIONS), len(cells))[:, None]
-    new_pos, _ = engine.move(pos, actions, w, h, scenario.no_fly_mask)
-    shape = (len(cells), engine.N_ACTIONS)
-    lands = engine.charger_mask(scenario)[new_pos[:, 0, 0], new_pos[:, 0, 1]].reshape(shape)
-    energy = engine.action_energy(actions[:, 0].reshape(shape), lands, scenario)
+    w = scenario.width
+    cells, covers = cover_matrix(scenario, layout)  # every cell a UAV may fly to, in grid-id order
+    moves = cell_moves(scenario, cells[:, 0] + w * cells[:, 1])
+    shape = moves.nxt.shape
     home = engine.charger_mask(scenario)[cells[:, 0], cells[:, 1]]
     if scenario.energy:  # charge counted exactly in steps of 1 / q, as the battery oracle counts it
         q = charge_unit(scenario)
         full, recharge = round(scenario.battery * q), round(scenario.recharge * q)
-        charge = np.arange(full + 1)
-        spent = np.minimum(np.rint(energy * q).astype(np.int64)[..., None], charge)  # (C, A, L)
-        after = np.minimum(charge - spent + np.where(lands, recharge, 0)[..., None], full)
-        lost = (after <= 0) & ~lands[..., None]
+        spent, after, lost = charge_steps(moves, full, recharge, q)
         own = -scenario.energy_cost * spent / q + scenario.penalty_lost * lost
         after, wait = np.where(lost, -1, after), min(recharge, full)
     else:
-        after, own, wait = np.zeros((*shape, 1), dtype=np.int64), -scenario.energy_cost * energy[..., None], 0
+        after = np.zeros((*shape, 1), dtype=np.int64)
+        own, wait = -scenario.energy_cost * moves.energy[..., None], 0
+    ids = {(int(x), int(y)): i for i, (x, y) in enumerate(cells)}
     return _Flights(
-        nxt=index[new_pos[:, 0, 0], new_pos[:, 0, 1]].reshape(shape),
-        senses=engine.sensing_mask(actions, scenario)[:, 0].reshape(shape),
+        nxt=moves.nxt,
+        senses=moves.sensing[:, 0].reshape(shape),
         covers=covers.astype(np.float64),
-        starts=np.array([index[x, y] for x, y in scenario.start_cells], dtype=np.int64),
+        starts=np.array([ids[(x, y)] for x, y in scenario.start_cells], dtype=np.int64),
         after=after,
         own=own,
         home=home,
