@@ -23,8 +23,9 @@ from dqtcp.judge.team_oracle import TeamPlan
 from dqtcp.world.scenario import Scenario
 
 ENV = "DQTCP_CACHE"
-FORMAT = 1
-"""Bumped when a program's answer for the same inputs may change, so older entries are not read."""
+FORMAT = 2
+"""Bumped when a program's answer for the same inputs may change, so older entries are not read (2: the
+episode program under the reward hull, whose node-limited answers are better than the indicator form's)."""
 ENTRY_LIMIT = 16 * 2**20
 KEPT = ("proven", "nodes")
 
