@@ -10,12 +10,17 @@ there. This program plans the whole episode in a time-expanded network of cells:
 - no blocking: a cell held at t receives no move at t, and no cell receives two. A blocked move leaves
   the same positions and sensing as staying, so some optimal plan never makes one, and the optimum
   over these plans is the optimum over all;
-- coverage: the degree of target j at step t is the number of UAVs sensing within R of it, with the
-  reward of docs/semantics.md read off two indicators per target and step (covered at all, k-covered).
+- coverage: the degree d of target j at step t is the number of UAVs sensing within R of it, and its
+  reward above uncovered, g(d), one continuous variable under the lines of g's upper hull
+  (:mod:`dqtcp.judge.degree_reward`). Where g is concave in d (the paper's rewards, k <= 2) that is
+  exact at integer flows and the relaxation is nearly the optimum; where it is not, two indicators per
+  target and step (covered at all, k-covered) carry g and the hull cuts their relaxation.
 
 UAVs are alike except for their start cells, so one flow carries them all; the plan per UAV is read back
-by following each start cell's flow. HiGHS solves it. Where it stops at the time limit the result
-carries the best plan found, the solver's bound and the gap, never a silent approximation.
+by following each start cell's flow. HiGHS solves it. Before it, the path bound
+(:mod:`dqtcp.judge.path_bound`) is tried: where its own plan earns it, nothing is left to prove. Where the
+program stops at a limit the result carries the best plan found, the tighter of the two bounds and the
+gap, never a silent approximation.
 """
 
 from __future__ import annotations
