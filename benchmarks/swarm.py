@@ -252,14 +252,19 @@ def _row(record: dict[str, Any], bounds: Sequence[dict[str, Any]] = ()) -> tuple
     )
 
 
-def _share(record: dict[str, Any], bounds: Sequence[dict[str, Any]]) -> str:
+def _shares(record: dict[str, Any], bounds: Sequence[dict[str, Any]]) -> list[float] | None:
     """The return's share of the reach bound on the same layouts, measured from never sensing anything:
-    (mean return - R0) / (mean bound - R0), per seed."""
+    (mean return - R0) / (mean bound - R0), per seed (None where no bound was computed on them)."""
     for b in bounds:
         if (b["n"], b["layouts"]) == (record["n"], record["layouts"]):
             r0 = b["no_coverage"]
-            return interval([(r - r0) / (b["mean"] - r0) for r in record["returns"]])
-    return "-"
+            return [(r - r0) / (b["mean"] - r0) for r in record["returns"]]
+    return None
+
+
+def _share(record: dict[str, Any], bounds: Sequence[dict[str, Any]]) -> str:
+    shares = _shares(record, bounds)
+    return "-" if shares is None else interval(shares)
 
 
 def _over_the_ladder(records: list[dict[str, Any]]) -> str:
@@ -311,14 +316,16 @@ def write(records: list[dict[str, Any]], seed: int, bounds: Sequence[dict[str, A
     most = {}  # a policy played twice on a rung (on fewer layouts, beside another part) is drawn once
     for r in records:
         most[r["n"], r["policy"]] = max(most.get((r["n"], r["policy"]), 0), r["layouts"])
+    against_bound = bool(bounds)  # then panel (b) is each return's share of the reach bound
     for r in records:
-        if r["layouts"] == most[r["n"], r["policy"]]:
-            curves.setdefault(r["policy"], []).append(
-                (r["n"], float(np.mean(r["ratios"])), float(np.mean(r["returns"])) / r["scale"])
-            )
+        shares = _shares(r, bounds)
+        if r["layouts"] == most[r["n"], r["policy"]] and (shares is not None or not against_bound):
+            second = float(np.mean(shares)) if shares is not None else float(np.mean(r["returns"])) / r["scale"]
+            curves.setdefault(r["policy"], []).append((r["n"], float(np.mean(r["ratios"])), second))
     REPORT.write_text(f"{header}\n\n{_over_the_ladder(records)}\n\n{table}\n\n![the ladder](swarm.png)\n")
-    CURVES.write_text(json.dumps(curves, indent=1) + "\n")
-    plot(curves)
+    drawn = {"return_axis": RETURN_AXES[against_bound], "curves": curves}
+    CURVES.write_text(json.dumps(drawn, indent=1) + "\n")
+    plot(drawn)
     print(f"wrote {REPORT} and {FIGURE}")
 
 
@@ -327,12 +334,22 @@ def _learned(label: str) -> bool:
     return label.endswith("(zero-shot)") and "plan alone" not in label
 
 
-def plot(curves: dict[str, Any]) -> None:
+RETURN_AXES = {
+    True: "return / reach bound, from never sensing",
+    False: "return / (m T reward_k)",
+}
+"""Panel (b)'s measure: the share of the reach bound where it was computed, else of the largest reward."""
+
+
+def plot(drawn: dict[str, Any]) -> None:
+    """The figure from what :func:`write` kept: the return axis and each policy's points (n, k-coverage
+    ratio, return measure)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    curves, return_axis = drawn["curves"], drawn["return_axis"]
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.8))
     colours = plt.get_cmap("tab10")
     for i, (label, points) in enumerate(curves.items()):
@@ -345,7 +362,12 @@ def plot(curves: dict[str, Any]) -> None:
         left.plot(ns, ratios, label=label, **style)
         right.plot(ns, returns, label=label, **style)
     left.set(xlabel="UAVs n", ylabel="k-coverage / oracle maximum", title="(a) k-coverage at the episode's end")
-    right.set(xlabel="UAVs n", ylabel="return / (m T reward_k)", title="(b) return, as a share of the largest possible")
+    title = (
+        "(b) return, as a share of the bound"
+        if return_axis == RETURN_AXES[True]
+        else "(b) return, as a share of the largest possible"
+    )
+    right.set(xlabel="UAVs n", ylabel=return_axis, title=title)
     for ax in (left, right):
         ax.set_xscale("log", base=2)
         ax.minorticks_off()

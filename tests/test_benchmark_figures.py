@@ -75,12 +75,15 @@ def test_random_layout_figures_label_every_panel_and_the_bar(drawn):
 
 
 def test_the_swarm_ladder_has_both_scores_against_n_and_a_legend_below(drawn):
-    curves = json.loads((RESULTS / "swarm.json").read_text())
-    swarm.plot(curves)
+    saved = json.loads((RESULTS / "swarm.json").read_text())
+    swarm.plot(saved)
+    curves = saved["curves"]
     (fig,) = drawn
     left, right = fig.axes
     assert left.get_title().startswith("(a)") and right.get_title().startswith("(b)")
     assert left.get_xlabel() == right.get_xlabel() == "UAVs n"
+    assert right.get_ylabel() == saved["return_axis"] == swarm.RETURN_AXES[True]  # the ladder's bounds are kept
+    assert "bound" in right.get_title()
     assert [t.get_text() for t in fig.legends[0].get_texts()] == list(curves)
     assert len({str(line.get_color()) for line in left.lines}) == len(curves)
     fig.canvas.draw()
