@@ -121,13 +121,13 @@ def limit(sc: Any) -> Ruler:
         dp = "a DP over cell, charge and step" if sc.battery > 0 else "a DP over cell and step"
         return Ruler(sc, best, best["return"], f"the exact optimum ({dp}) is {best['return']:.0f}")
     from dqtcp.judge.episode_bound import episode_bound
-    from dqtcp.judge.path_bound import BATTERY_ROUNDS, ROUNDS, path_bound
+    from dqtcp.judge.path_bound import path_bound
 
     static = oracle.best_placement(sc).step_reward * sc.max_steps
     reach = episode_bound(sc).value
-    rounds = BATTERY_ROUNDS if sc.energy else ROUNDS
-    bound = min(reach, path_bound(sc, rounds=rounds, progress=True).value)
-    counted = f"with the batteries counted ({rounds} rounds)" if sc.energy else f"({rounds} rounds at most)"
+    paths = path_bound(sc, progress=True)
+    bound = min(reach, paths.value)
+    counted = f"with the batteries counted ({paths.rounds} rounds)" if sc.energy else f"({paths.rounds} rounds)"
     return Ruler(
         sc,
         None,

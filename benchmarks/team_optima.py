@@ -42,12 +42,9 @@ def scenario() -> Any:
 
 def solve(job: tuple[int, list[list[int]]]) -> dict[str, object]:
     """One layout: the path bound, the episode program and the greedy episode."""
-    import torch
-
     from dqtcp.judge.path_bound import path_bound
     from dqtcp.judge.team_oracle import episode_optimum, greedy_plan, replay
 
-    torch.set_num_threads(1)
     index, targets = job
     sc = scenario()
     layout = np.asarray(targets, dtype=np.int64)
@@ -74,7 +71,7 @@ def solve(job: tuple[int, list[list[int]]]) -> dict[str, object]:
     }
 
 
-def preset_row() -> dict[str, float]:
+def preset_row() -> dict[str, Any]:
     """The paper-kcov preset's own layout: both, timed."""
     from dqtcp.judge.path_bound import path_bound
     from dqtcp.judge.team_oracle import episode_optimum
@@ -91,7 +88,7 @@ def preset_row() -> dict[str, float]:
         "path_cpu": bound_cpu,
         "program_value": plan.value,
         "program_bound": plan.bound,
-        "program_stopped_by": plan.stopped_by,  # type: ignore[dict-item]
+        "program_stopped_by": plan.stopped_by,
         "program_cpu": clock.cpu,
         "program_wall": clock.wall,
     }

@@ -30,6 +30,9 @@ def test_one_uav_gets_the_single_oracles_optimum():
         bound = path_bound(sc, targets)
         assert bound.value == pytest.approx(exact.value)
         assert replay(sc, targets, bound.paths.T)[0] == pytest.approx(exact.value)
+        # so the episode program takes the bound's plan as proven, with no program to solve
+        plan = episode_optimum(sc, targets)
+        assert plan.optimal and plan.value == pytest.approx(exact.value) and plan.actions.shape == (12, 1)
 
 
 def test_a_hand_worked_bound_that_blocking_keeps_the_team_below():
@@ -69,6 +72,8 @@ def test_scenarios_it_cannot_bound_are_refused_by_name():
         path_bound(TINY.replace(reward_partial=30.0))
     with pytest.raises(ConfigError, match="terminate_on_full_coverage"):
         path_bound(TINY.replace(terminate_on_full_coverage=True))
+    with pytest.raises(ValueError, match="at least one round"):
+        path_bound(TINY, rounds=0)
 
 
 @pytest.mark.slow

@@ -11,15 +11,16 @@ with blocking dropped, solved over whole paths.
   the least concave function above g (exact at every integer d where g is concave, as with the
   paper's rewards).
 - Dropping blocking (UAVs may share a cell, pass through each other) and mixing paths only enlarge
-  what a team can do, so the optimum of this relaxation bounds every team's return. Batteries and
-  energy costs only take away, so it holds with them too.
+  what a team can do, so the optimum of this relaxation bounds every team's return.
+- A path pays its own energy terms; with batteries it counts its charge as the battery oracle does
+  (running empty off a charging cell loses the UAV), so the bound holds with them and is tighter.
 
 It is solved by column generation: a small linear program over the paths found so far, and a dynamic
-program over (cell, step) that finds, for the prices of that program, each UAV's most valuable new path.
-For any prices the Lagrangian value (each target-step's best degree at its price, plus each UAV's best
-path at those prices) bounds the return, so the bound is valid at whatever iteration the work limit
-stops it; the program's own value, the return of the best mix of the paths found, approaches it from
-below.
+program over (cell, charge level, step) that finds, for the prices of that program, each UAV's most
+valuable new path. For any prices the Lagrangian value (each target-step's best degree at its price,
+plus each UAV's best path at those prices) bounds the return, so the bound is valid at whatever round
+the work limit stops it; the program's own value, the return of the best mix of the paths found,
+approaches it from below.
 """
 
 from __future__ import annotations
@@ -38,10 +39,10 @@ from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.scenario import Scenario
 
 ROUNDS = 200
-"""Pricing rounds the column generation may take: a work limit, the same answer on any machine."""
+"""Pricing rounds the column generation may take by default: a work limit, the same answer on any machine."""
 BATTERY_ROUNDS = 40
-"""The rounds where the charge is counted, each a dynamic program over every (cell, charge level, step):
-on energy-kcov (801 levels a cell, 120 steps) about 3 CPU-s a round."""
+"""The default where the charge is counted, each round a dynamic program over every (cell, charge level,
+step): on energy-kcov (801 levels a cell, 120 steps) about 3 CPU-s a round."""
 SMOOTHING = 0.5
 """How far each round's second prices lie towards the best bound's (Wentges's smoothing)."""
 TOLERANCE = 1e-6
@@ -78,6 +79,7 @@ class _Flights:
     covers: NDArray[np.float64]
     """(C, m) whether sensing from a cell covers each target."""
     starts: NDArray[np.int64]
+    """(n,) each UAV's start cell."""
     after: NDArray[np.int64]
     """(C, A, L) the charge level after the action, -1 where it loses the UAV."""
     own: NDArray[np.float64]
@@ -97,9 +99,10 @@ class _Flights:
         values at the first step (C, L) and the action each state takes at each step (T, C, L)."""
         steps, cells, levels = len(prices), len(self.nxt), self.full + 1
         gains = prices @ self.covers.T  # (T, C) what sensing from each cell earns at each step
-        # Actions first, (A, C, L), so that the best action is taken across six contiguous arrays.
+        # Where each (action, cell, level) leads in the flat values of the next step; a lost UAV leads to
+        # the last entry, which stays 0. Actions first, so the best is taken across six contiguous arrays.
         index = np.where(self.after < 0, cells * levels, self.nxt[..., None] * levels + self.after)
-        index, own = index.transpose(1, 0, 2).copy(), self.own.transpose(1, 0, 2).copy()  # lost: a zero value
+        index, own = index.transpose(1, 0, 2).copy(), self.own.transpose(1, 0, 2).copy()
         later = np.zeros(cells * levels + 1)
         choice = np.empty((steps, cells, levels), dtype=np.int8)
         every = np.arange(cells)
@@ -144,7 +147,7 @@ class _Master:
     def __init__(self, pairs: int, n: int, lines: list[tuple[float, float]], top: float) -> None:
         import highspy
 
-        self.pairs, self.n = pairs, n
+        self.pairs = pairs
         self.h = h = highspy.Highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", 1)
@@ -162,7 +165,6 @@ class _Master:
             values = np.tile([1.0, -b], pairs)
             h.addRows(pairs, np.full(pairs, -inf), np.full(pairs, a), 2 * pairs, 2 * ids, entries, values)
         h.changeObjectiveSense(highspy.ObjSense.kMaximize)
-        self.paths = 0
 
     def add_path(self, uav: int, sensed: NDArray[np.int64], own: float) -> None:
         """A path of ``uav`` that senses the target-steps ``sensed`` and earns ``own`` itself (energy, loss)."""
@@ -171,7 +173,6 @@ class _Master:
         self.h.addCols(
             1, np.full(1, own), np.zeros(1), np.full(1, np.inf), len(rows), np.zeros(1, np.int32), rows, values
         )
-        self.paths += 1
 
     def solve(self) -> tuple[float, NDArray[np.float64]]:
         """The program's value and each target-step's price: what one more sensing UAV there is worth."""
@@ -186,7 +187,7 @@ class _Master:
         return float(self.h.getInfo().objective_function_value), duals
 
     def weights(self) -> NDArray[np.float64]:
-        """Each path's weight in the last solution, in the order added."""
+        """Each path's weight in the last solution, in the order added (paths added since have none)."""
         return np.asarray(self.h.getSolution().col_value[2 * self.pairs :])
 
 
@@ -219,12 +220,19 @@ def _flights(scenario: Scenario, layout: NDArray[np.int64]) -> _Flights:
 
 
 def path_bound(
-    scenario: Scenario, targets: NDArray[np.integer] | None = None, rounds: int = ROUNDS, progress: bool = False
+    scenario: Scenario,
+    targets: NDArray[np.integer] | None = None,
+    rounds: int | None = None,
+    progress: bool = False,
 ) -> PathBound:
     """The path bound on the team's episode return on ``targets`` (the scenario's own layout by default),
-    after at most ``rounds`` pricing rounds (``progress``: a bar of the rounds and the bound so far)."""
+    after at most ``rounds`` pricing rounds (by default :data:`ROUNDS`, or :data:`BATTERY_ROUNDS` with
+    batteries; ``progress``: a bar of the rounds and the bound so far)."""
     from tqdm import tqdm
 
+    rounds = (BATTERY_ROUNDS if scenario.energy else ROUNDS) if rounds is None else rounds
+    if rounds < 1:
+        raise ValueError(f"the path bound needs at least one round, got {rounds}")
     need_growing_rewards(scenario, "the path bound")
     if scenario.terminate_on_full_coverage:
         raise ConfigError("terminate_on_full_coverage", "the path bound bounds episodes of max_steps steps")
@@ -259,7 +267,7 @@ def path_bound(
     best_prices = first
     cap = np.inf  # the same team without batteries can do all it can, and its bound comes cheap
     if scenario.energy:
-        cap = path_bound(scenario.replace(battery=0.0), layout, rounds).value - nothing
+        cap = path_bound(scenario.replace(battery=0.0), layout).value - nothing
     add_paths(choice)
     relaxed, converged, done = -np.inf, False, 0
     bar = tqdm(total=rounds, desc="path bound", unit="round", disable=not progress, leave=False)
@@ -283,9 +291,8 @@ def path_bound(
         for choice in choices:
             add_paths(choice)
     bar.close()
-    weights = master.weights()
     heaviest: dict[int, tuple[float, NDArray[np.int64]]] = {}
-    for (u, actions), weight in zip(columns, np.r_[weights, np.zeros(len(columns) - len(weights))]):
+    for (u, actions), weight in zip(columns, master.weights()):  # every UAV has paths from the first round
         if u not in heaviest or weight > heaviest[u][0]:
             heaviest[u] = (weight, actions)
     paths = np.stack([heaviest[u][1] for u in range(n)])

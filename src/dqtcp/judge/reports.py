@@ -16,7 +16,7 @@ from dqtcp.files import atomic_write
 from dqtcp.judge import heldout, optima_cache, oracle, team_oracle
 from dqtcp.judge.episode_bound import episode_bound
 from dqtcp.judge.evaluate import Episodes, run_episodes
-from dqtcp.judge.path_bound import BATTERY_ROUNDS, path_bound
+from dqtcp.judge.path_bound import path_bound
 from dqtcp.policies.placement import rewards_grow_with_coverage
 from dqtcp.policies.protocol import Policy
 from dqtcp.world import metrics
@@ -108,15 +108,11 @@ def oracle_report(scenario: Scenario, time_limit: float, episode: bool = False) 
         if not scenario.terminate_on_full_coverage:
             # Counting the charge takes minutes where it is fine-grained (energy-kcov: 801 levels a cell),
             # so batteries are counted on request (episode); without them the bound holds too, only looser.
-            counted = episode or not scenario.energy
-            paths = (
-                path_bound(scenario, rounds=BATTERY_ROUNDS, progress=True)
-                if counted and scenario.energy
-                else path_bound(scenario if counted else scenario.replace(battery=0.0), progress=True)
-            )
+            counted = scenario.energy and episode
+            paths = path_bound(scenario if counted else scenario.replace(battery=0.0), progress=True)
             report["return_bound_paths"] = paths.value
             report["return_bound_paths_converged"] = paths.converged
-            report["return_bound_paths_batteries"] = bool(scenario.energy and counted)
+            report["return_bound_paths_batteries"] = counted
     if scenario.n_uavs > 1 and episode and not scenario.energy:
         layout = fixed_layout(scenario)
         for name, objective in (("episode", "reward"), ("episode_k_coverage", "k_coverage")):

@@ -157,12 +157,12 @@ def episode_optimum(
     _check(scenario)
     started = time.perf_counter()
     layout = _layout(scenario, targets)
-    relaxed = None
+    along = None
     if objective == "reward":  # the path bound is quick; where its own plan earns it, nothing is left to prove
-        relaxed = path_bound(scenario, layout)
-        paths = relaxed.paths.T
+        along = path_bound(scenario, layout)
+        paths = along.paths.T
         earned, k_end = replay(scenario, layout, paths)
-        if earned >= relaxed.value - 1e-9 * max(1.0, abs(relaxed.value)):
+        if earned >= along.value - 1e-9 * max(1.0, abs(along.value)):
             return TeamPlan(earned, earned, paths, earned, k_end, time.perf_counter() - started)
     cells, covers = cover_matrix(scenario, layout)  # (C, 2), (C, m)
     n_cells, m, steps, k = len(cells), len(layout), scenario.max_steps, scenario.k
@@ -205,12 +205,10 @@ def episode_optimum(
     concave = all(h <= g + 1e-9 for h, g in zip(hull_values(gain), gain))
     w = count + np.arange(steps * m).reshape(steps, m)
     count += steps * m
-    levels = not concave and k > 1
-    if not concave:
+    if not concave:  # only with k > 1: with k = 1, g is 0 then one level, always concave
         z1 = count + np.arange(steps * m).reshape(steps, m)
-        count += steps * m
-        zk = count + np.arange(steps * m).reshape(steps, m) if levels else z1
-        count += steps * m if levels else 0
+        zk = count + steps * m + np.arange(steps * m).reshape(steps, m)
+        count += 2 * steps * m
     last = count + np.arange(m) if objective == "k_coverage" else None  # k-covered at the last step
     count += m if last is not None else 0
 
@@ -261,13 +259,11 @@ def episode_optimum(
                 if slope > 0:
                     constraint([(int(w[t, j]), 1.0)] + [(v, -slope) for v, _ in degree], -np.inf, intercept)
             if not concave:  # w is what the indicators earn
-                z_terms = [(int(z1[t, j]), -(gain[1] if levels else gain[-1]))]
-                z_terms += [(int(zk[t, j]), -(gain[-1] - gain[1]))] if levels else []
-                constraint([(int(w[t, j]), 1.0), *z_terms], -np.inf, 0.0)
+                pays = [(int(z1[t, j]), -gain[1]), (int(zk[t, j]), -(gain[-1] - gain[1]))]
+                constraint([(int(w[t, j]), 1.0), *pays], -np.inf, 0.0)
                 constraint([*degree, (int(z1[t, j]), -1.0)], 0.0, np.inf)  # covered only if degree >= 1
-                if levels:
-                    constraint([*degree, (int(zk[t, j]), -float(k))], 0.0, np.inf)  # k-covered only if degree >= k
-                    constraint([(int(zk[t, j]), 1.0), (int(z1[t, j]), -1.0)], -np.inf, 0.0)
+                constraint([*degree, (int(zk[t, j]), -float(k))], 0.0, np.inf)  # k-covered only if degree >= k
+                constraint([(int(zk[t, j]), 1.0), (int(z1[t, j]), -1.0)], -np.inf, 0.0)
             if last is not None and t == steps - 1:
                 constraint([*degree, (int(last[j]), -float(k))], 0.0, np.inf)
 
@@ -294,7 +290,7 @@ def episode_optimum(
     candidates = [] if res.x is None else [_read_plan(f, acts, res.x > 0.5, starts, steps)]
     if not solved:  # stopped early: the greedy baseline's episode, or the path bound's, may be the better plan
         candidates.append(greedy_plan(scenario, layout, objective))
-        candidates += [relaxed.paths.T] if relaxed is not None else []
+        candidates += [along.paths.T] if along is not None else []
     scored = [(replay(scenario, layout, plan), plan) for plan in candidates]
     (episode_return, k_end), plan = max(scored, key=lambda s: s[0][0] if objective == "reward" else (s[0][1], s[0][0]))
     raw = getattr(res, "mip_dual_bound", None)
@@ -303,7 +299,7 @@ def episode_optimum(
     if objective == "reward":
         value = episode_return
         bound = min(base - dual if np.isfinite(dual) else np.inf, static.step_reward * steps)
-        bound = min(bound, relaxed.value) if relaxed is not None else bound
+        bound = min(bound, along.value) if along is not None else bound
     else:  # the scaled return adds less than one target, so the k-covered count is at most -dual
         value = float(k_end)
         bound = min(float(np.floor(-dual + 1e-6)) if np.isfinite(dual) else np.inf, float(static.k_covered))
