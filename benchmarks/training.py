@@ -34,6 +34,7 @@ import argparse
 import math
 import os
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -142,9 +143,7 @@ DEFAULT_RUNNERS = [
 def sb3(job: tuple[str, int, int]) -> dict[str, object]:
     import gymnasium as gym
     import torch
-    from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
 
     import dqtcp
     from dqtcp.judge import oracle
@@ -182,14 +181,7 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
             self.last_score = score
             return score < 0.99
 
-    if name in PPO_RUNS:
-        n_envs = settings.pop("n_envs")
-        for key in ("learning_rate", "clip_range"):
-            _, start = settings[key]
-            settings[key] = lambda left, start=start: left * start  # SB3 passes the share of the run left
-        model: Any = PPO("MlpPolicy", make_vec_env(scaled, n_envs=n_envs, seed=seed), seed=seed, verbose=0, **settings)
-    else:
-        model = DQN("MlpPolicy", scaled(), seed=seed, verbose=0, **settings)
+    model = sb3_model("ppo" if name in PPO_RUNS else "dqn", settings, scaled, seed)
     probe_cb = Probe()
     model.learn(total_timesteps=cap, callback=probe_cb)
     wall = clock.wall
@@ -208,6 +200,23 @@ def sb3(job: tuple[str, int, int]) -> dict[str, object]:
         "final": getattr(probe_cb, "last_score", float("nan")),
         "wall": wall,
     }
+
+
+def sb3_model(algorithm: str, settings: dict[str, Any], make_env: Callable[[], Any], seed: int) -> Any:
+    """SB3's ``"ppo"`` (on ``n_envs`` copies of ``make_env``'s env) or ``"dqn"`` with ``settings`` as RL Zoo
+    writes them: a ("linear", x) learning rate or clip range falls from x to 0 over the run."""
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    settings = dict(settings)
+    if algorithm == "dqn":
+        return DQN("MlpPolicy", make_env(), seed=seed, verbose=0, **settings)
+    n_envs = settings.pop("n_envs")
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(settings.get(key), tuple):
+            _, start = settings[key]
+            settings[key] = lambda left, start=start: left * start  # SB3 passes the share of the run left
+    return PPO("MlpPolicy", make_vec_env(make_env, n_envs=n_envs, seed=seed), seed=seed, verbose=0, **settings)
 
 
 def _marks(marks: dict[float, tuple[float, float, float]]) -> dict[str, float | None]:
