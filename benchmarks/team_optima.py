@@ -40,58 +40,51 @@ def scenario() -> Any:
     return preset("paper-kcov").replace(layout="random")
 
 
-def solve(job: tuple[int, list[list[int]]]) -> dict[str, object]:
-    """One layout: the path bound, the episode program and the greedy episode."""
+def timed(sc: Any, layout: Any = None) -> dict[str, Any]:
+    """The path bound and the episode program on one layout (the scenario's own by default), each timed
+    in CPU-seconds, and the path bound's own plan played in the engine."""
     from dqtcp.judge.path_bound import path_bound
-    from dqtcp.judge.team_oracle import episode_optimum, greedy_plan, replay
+    from dqtcp.judge.team_oracle import episode_optimum, replay
 
-    index, targets = job
-    sc = scenario()
-    layout = np.asarray(targets, dtype=np.int64)
     clock = Stopwatch()
     bound = path_bound(sc, layout)
     bound_cpu = clock.cpu
-    bound_plan, _ = replay(sc, layout, bound.paths.T)
     clock = Stopwatch()
     plan = episode_optimum(sc, layout)
     return {
-        "layout": index,
-        "targets": targets,
         "path_bound": bound.value,
         "path_rounds": bound.rounds,
         "path_converged": bound.converged,
         "path_cpu": bound_cpu,
-        "path_plan": bound_plan,
+        "path_plan": replay(sc, layout, bound.paths.T)[0] if layout is not None else None,
         "program_value": plan.value,
         "program_bound": plan.bound,
         "program_stopped_by": plan.stopped_by,
         "program_cpu": clock.cpu,
         "program_wall": clock.wall,
+    }
+
+
+def solve(job: tuple[int, list[list[int]]]) -> dict[str, object]:
+    """One held-out layout: the path bound, the episode program and the greedy episode."""
+    from dqtcp.judge.team_oracle import greedy_plan, replay
+
+    index, targets = job
+    sc = scenario()
+    layout = np.asarray(targets, dtype=np.int64)
+    return {
+        "layout": index,
+        "targets": targets,
+        **timed(sc, layout),
         "greedy": replay(sc, layout, greedy_plan(sc, layout, "reward"))[0],
     }
 
 
 def preset_row() -> dict[str, Any]:
-    """The paper-kcov preset's own layout: both, timed."""
-    from dqtcp.judge.path_bound import path_bound
-    from dqtcp.judge.team_oracle import episode_optimum
+    """The paper-kcov preset's own layout, timed."""
     from dqtcp.world.scenario import preset
 
-    sc = preset("paper-kcov")
-    clock = Stopwatch()
-    bound = path_bound(sc)
-    bound_cpu = clock.cpu
-    clock = Stopwatch()
-    plan = episode_optimum(sc)
-    return {
-        "path_bound": bound.value,
-        "path_cpu": bound_cpu,
-        "program_value": plan.value,
-        "program_bound": plan.bound,
-        "program_stopped_by": plan.stopped_by,
-        "program_cpu": clock.cpu,
-        "program_wall": clock.wall,
-    }
+    return timed(preset("paper-kcov"))
 
 
 def report(rows: list[dict[str, Any]], preset: dict[str, Any], load: float) -> str:
