@@ -6,12 +6,16 @@ same wall-clock budget as ``benchmarks.random_kcov``, two at a time on this 2-co
 engine's batch as one vectorised TorchRL env (``dqtcp.experiments.benchmarl_task``). Its greedy policy
 then plays one episode on each of the same 1000 held-out layouts (seed 2026), scored against each
 layout's oracle; with ``--layout fixed`` it trains and plays on paper-kcov's own layout instead.
-``--settings`` picks BenchMARL's YAML defaults (tuned for VMAS: lr 5e-5, 10 worlds per
-batch) or ``lr5e-4``: the learning rate MAPPO's authors use on discrete tasks (Yu et al. 2022, MPE and
-SMAC) and 100 worlds per batch, which collects faster. Needs the ``benchmarl`` extra in an environment
-of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md`` (and ``benchmarl_kcov_fixed.md``).
+``--settings`` picks one of ``SETTINGS`` (BenchMARL's YAML defaults are tuned for VMAS: lr 5e-5, 10
+worlds per batch). ``--sweep`` tunes: every swept algorithm at each setting that applies to it, on
+tuning seed 0, scored on 200 validation layouts (seed 7) that the table never uses; ``--best`` then
+trains each algorithm at its best setting of the sweep, on seeds that no setting was tuned on. Needs
+the ``benchmarl`` extra in an environment of its own (``make benchmarl``). Writes ``benchmarks/results/benchmarl_kcov.md`` (and ``benchmarl_kcov_fixed.md``).
 
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 5 x 25 min, two at a time
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --sweep --minutes 5      # tuning seed 0
+    .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --best --algorithms mappo ippo vdn qmix \\
+        --seeds 11 12 13 --minutes 10                                       # test seeds, best settings
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --algorithms mappo iql --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --layout fixed --minutes 5 --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --minutes 1 --layouts 50
@@ -24,28 +28,53 @@ import contextlib
 import json
 import os
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from benchmarl.experiment import Callback
 
-from benchmarks.common import RESULTS, Stopwatch, run_jobs
+from benchmarks.common import RESULTS, Stopwatch, iqm_text, run_jobs
 from dqtcp.world.metrics import mean_interval
 
 ALGORITHMS = ("mappo", "ippo", "iql", "vdn", "qmix")
-SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
-    "defaults": ("defaults", {}),
-    "lr5e-4": (
-        "lr 5e-4, 100 worlds per batch",
-        {
-            "lr": 5e-4,
-            "on_policy_n_envs_per_worker": 100,
-            "off_policy_n_envs_per_worker": 100,
-            "exploration_anneal_frames": 150_000,
-        },
+SWEPT = ("mappo", "ippo", "vdn", "qmix")
+"""The algorithms the sweep tunes (``--sweep``) and the test runs take at their best setting (``--best``)."""
+ON_POLICY = ("mappo", "ippo")
+VALIDATION_SEED, TEST_SEED = 7, 2026
+"""Held-out layouts: the sweep scores on 200 of seed 7, the table's test runs on 1000 of seed 2026."""
+
+
+@dataclass(frozen=True)
+class Setting:
+    """Fields changed over BenchMARL's YAML: of the experiment, the algorithm and the MLP models."""
+
+    label: str
+    experiment: dict[str, Any] = field(default_factory=dict)
+    algorithm: dict[str, Any] = field(default_factory=dict)
+    model: dict[str, Any] = field(default_factory=dict)
+    family: tuple[str, ...] = ALGORITHMS
+    """The algorithms the setting applies to (the sweep runs it on those only)."""
+
+
+FAST = {"lr": 5e-4, "on_policy_n_envs_per_worker": 100, "off_policy_n_envs_per_worker": 100}
+ANNEALED = {**FAST, "exploration_anneal_frames": 150_000}
+SETTINGS: dict[str, Setting] = {
+    "defaults": Setting("defaults"),
+    "lr5e-4": Setting("lr 5e-4, 100 worlds per batch", ANNEALED),
+    "lr2e-3": Setting("lr 2e-3, 100 worlds per batch", {**ANNEALED, "lr": 2e-3}),
+    "lr5e-4-small": Setting("lr 5e-4, 100 worlds per batch, 64 x 64 networks", ANNEALED, model={"num_cells": [64, 64]}),
+    "lr5e-4-entropy": Setting(
+        "lr 5e-4, 100 worlds per batch, entropy 0.01", ANNEALED, {"entropy_coef": 0.01}, family=ON_POLICY
+    ),
+    "lr5e-4-eps50k": Setting(
+        "lr 5e-4, 100 worlds per batch", {**FAST, "exploration_anneal_frames": 50_000}, family=("iql", "vdn", "qmix")
     ),
 }
-"""Experiment settings over BenchMARL's YAML, by name: (the table's label, the fields changed)."""
+"""Experiment settings over BenchMARL's YAML, by name. The sweep varies what matters most on a new layout
+every episode: the learning rate (BenchMARL's 5e-5 is tuned for VMAS; 5e-4 is what MAPPO's authors use
+on discrete tasks, Yu et al. 2022), the network's width (cheaper steps, more frames in the budget),
+entropy for the policy-gradient learners and epsilon's schedule for the value learners."""
 EPSILON_GREEDY = ("iql", "vdn", "qmix")
 """The algorithms that explore by epsilon-greedy, annealed over ``exploration_anneal_frames``."""
 OLD_LABEL = "defaults, one PettingZoo env at a time"
@@ -70,36 +99,64 @@ class Budget(Callback):  # type: ignore[misc]
             raise OutOfTime
 
 
-def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
-    import torch
+Job = tuple[str, str, str, float, int, int, int]
+"""algorithm, setting, layout ("random" or "fixed"), minutes, held-out layouts, seed, the layouts' seed."""
 
-    torch.set_num_threads(1)
+
+def configs(algorithm: str, settings: str) -> tuple[Any, Any, Any, Any]:
+    """BenchMARL's experiment, algorithm, model and critic configs for one algorithm at one setting: its
+    YAML defaults with the setting's changes, nothing logged or saved, and no frame budget (the wall
+    clock's, :class:`Budget`). A field the config does not have is refused by name before any training."""
     from benchmarl.algorithms import IppoConfig, IqlConfig, MappoConfig, QmixConfig, VdnConfig
-    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.experiment import ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
-
-    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
-    from dqtcp.judge.heldout import heldout_layouts, run, scores
-    from dqtcp.world.layouts import fixed_layout
-
-    algorithm, settings, layout, minutes, layouts, seed = job
-    task = DqtcpTask.of("paper-kcov", credit="team", objective="k_coverage", **_layout(layout))
-    clock = Stopwatch()
 
     config = ExperimentConfig.get_from_yaml()
     config.loggers, config.render, config.evaluation, config.create_json = [], False, False, False
     config.checkpoint_at_end, config.save_folder = False, os.environ.get("TMPDIR", "/tmp")
     if config.exploration_anneal_frames is None:  # a third of the YAML's frame budget, not of the 10**9 below
         config.exploration_anneal_frames = config.get_exploration_anneal_frames(on_policy=False)
-    config.max_n_frames = 10**9  # the budget is the wall clock (Budget)
-    for key, value in SETTINGS[settings][1].items():
-        setattr(config, key, value)
+    config.max_n_frames = 10**9
+    setting = SETTINGS[settings]
     algorithms = {"mappo": MappoConfig, "ippo": IppoConfig, "iql": IqlConfig, "vdn": VdnConfig, "qmix": QmixConfig}
+    algorithm_config, model, critic = (
+        algorithms[algorithm].get_from_yaml(),
+        MlpConfig.get_from_yaml(),
+        MlpConfig.get_from_yaml(),
+    )
+    for target, changes in (
+        (config, setting.experiment),
+        (algorithm_config, setting.algorithm),
+        (model, setting.model),
+        (critic, setting.model),
+    ):
+        for key, value in changes.items():
+            if not hasattr(target, key):
+                raise AttributeError(f"setting {settings!r}: BenchMARL's {type(target).__name__} has no field {key!r}")
+            setattr(target, key, value)
+    return config, algorithm_config, model, critic
+
+
+def train_one(job: Job) -> dict[str, Any]:
+    """Train one algorithm at one setting for its wall-clock budget, then score it on held-out layouts."""
+    import torch
+
+    torch.set_num_threads(1)
+    from benchmarl.experiment import Experiment
+
+    from dqtcp.experiments.benchmarl_task import BenchmarlPolicy, DqtcpTask
+    from dqtcp.judge.heldout import heldout_layouts, run, scores
+    from dqtcp.world.layouts import fixed_layout
+
+    algorithm, settings, layout, minutes, layouts, seed, layouts_seed = job
+    task = DqtcpTask.of("paper-kcov", credit="team", objective="k_coverage", **_layout(layout))
+    clock = Stopwatch()
+    config, algorithm_config, model, critic = configs(algorithm, settings)
     experiment = Experiment(
         task=task,
-        algorithm_config=algorithms[algorithm].get_from_yaml(),
-        model_config=MlpConfig.get_from_yaml(),
-        critic_model_config=MlpConfig.get_from_yaml(),
+        algorithm_config=algorithm_config,
+        model_config=model,
+        critic_model_config=critic,
         seed=seed,
         config=config,
         callbacks=[Budget(time.perf_counter() + 60 * minutes)],
@@ -108,7 +165,7 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
         experiment.run()
     trained = {"wall": clock.wall, "cpu": clock.cpu, "frames": int(experiment.total_frames)}
     sc = task.scenario
-    played = fixed_layout(sc)[None] if layout == "fixed" else heldout_layouts(sc, layouts, 2026)
+    played = fixed_layout(sc)[None] if layout == "fixed" else heldout_layouts(sc, layouts, layouts_seed)
     episodes = run(sc, BenchmarlPolicy(experiment), played)
     _, ratio = scores(episodes)
     row = {
@@ -117,6 +174,8 @@ def train_one(job: tuple[str, str, str, float, int, int]) -> dict[str, Any]:
         "layout": layout,
         "anneal_frames": config.exploration_anneal_frames,
         "seed": seed,
+        "layouts_seed": layouts_seed,
+        "minutes": minutes,
         **trained,
         "episodes": trained["frames"] // sc.max_steps,
         "layouts": len(played),
@@ -135,27 +194,32 @@ def _layout(layout: str) -> dict[str, str]:
 
 
 def _label(row: dict[str, Any]) -> str:
-    """A run's settings as the table names them, with its epsilon schedule for the epsilon-greedy ones."""
-    label = SETTINGS[row["settings"]][0] if "settings" in row else OLD_LABEL
-    if row["algorithm"] not in EPSILON_GREEDY:
-        return label
-    if "anneal_frames" not in row:  # saved before the anneal was set: over a third of 10**9 frames
-        return f"{label}; epsilon never annealed"
-    return f"{label}, epsilon over {row['anneal_frames']:,} frames"
+    """A run's settings as the table names them: with its epsilon schedule for the epsilon-greedy ones and
+    its budget where the run saved it."""
+    label = SETTINGS[row["settings"]].label if "settings" in row else OLD_LABEL
+    if row["algorithm"] in EPSILON_GREEDY:
+        if "anneal_frames" not in row:  # saved before the anneal was set: over a third of 10**9 frames
+            label = f"{label}; epsilon never annealed"
+        else:
+            label = f"{label}, epsilon over {row['anneal_frames']:,} frames"
+    return f"{label}, {row['minutes']:g} min" if "minutes" in row else label
 
 
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
-    """The table's k-coverage ratio, full share and return cells: mean ± 95% interval over the rows."""
+    """The table's k-coverage ratio (and its IQM, from 3 seeds), full share and return cells: mean ± 95%
+    interval over the rows."""
     cells = []
     for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
         mean, half = mean_interval([r[key] for r in rows])
         cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
+    cells.insert(1, iqm_text([[r["ratio"] for r in rows]]) if len(rows) > 2 else "-")
     return cells
 
 
 HEADER = (
-    "| policy | seeds | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes | minutes (CPU) |",
-    "|---|---|---|---|---|---|---|",
+    "| policy | seeds | k-coverage / oracle | its IQM over seeds | layouts at the oracle's k-coverage | return "
+    "| episodes | minutes (CPU) |",
+    "|---|---|---|---|---|---|---|---|",
 )
 
 
@@ -186,7 +250,7 @@ def _fixed_section(rows: list[dict[str, Any]]) -> str:
     assert ratio is not None
     lines = [
         *_benchmarl_rows(rows),
-        f"| greedy placement, k-coverage objective | - | {ratio[0]:.3f} | {float(ratio[0] >= 0.99):.3f} "
+        f"| greedy placement, k-coverage objective | - | {ratio[0]:.3f} | - | {float(ratio[0] >= 0.99):.3f} "
         f"| {greedy.metrics['return'][0]:.0f} | - | - |",
     ]
     return (
@@ -200,11 +264,34 @@ def _fixed_section(rows: list[dict[str, Any]]) -> str:
     )
 
 
+def sweep_jobs(minutes: float) -> list[Job]:
+    """Every swept algorithm at every setting that applies to it, on tuning seed 0 and the validation layouts."""
+    return [
+        (a, name, "random", minutes, 200, 0, VALIDATION_SEED)
+        for a in SWEPT
+        for name, setting in SETTINGS.items()
+        if a in setting.family and name != "defaults"
+    ]
+
+
+def best_settings(rows: list[dict[str, Any]]) -> dict[str, str]:
+    """Each swept algorithm's setting of the highest mean k-coverage ratio on the validation layouts."""
+    best: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        if r.get("layouts_seed") == VALIDATION_SEED and r["ratio"] > best.get(r["algorithm"], {"ratio": -1.0})["ratio"]:
+            best[r["algorithm"]] = r
+    return {a: r["settings"] for a, r in best.items()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
     p.add_argument("--settings", choices=list(SETTINGS), default="defaults")
+    p.add_argument("--sweep", action="store_true", help="every setting of each swept algorithm on tuning seed 0")
+    p.add_argument(
+        "--best", action="store_true", help="each algorithm at its best setting of the sweep (not --settings)"
+    )
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
     p.add_argument(
         "--layout",
@@ -216,20 +303,47 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--report", action="store_true", help="only rebuild the table from the saved runs")
     args = p.parse_args()
-    jobs = [(a, args.settings, args.layout, args.minutes, args.layouts, s) for a in args.algorithms for s in args.seeds]
+    if args.minutes <= 0 or args.layouts < 1:
+        p.error(f"--minutes must be > 0 and --layouts >= 1, got {args.minutes} and {args.layouts}")
+    saved_runs = [json.loads(line) for line in SAVED.read_text().splitlines()] if SAVED.is_file() else []
+    if args.sweep:
+        jobs = sweep_jobs(args.minutes)
+    else:
+        chosen = best_settings(saved_runs) if args.best else {}
+        missing = [a for a in args.algorithms if args.best and a not in chosen]
+        if missing:
+            p.error(f"--best: no sweep rows for {', '.join(missing)} in {SAVED.name}; run --sweep first")
+        jobs = [
+            (a, chosen.get(a, args.settings), args.layout, args.minutes, args.layouts, s, TEST_SEED)
+            for a in args.algorithms
+            for s in args.seeds
+        ]
     if not args.report:
-        run_jobs(train_one, jobs, args.workers, lambda r: f"{r['algorithm']} seed {r['seed']}: {r['ratio']:.3f}")
-    saved_runs = [json.loads(line) for line in SAVED.read_text().splitlines()]
-    latest = {(r["algorithm"], _label(r), r.get("layout", "random"), r["seed"]): r for r in saved_runs}
+        run_jobs(
+            train_one,
+            jobs,
+            args.workers,
+            lambda r: f"{r['algorithm']} {r['settings']} seed {r['seed']}: {r['ratio']:.3f}",
+        )
+        saved_runs = [json.loads(line) for line in SAVED.read_text().splitlines()]
+    report(saved_runs)
+
+
+def report(saved_runs: list[dict[str, Any]]) -> None:
+    """The pages: held-out test runs beside dqtcp's rows and the baselines, then the sweep; the fixed layout's."""
+    latest = {
+        (r["algorithm"], _label(r), r.get("layout", "random"), r["seed"], r.get("layouts_seed", TEST_SEED)): r
+        for r in saved_runs
+    }
     rows = sorted(latest.values(), key=lambda r: (ALGORITHMS.index(r["algorithm"]), _label(r), r["seed"]))
     fixed = [r for r in rows if r.get("layout") == "fixed"]
-    rows = [r for r in rows if r.get("layout", "random") == "random"]
-    kinds = list(dict.fromkeys((r["algorithm"], _label(r)) for r in rows))
+    swept = [r for r in rows if r.get("layouts_seed") == VALIDATION_SEED]
+    rows = [r for r in rows if r.get("layout", "random") == "random" and r.get("layouts_seed", TEST_SEED) == TEST_SEED]
     lines = _benchmarl_rows(rows)
     saved = RESULTS / "random_kcov.json"
     if saved.is_file():  # dqtcp's own rows and the baselines, from the same layouts (benchmarks.random_kcov)
         data = json.loads(saved.read_text())
-        for config in ("random-kcov", "random-kcov-teacher", "random-kcov-assign"):
+        for config in dict.fromkeys(r["config"] for r in data["runs"]):
             runs = [r for r in data["runs"] if r["config"] == config]
             for which in ("kept", "last"):
                 cells = _scores([r[which] for r in runs])
@@ -240,25 +354,40 @@ def main() -> None:
                 )
         for base in data["baselines"]:
             lines.append(
-                f"| {base['policy']} | - | {base['ratio']:.3f} | {base['full']:.3f} | {base['return']:.0f} | - | - |"
+                f"| {base['policy']} | - | {base['ratio']:.3f} | - | {base['full']:.3f} | {base['return']:.0f} | - | - |"
             )
     load = os.getloadavg()[0]
-    layouts = sorted({r.get("layouts", args.layouts) for r in rows})
+    best = best_settings(swept)
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
-        f"BenchMARL's {', '.join(dict.fromkeys(a.upper() for a, _ in kinds))} (MLP models, one torch thread; the settings in each row: "
-        "BenchMARL's YAML defaults, or those with a learning rate of 5e-4 and 100 worlds per batch), each for "
-        "a wall-clock budget (its minutes, and CPU minutes, are in the table) two at a time on this 2-core "
-        f"machine (load average {load:.1f} when the table was written), then one greedy episode on each of "
-        f"{', '.join(map(str, layouts))} held-out layouts (seed 2026), scored against each layout's oracle: the "
-        "layouts and the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows and baselines are "
-        "copied below. Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; "
-        "`--report` rebuilds the table from `benchmarl_kcov.jsonl`).\n\n"
-        + "\n".join(lines)
-        + "\n\n## Per run\n\n```json\n"
-        + json.dumps(rows + fixed, indent=1)
-        + "\n```\n"
+        "BenchMARL's algorithms (MLP models, one torch thread; the settings in each row, over BenchMARL's YAML "
+        "defaults), each for a wall-clock budget (its minutes, and CPU minutes, are in the table) two at a time "
+        f"on this 2-core machine (load average {load:.1f} when the table was written), then one greedy episode on "
+        f"each of 1000 held-out layouts (seed {TEST_SEED}), scored against each layout's oracle: the layouts and "
+        "the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows and baselines are copied below. "
+        "Mean ± the half-width of the 95% Student-t interval over seeds; the IQM with its 95% stratified "
+        "bootstrap interval from 3 seeds. The rows at their swept best ran on seeds 11-13, which no setting was "
+        "tuned on (the sweep below used seed 0 and other layouts); the earlier rows ran on seed 0. "
+        "Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; `--report` rebuilds the "
+        "page from `benchmarl_kcov.jsonl`).\n\n" + "\n".join(lines) + "\n"
     )
+    if swept:
+        text += (
+            f"\n## Sweep: tuning seed 0, 200 validation layouts (seed {VALIDATION_SEED})\n\n"
+            "`--sweep`: every swept algorithm at each setting that applies to it. What is swept: the learning "
+            "rate (5e-4, 2e-3), the networks' width (256 x 256, 64 x 64), entropy 0.01 (MAPPO, IPPO) and "
+            "epsilon's schedule (annealed over 50,000 or 150,000 frames; VDN, QMIX); every setting collects "
+            "100 worlds per batch. `--best` trains each algorithm's best setting (in bold) on the test seeds.\n\n"
+            "| algorithm | setting | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes "
+            "| minutes (CPU) |\n|---|---|---|---|---|---|---|\n"
+        )
+        for r in sorted(swept, key=lambda r: (ALGORITHMS.index(r["algorithm"]), -r["ratio"])):
+            name = f"**{_label(r)}**" if best.get(r["algorithm"]) == r["settings"] else _label(r)
+            text += (
+                f"| {r['algorithm'].upper()} | {name} | {r['ratio']:.3f} | {r['full']:.3f} | {r['return']:.0f} "
+                f"| {r['episodes']:,} | {r['wall'] / 60:.1f} ({r['cpu'] / 60:.1f}) |\n"
+            )
+    text += "\n## Per run\n\n```json\n" + json.dumps(rows + swept + fixed, indent=1) + "\n```\n"
     (RESULTS / "benchmarl_kcov.md").write_text(text)
     if fixed:
         (RESULTS / "benchmarl_kcov_fixed.md").write_text(_fixed_section(fixed) + "\n")

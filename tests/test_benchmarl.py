@@ -55,3 +55,40 @@ def test_a_benchmarl_algorithm_trains_on_a_dqtcp_task_and_is_scored_on_held_out_
     ratio = episodes.k_coverage_ratio
     assert ratio is not None and ratio.shape == (20,) and np.all((ratio >= 0) & (ratio <= 1))
     assert np.all(episodes.metrics["steps"] == task.scenario.max_steps)
+
+
+def test_every_swept_setting_builds_its_configs_and_a_wrong_field_is_refused_by_name(monkeypatch):
+    from benchmarks import benchmarl_kcov as bench
+
+    jobs = bench.sweep_jobs(5)
+    assert {(a, s) for a, s, *_ in jobs} >= {("mappo", "lr5e-4-entropy"), ("qmix", "lr5e-4-eps50k")}
+    assert ("qmix", "lr5e-4-entropy") not in {(a, s) for a, s, *_ in jobs}  # entropy is the policy learners'
+    assert {(seed, layouts_seed) for *_, seed, layouts_seed in jobs} == {(0, bench.VALIDATION_SEED)}
+    for algorithm, settings, *_ in jobs:
+        config, algorithm_config, model, critic = bench.configs(algorithm, settings)
+        setting = bench.SETTINGS[settings]
+        for target, changes in (
+            (config, setting.experiment),
+            (algorithm_config, setting.algorithm),
+            (model, setting.model),
+        ):
+            assert {key: getattr(target, key) for key in changes} == changes
+        assert critic.num_cells == model.num_cells and config.loggers == []
+    monkeypatch.setitem(bench.SETTINGS, "typo", bench.Setting("typo", {"learning_rate": 1e-3}))
+    with pytest.raises(AttributeError, match=r"'typo'.*ExperimentConfig has no field 'learning_rate'"):
+        bench.configs("mappo", "typo")
+
+
+def test_the_test_runs_take_each_algorithm_at_its_best_setting_on_the_validation_layouts_only():
+    from benchmarks.benchmarl_kcov import TEST_SEED, VALIDATION_SEED, best_settings
+
+    def row(algorithm: str, settings: str, ratio: float, layouts_seed: int) -> dict[str, object]:
+        return {"algorithm": algorithm, "settings": settings, "ratio": ratio, "layouts_seed": layouts_seed}
+
+    rows = [
+        row("mappo", "lr5e-4", 0.30, VALIDATION_SEED),
+        row("mappo", "lr2e-3", 0.35, VALIDATION_SEED),
+        row("mappo", "lr5e-4-small", 0.90, TEST_SEED),  # a test score never picks a setting
+        row("qmix", "lr5e-4-eps50k", 0.10, VALIDATION_SEED),
+    ]
+    assert best_settings(rows) == {"mappo": "lr2e-3", "qmix": "lr5e-4-eps50k"}
