@@ -47,3 +47,41 @@ def test_a_swarm_rows_share_of_the_reach_bound_is_measured_from_never_sensing():
     bounds = [{"n": 4, "layouts": 200, "mean": 1000.0, "no_coverage": -1000.0}]
     assert swarm._share(record, bounds) == swarm.interval([0.8, 0.9])  # (600 + 1000) / 2000, (800 + 1000) / 2000
     assert swarm._share(record, [{**bounds[0], "layouts": 50}]) == "-"  # a bound on other layouts says nothing
+
+
+def test_team_sizes_page_gives_the_iqm_of_recipes_with_three_seeds_from_the_saved_scores(tmp_path, monkeypatch):
+    from benchmarks import team_sizes
+    from benchmarks.common import iqm_text
+
+    monkeypatch.setattr(team_sizes, "REPORT", tmp_path / "team_sizes.md")
+
+    def row(policy: str, ratios: list[float], combination: list[int], learned: bool = True) -> dict[str, object]:
+        return {
+            "combination": combination,
+            "policy": policy,
+            "learned": learned,
+            "ratios": ratios,
+            "full": ratios,
+            "returns": [100.0] * len(ratios),
+            "seconds": 1.0,
+        }
+
+    small, large = [4, 2, 5, 20, 30], [8, 3, 10, 24, 40]
+    saved = {
+        "recipes": "`a`, `b`",
+        "base": "4 UAVs",
+        "layouts": 200,
+        "seed": 2026,
+        "rows": [
+            row("a", [0.9, 0.8, 1.0], small),
+            row("b", [0.5, 0.6], small),
+            row("greedy placement", [1.0], small, False),
+            row("a", [0.7, 0.6, 0.8], large),
+            row("b", [0.4, 0.5], large),
+        ],
+    }
+    team_sizes.report(saved)
+    page = (tmp_path / "team_sizes.md").read_text()
+    assert f"| a (zero-shot) | 3 | 0.900 ± 0.248 | {iqm_text([[0.9, 0.8, 1.0]])} |" in page
+    assert "| b (zero-shot) | 2 | 0.550 ± 0.635 | - |" in page  # two seeds: no IQM interval worth giving
+    assert f"a {iqm_text([[0.9, 0.8, 1.0], [0.7, 0.6, 0.8]])}" in page and "b [" not in page
