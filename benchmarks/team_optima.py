@@ -5,8 +5,8 @@ Per held-out layout (4 UAVs, k = 2, 5 targets, 20 x 20, 30 steps):
 
 - the path bound (:mod:`dqtcp.judge.path_bound`), its CPU-seconds, and the return of its own plan
   played in the engine (blocking may cost it there);
-- the episode program (:func:`dqtcp.judge.team_oracle.episode_optimum`) with its default limits, its
-  CPU-seconds, value, bound and what stopped it;
+- the episode program (:func:`dqtcp.judge.team_oracle.episode_optimum`) with its default limits, given
+  that path bound (so its CPU-seconds are its own), its value, bound and what stopped it;
 - the greedy placement baseline's episode.
 
 The path bound is set against the best plan found by any of them. Nothing is cached. Writes
@@ -50,7 +50,7 @@ def timed(sc: Any, layout: Any = None) -> dict[str, Any]:
     bound = path_bound(sc, layout)
     bound_cpu = clock.cpu
     clock = Stopwatch()
-    plan = episode_optimum(sc, layout)
+    plan = episode_optimum(sc, layout, bound=bound)
     return {
         "path_bound": bound.value,
         "path_rounds": bound.rounds,

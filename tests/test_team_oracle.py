@@ -45,6 +45,15 @@ def test_equals_exhaustive_search_on_tiny_worlds_and_the_bounds_lie_above(sensin
         assert team_oracle.replay(sc, targets, paths.paths.T)[0] <= plan.value
 
 
+def test_a_path_bound_the_caller_has_is_used_as_it_is_and_gives_the_same_optimum(monkeypatch):
+    for targets in layouts(TINY, 4, seed=5):
+        plan, paths = episode_optimum(TINY, targets), path_bound(TINY, targets)
+        with monkeypatch.context() as patched:
+            patched.setattr(team_oracle, "path_bound", lambda *a, **k: pytest.fail("the path bound computed again"))
+            given = episode_optimum(TINY, targets, bound=paths)
+        assert given.optimal and given.value == plan.value and given.bound == plan.bound
+
+
 def test_a_hand_worked_optimum():
     # Two UAVs start at (0, 0) and (1, 0); one target at (3, 0), k = 2, R = 1, four steps, scanning.
     # The target is seen from (2, 0), (4, 0), (3, 1) and (3, 0). The second UAV is at (2, 0) after one
