@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import fcntl
+import json
 import math
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -12,6 +15,20 @@ from typing import Any
 
 RESULTS = Path(__file__).parent / "results"
 """Every benchmark writes its tables (Markdown, and JSON where a report is rebuilt from it) and pictures here."""
+
+
+def update_saved(path: Path, update: Callable[[Any], Any], default: Any, indent: int | None = 1) -> Any:
+    """Read ``path``'s JSON (``default`` where there is none yet), pass it through ``update`` and write
+    what it returns in its place, under an exclusive lock that a concurrent call waits for: a benchmark
+    often runs as several processes at once, and each must add its runs to those another saved while it
+    trained, not write over them. The file is replaced whole (never truncated in place)."""
+    with path.with_name(path.name + ".lock").open("a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = update(json.loads(path.read_text()) if path.is_file() else default)
+        fresh = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        fresh.write_text(json.dumps(data, indent=indent) + ("\n" if indent is not None else ""))
+        os.replace(fresh, path)
+    return data
 
 
 @dataclasses.dataclass

@@ -24,11 +24,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, interval, iqm_text, run_jobs, write_report
+from benchmarks.common import RESULTS, interval, iqm_text, run_jobs, update_saved, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PRESETS = ("energy-single", "energy-kcov")
@@ -330,14 +329,22 @@ def _with_saved(
     def key(run: dict[str, Any]) -> tuple[str, bool, int]:
         return run["name"], bool(run["energy"]), int(run["seed"])
 
-    saved = json.loads(SAVED.read_text()) if SAVED.exists() else {"runs": [], "rows": []}
     fresh = {key(r) for r in runs}
-    kept = [r for r in saved["runs"] if key(r) not in fresh]
-    of_kept = {(r["name"], p, r["seed"]) for r in kept for p in PLAYED[bool(r["energy"])]}
-    runs = sorted([*kept, *runs], key=lambda r: (PRESETS.index(r["name"]), not r["energy"], r["seed"]))
-    rows = [*(r for r in saved["rows"] if (r["preset"], r["policy"], r["seed"]) in of_kept), *rows]
-    assigned = saved.get("assigned", []) if assigned is None else assigned
-    SAVED.write_text(json.dumps({**saved, "runs": runs, "rows": rows, "assigned": assigned}, indent=1) + "\n")
+
+    def merged(saved: dict[str, Any]) -> dict[str, Any]:
+        kept = [r for r in saved["runs"] if key(r) not in fresh]
+        of_kept = {(r["name"], p, r["seed"]) for r in kept for p in PLAYED[bool(r["energy"])]}
+        every = sorted([*kept, *runs], key=lambda r: (PRESETS.index(r["name"]), not r["energy"], r["seed"]))
+        old = [r for r in saved["rows"] if (r["preset"], r["policy"], r["seed"]) in of_kept]
+        return {
+            **saved,
+            "runs": every,
+            "rows": [*old, *rows],
+            "assigned": saved.get("assigned", []) if assigned is None else assigned,
+        }
+
+    saved = update_saved(SAVED, merged, {"runs": [], "rows": []})
+    runs, rows, assigned = saved["runs"], saved["rows"], saved["assigned"]
     return runs, [*rows, *assigned]
 
 

@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, Stopwatch, interval, iqm_text, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, interval, iqm_text, run_jobs, update_saved, write_report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 LAYOUTS, LAYOUT_SEED = 1000, 2026
@@ -112,13 +112,14 @@ def main() -> None:
     rows = run_jobs(
         train_one, jobs, args.workers, lambda r: f"{r['config']} seed {r['seed']}: {r['kept']['ratio']:.3f}"
     )
-    saved = RESULTS / "random_kcov.json"
-    fresh = {(r["config"], r["seed"]) for r in rows}
-    if saved.is_file():  # runs of other configs or seeds stay in the table
-        rows += [r for r in json.loads(saved.read_text())["runs"] if (r["config"], r["seed"]) not in fresh]
-    rows.sort(key=lambda r: (r["config"], r["seed"]))  # type: ignore[arg-type, return-value]
     base = baselines()
-    saved.write_text(json.dumps({"runs": rows, "baselines": base}))
+    fresh = {(r["config"], r["seed"]) for r in rows}
+
+    def merged(saved: dict[str, Any]) -> dict[str, Any]:  # runs of other configs or seeds stay in the table
+        runs = rows + [r for r in saved["runs"] if (r["config"], r["seed"]) not in fresh]
+        return {"runs": sorted(runs, key=lambda r: (r["config"], r["seed"])), "baselines": base}
+
+    rows = update_saved(RESULTS / "random_kcov.json", merged, {"runs": []}, indent=None)["runs"]
     report(rows, base)
 
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS, interval, iqm_text, run_jobs
+from benchmarks.common import RESULTS, interval, iqm_text, run_jobs, update_saved
 from benchmarks.training import PPO_ZOO, SB3, sb3_model
 
 REPORT = RESULTS / "sb3_random.md"
@@ -126,8 +126,9 @@ def main() -> None:
             train_and_score, jobs, args.workers, lambda r: f"{r['runner']} seed {r['seed']}: {r['mean']:.3f}"
         )
         keys = {(r["runner"], r["seed"], r["layouts_seed"]) for r in done}
-        rows = [r for r in rows if (r["runner"], r["seed"], r["layouts_seed"]) not in keys] + done
-        ROWS.write_text(json.dumps(rows, indent=1) + "\n")
+        rows = update_saved(
+            ROWS, lambda saved: [r for r in saved if (r["runner"], r["seed"], r["layouts_seed"]) not in keys] + done, []
+        )
     report(rows)
 
 

@@ -85,3 +85,27 @@ def test_team_sizes_page_gives_the_iqm_of_recipes_with_three_seeds_from_the_save
     assert f"| a (zero-shot) | 3 | 0.900 ± 0.248 | {iqm_text([[0.9, 0.8, 1.0]])} |" in page
     assert "| b (zero-shot) | 2 | 0.550 ± 0.635 | - |" in page  # two seeds: no IQM interval worth giving
     assert f"a {iqm_text([[0.9, 0.8, 1.0], [0.7, 0.6, 0.8]])}" in page and "b [" not in page
+
+
+def _add_slowly(job: tuple[str, int]) -> None:
+    import time
+    from pathlib import Path
+
+    from benchmarks.common import update_saved
+
+    def add(saved: list[int]) -> list[int]:
+        time.sleep(0.2)  # a run's merge, stretched so that the four overlap
+        return [*saved, job[1]]
+
+    update_saved(Path(job[0]), add, [])
+
+
+def test_runs_saved_by_processes_at_once_are_all_kept(tmp_path):
+    import json
+    import multiprocessing as mp
+
+    path = tmp_path / "rows.json"
+    with mp.get_context("spawn").Pool(4) as pool:
+        pool.map(_add_slowly, [(str(path), i) for i in range(4)])
+    assert sorted(json.loads(path.read_text())) == [0, 1, 2, 3]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rows.json", "rows.json.lock"]  # no copy left behind
