@@ -50,7 +50,7 @@ def timed(sc: Any, layout: Any = None) -> dict[str, Any]:
     bound = path_bound(sc, layout)
     bound_cpu = clock.cpu
     clock = Stopwatch()
-    plan = episode_optimum(sc, layout, bound=bound)
+    plan = episode_optimum(sc, layout, precomputed=bound)
     return {
         "path_bound": bound.value,
         "path_rounds": bound.rounds,

@@ -50,7 +50,7 @@ def test_a_path_bound_the_caller_has_is_used_as_it_is_and_gives_the_same_optimum
         plan, paths = episode_optimum(TINY, targets), path_bound(TINY, targets)
         with monkeypatch.context() as patched:
             patched.setattr(team_oracle, "path_bound", lambda *a, **k: pytest.fail("the path bound computed again"))
-            given = episode_optimum(TINY, targets, bound=paths)
+            given = episode_optimum(TINY, targets, precomputed=paths)
         assert given.optimal and given.value == plan.value and given.bound == plan.bound
 
 

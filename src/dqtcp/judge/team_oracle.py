@@ -139,7 +139,7 @@ def episode_optimum(
     objective: str = "reward",
     time_limit: float = 60.0,
     node_limit: int = NODE_LIMIT,
-    bound: PathBound | None = None,
+    precomputed: PathBound | None = None,
 ) -> TeamPlan:
     """The best joint plan of the scenario's n UAVs over its ``max_steps`` steps on one layout.
 
@@ -147,8 +147,8 @@ def episode_optimum(
     k-covered at the last step, ties broken by return): the reachable maximum of the paper's Fig. 6
     metric, travel included. The solve stops at ``node_limit`` branch-and-bound nodes (the same answer
     anywhere) or, as a last cap, after ``time_limit`` seconds; :attr:`TeamPlan.stopped_by` says which.
-    ``bound`` is the layout's :func:`~dqtcp.judge.path_bound.path_bound`, where the caller has it already
-    (with the reward objective the solve computes it otherwise).
+    ``precomputed`` is the layout's :func:`~dqtcp.judge.path_bound.path_bound`, where the caller has it
+    already (with the reward objective the solve computes it otherwise).
     """
     from scipy import sparse
     from scipy.optimize import Bounds, LinearConstraint
@@ -162,7 +162,7 @@ def episode_optimum(
     layout = _layout(scenario, targets)
     along = None
     if objective == "reward":  # the path bound is quick; where its own plan earns it, nothing is left to prove
-        along = path_bound(scenario, layout) if bound is None else bound
+        along = path_bound(scenario, layout) if precomputed is None else precomputed
         paths = along.paths.T
         earned, k_end = replay(scenario, layout, paths)
         if earned >= along.value - 1e-9 * max(1.0, abs(along.value)):
