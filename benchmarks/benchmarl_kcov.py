@@ -15,7 +15,7 @@ the ``benchmarl`` extra in an environment of its own (``make benchmarl``). Write
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov                 # 5 x 25 min, two at a time
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --sweep --minutes 5      # tuning seed 0
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --best --algorithms mappo ippo vdn qmix \\
-        --seeds 11 12 13 --minutes 10                                       # test seeds, best settings
+        --seeds 11 12 13 --minutes 25                                       # test seeds, best settings
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --algorithms mappo iql --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --layout fixed --minutes 5 --settings lr5e-4
     .venv-benchmarl/bin/python -m benchmarks.benchmarl_kcov --minutes 1 --layouts 50
@@ -34,15 +34,14 @@ from typing import Any
 import numpy as np
 from benchmarl.experiment import Callback
 
-from benchmarks.common import RESULTS, Stopwatch, iqm_text, run_jobs
-from dqtcp.world.metrics import mean_interval
+from benchmarks.common import RESULTS, TEST_SEED, VALIDATION_SEED, Stopwatch, interval, iqm_text, run_jobs
 
 ALGORITHMS = ("mappo", "ippo", "iql", "vdn", "qmix")
 SWEPT = ("mappo", "ippo", "vdn", "qmix")
 """The algorithms the sweep tunes (``--sweep``) and the test runs take at their best setting (``--best``)."""
 ON_POLICY = ("mappo", "ippo")
-VALIDATION_SEED, TEST_SEED = 7, 2026
-"""Held-out layouts: the sweep scores on 200 of seed 7, the table's test runs on 1000 of seed 2026."""
+EPSILON_GREEDY = ("iql", "vdn", "qmix")
+"""The algorithms that explore by epsilon-greedy, annealed over ``exploration_anneal_frames``."""
 
 
 @dataclass(frozen=True)
@@ -68,15 +67,13 @@ SETTINGS: dict[str, Setting] = {
         "lr 5e-4, 100 worlds per batch, entropy 0.01", ANNEALED, {"entropy_coef": 0.01}, family=ON_POLICY
     ),
     "lr5e-4-eps50k": Setting(
-        "lr 5e-4, 100 worlds per batch", {**FAST, "exploration_anneal_frames": 50_000}, family=("iql", "vdn", "qmix")
+        "lr 5e-4, 100 worlds per batch", {**FAST, "exploration_anneal_frames": 50_000}, family=EPSILON_GREEDY
     ),
 }
 """Experiment settings over BenchMARL's YAML, by name. The sweep varies what matters most on a new layout
 every episode: the learning rate (BenchMARL's 5e-5 is tuned for VMAS; 5e-4 is what MAPPO's authors use
 on discrete tasks, Yu et al. 2022), the network's width (cheaper steps, more frames in the budget),
 entropy for the policy-gradient learners and epsilon's schedule for the value learners."""
-EPSILON_GREEDY = ("iql", "vdn", "qmix")
-"""The algorithms that explore by epsilon-greedy, annealed over ``exploration_anneal_frames``."""
 OLD_LABEL = "defaults, one PettingZoo env at a time"
 """Runs saved before the task stepped the engine's batch (no ``settings`` in their line)."""
 SAVED = RESULTS / "benchmarl_kcov.jsonl"
@@ -208,12 +205,9 @@ def _label(row: dict[str, Any]) -> str:
 def _scores(rows: list[dict[str, Any]]) -> list[str]:
     """The table's k-coverage ratio (and its IQM, from 3 seeds), full share and return cells: mean ± 95%
     interval over the rows."""
-    cells = []
-    for key, fmt in (("ratio", ".3f"), ("full", ".3f"), ("return", ".0f")):
-        mean, half = mean_interval([r[key] for r in rows])
-        cells.append(f"{mean:{fmt}}" + ("" if np.isnan(half) else f" ± {half:{fmt}}"))
-    cells.insert(1, iqm_text([[r["ratio"] for r in rows]]) if len(rows) > 2 else "-")
-    return cells
+    ratios = [r["ratio"] for r in rows]
+    iqm = iqm_text([ratios]) if len(rows) > 2 else "-"
+    return [interval(ratios), iqm, interval([r["full"] for r in rows]), interval([r["return"] for r in rows], 0)]
 
 
 HEADER = (
@@ -288,7 +282,11 @@ def main() -> None:
     p.add_argument("--minutes", type=float, default=25.0, help="wall-clock budget per run (default 25)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
     p.add_argument("--settings", choices=list(SETTINGS), default="defaults")
-    p.add_argument("--sweep", action="store_true", help="every setting of each swept algorithm on tuning seed 0")
+    p.add_argument(
+        "--sweep",
+        action="store_true",
+        help="every setting of each swept algorithm on tuning seed 0 (not --algorithms, --settings, --seeds)",
+    )
     p.add_argument(
         "--best", action="store_true", help="each algorithm at its best setting of the sweep (not --settings)"
     )
@@ -358,6 +356,10 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
             )
     load = os.getloadavg()[0]
     best = best_settings(swept)
+    tested = ", ".join(
+        str(s)
+        for s in sorted({r["seed"] for r in rows if "minutes" in r and best.get(r["algorithm"]) == r["settings"]})
+    )
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
         "BenchMARL's algorithms (MLP models, one torch thread; the settings in each row, over BenchMARL's YAML "
@@ -366,8 +368,8 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
         f"each of 1000 held-out layouts (seed {TEST_SEED}), scored against each layout's oracle: the layouts and "
         "the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows and baselines are copied below. "
         "Mean ± the half-width of the 95% Student-t interval over seeds; the IQM with its 95% stratified "
-        "bootstrap interval from 3 seeds. The rows at their swept best ran on seeds 11-13, which no setting was "
-        "tuned on (the sweep below used seed 0 and other layouts); the earlier rows ran on seed 0. "
+        f"bootstrap interval from 3 seeds. The rows at their swept best ran on seeds {tested or '-'}, which no "
+        "setting was tuned on (the sweep below used seed 0 and other layouts); the earlier rows ran on seed 0. "
         "Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; `--report` rebuilds the "
         "page from `benchmarl_kcov.jsonl`).\n\n" + "\n".join(lines) + "\n"
     )

@@ -15,6 +15,8 @@ from typing import Any
 
 RESULTS = Path(__file__).parent / "results"
 """Every benchmark writes its tables (Markdown, and JSON where a report is rebuilt from it) and pictures here."""
+VALIDATION_SEED, TEST_SEED = 7, 2026
+"""Held-out layouts: sweeps score settings on layouts of seed 7; the tables' test runs on those of seed 2026."""
 
 
 def update_saved(path: Path, update: Callable[[Any], Any], default: Any, indent: int | None = 1) -> Any:

@@ -25,12 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS, interval, iqm_text, run_jobs, update_saved
+from benchmarks.common import RESULTS, TEST_SEED, VALIDATION_SEED, interval, iqm_text, run_jobs, update_saved
 from benchmarks.training import PPO_ZOO, SB3, sb3_model
 
 REPORT = RESULTS / "sb3_random.md"
 ROWS = RESULTS / "sb3_random.json"
-VALIDATION_SEED, TEST_SEED = 7, 2026
 
 DQN_ZOO = SB3["SB3 DQN, RL Zoo settings"]
 """RL Zoo's tuned DQN settings for CartPole-v1, as ``benchmarks.training`` runs them."""

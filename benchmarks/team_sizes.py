@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS, interval, iqm_text, sized
+from benchmarks.common import RESULTS, interval, iqm_text, sized, update_saved
 
 REPORT = RESULTS / "team_sizes.md"
 SAVED = RESULTS / "team_sizes.json"
@@ -72,9 +72,8 @@ def main() -> None:
         return
     if not args.runs:
         parser.error("give the run folders to play (or --report-only)")
-    saved = measure(args.runs, args.layouts, args.seed)
-    SAVED.write_text(json.dumps(saved, indent=1) + "\n")
-    report(saved)
+    measured = measure(args.runs, args.layouts, args.seed)
+    report(update_saved(SAVED, lambda _: measured, None))  # replaces the file, never writes through a link
 
 
 def measure(runs: list[Path], layouts_count: int, seed: int) -> dict[str, Any]:
