@@ -28,6 +28,7 @@ import contextlib
 import json
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -69,11 +70,24 @@ SETTINGS: dict[str, Setting] = {
     "lr5e-4-eps50k": Setting(
         "lr 5e-4, 100 worlds per batch", {**FAST, "exploration_anneal_frames": 50_000}, family=EPSILON_GREEDY
     ),
+    "lr5e-4-minibatch1200": Setting(
+        "lr 5e-4, 100 worlds per batch, minibatches of 1200 frames",
+        {**ANNEALED, "on_policy_minibatch_size": 1200, "on_policy_n_minibatch_iters": 15},
+        family=ON_POLICY,
+    ),
+    "lr5e-4-batch512": Setting(
+        "lr 5e-4, 100 worlds per batch, training batches of 512",
+        {**ANNEALED, "off_policy_train_batch_size": 512, "off_policy_n_optimizer_steps": 250},
+        family=EPSILON_GREEDY,
+    ),
 }
 """Experiment settings over BenchMARL's YAML, by name. The sweep varies what matters most on a new layout
 every episode: the learning rate (BenchMARL's 5e-5 is tuned for VMAS; 5e-4 is what MAPPO's authors use
 on discrete tasks, Yu et al. 2022), the network's width (cheaper steps, more frames in the budget),
-entropy for the policy-gradient learners and epsilon's schedule for the value learners."""
+entropy for the policy-gradient learners and epsilon's schedule for the value learners, and the training
+batch: on-policy minibatches of 1200 frames, 15 a collection (BenchMARL's 400, 45: the same passes over the
+data in a third of the optimiser steps), off-policy batches of 512, 250 a collection (its 128, 1000: the
+same samples in a quarter of the steps)."""
 OLD_LABEL = "defaults, one PettingZoo env at a time"
 """Runs saved before the task stepped the engine's batch (no ``settings`` in their line)."""
 SAVED = RESULTS / "benchmarl_kcov.jsonl"
@@ -258,13 +272,18 @@ def _fixed_section(rows: list[dict[str, Any]]) -> str:
     )
 
 
-def sweep_jobs(minutes: float) -> list[Job]:
-    """Every swept algorithm at every setting that applies to it, on tuning seed 0 and the validation layouts."""
+def sweep_jobs(minutes: float, saved_runs: Sequence[dict[str, Any]] = ()) -> list[Job]:
+    """Every swept algorithm at every setting that applies to it, on tuning seed 0 and the validation layouts,
+    but those ``saved_runs`` already holds at that budget: a sweep that stopped, or gained a setting, goes on
+    where it was."""
+    done = {
+        (r["algorithm"], r.get("settings"), r.get("minutes")) for r in saved_runs if r.get("layouts_seed") == VALIDATION_SEED
+    }
     return [
         (a, name, "random", minutes, 200, 0, VALIDATION_SEED)
         for a in SWEPT
         for name, setting in SETTINGS.items()
-        if a in setting.family and name != "defaults"
+        if a in setting.family and name != "defaults" and (a, name, minutes) not in done
     ]
 
 
@@ -285,7 +304,8 @@ def main() -> None:
     p.add_argument(
         "--sweep",
         action="store_true",
-        help="every setting of each swept algorithm on tuning seed 0 (not --algorithms, --settings, --seeds)",
+        help="every setting of each swept algorithm on tuning seed 0 that has not run at these minutes"
+        " (not --algorithms, --settings, --seeds)",
     )
     p.add_argument(
         "--best", action="store_true", help="each algorithm at its best setting of the sweep (not --settings)"
@@ -305,7 +325,7 @@ def main() -> None:
         p.error(f"--minutes must be > 0 and --layouts >= 1, got {args.minutes} and {args.layouts}")
     saved_runs = [json.loads(line) for line in SAVED.read_text().splitlines()] if SAVED.is_file() else []
     if args.sweep:
-        jobs = sweep_jobs(args.minutes)
+        jobs = sweep_jobs(args.minutes, saved_runs)
     else:
         chosen = best_settings(saved_runs) if args.best else {}
         missing = [a for a in args.algorithms if args.best and a not in chosen]
@@ -360,6 +380,17 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
         str(s)
         for s in sorted({r["seed"] for r in rows if "minutes" in r and best.get(r["algorithm"]) == r["settings"]})
     )
+    untested = [  # a setting swept after the test runs that beat the one they ran
+        a.upper()
+        for a, name in best.items()
+        if not any(r["algorithm"] == a and r.get("settings") == name and r["seed"] != 0 for r in rows)
+    ]
+    pending = (
+        f" The sweep's best setting for {' and '.join(untested)}, found after their test runs, has not run on the "
+        "test seeds yet: their rows there ran the setting that was best before it."
+        if untested and tested
+        else ""
+    )
     text = (
         "# BenchMARL on random-layout paper-kcov\n\n"
         "BenchMARL's algorithms (MLP models, one torch thread; the settings in each row, over BenchMARL's YAML "
@@ -369,7 +400,7 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
         "the scoring of `benchmarks/results/random_kcov.md`, whose dqtcp rows and baselines are copied below. "
         "Mean ± the half-width of the 95% Student-t interval over seeds; the IQM with its 95% stratified "
         f"bootstrap interval from 3 seeds. The rows at their swept best ran on seeds {tested or '-'}, which no "
-        "setting was tuned on (the sweep below used seed 0 and other layouts); the earlier rows ran on seed 0. "
+        f"setting was tuned on (the sweep below used seed 0 and other layouts); the earlier rows ran on seed 0.{pending} "
         "Written by `python -m benchmarks.benchmarl_kcov` (in the `benchmarl` venv; `--report` rebuilds the "
         "page from `benchmarl_kcov.jsonl`).\n\n" + "\n".join(lines) + "\n"
     )
@@ -378,8 +409,10 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
             f"\n## Sweep: tuning seed 0, 200 validation layouts (seed {VALIDATION_SEED})\n\n"
             "`--sweep`: every swept algorithm at each setting that applies to it. What is swept: the learning "
             "rate (5e-4, 2e-3), the networks' width (256 x 256, 64 x 64), entropy 0.01 (MAPPO, IPPO) and "
-            "epsilon's schedule (annealed over 50,000 or 150,000 frames; VDN, QMIX); every setting collects "
-            "100 worlds per batch. `--best` trains each algorithm's best setting (in bold) on the test seeds.\n\n"
+            "epsilon's schedule (annealed over 50,000 or 150,000 frames; VDN, QMIX), and the training batch "
+            "(minibatches of 400 or 1200 frames for MAPPO and IPPO, batches of 128 or 512 for VDN and QMIX, "
+            "each at as many passes over the data); every setting collects 100 worlds per batch. `--best` trains "
+            "each algorithm's best setting (in bold) on the test seeds.\n\n"
             "| algorithm | setting | k-coverage / oracle | layouts at the oracle's k-coverage | return | episodes "
             "| minutes (CPU) |\n|---|---|---|---|---|---|---|\n"
         )

@@ -63,7 +63,13 @@ def test_every_swept_setting_builds_its_configs_and_a_wrong_field_is_refused_by_
     jobs = bench.sweep_jobs(5)
     assert {(a, s) for a, s, *_ in jobs} >= {("mappo", "lr5e-4-entropy"), ("qmix", "lr5e-4-eps50k")}
     assert ("qmix", "lr5e-4-entropy") not in {(a, s) for a, s, *_ in jobs}  # entropy is the policy learners'
+    assert {("ippo", "lr5e-4-minibatch1200"), ("vdn", "lr5e-4-batch512")} <= {(a, s) for a, s, *_ in jobs}
     assert {(seed, layouts_seed) for *_, seed, layouts_seed in jobs} == {(0, bench.VALIDATION_SEED)}
+    done = {"algorithm": "vdn", "settings": "lr5e-4-batch512", "minutes": 5, "layouts_seed": bench.VALIDATION_SEED}
+    tested = {**done, "algorithm": "qmix", "layouts_seed": bench.TEST_SEED}  # a test run is not a sweep's
+    rest = {(a, s) for a, s, *_ in bench.sweep_jobs(5, [done, tested])}
+    assert rest == {(a, s) for a, s, *_ in jobs} - {("vdn", "lr5e-4-batch512")}
+    assert len(bench.sweep_jobs(25, [done])) == len(jobs)  # another budget sweeps again
     for algorithm, settings, *_ in jobs:
         config, algorithm_config, model, critic = bench.configs(algorithm, settings)
         setting = bench.SETTINGS[settings]
