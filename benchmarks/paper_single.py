@@ -17,7 +17,7 @@ import platform
 import statistics
 from pathlib import Path
 
-from benchmarks.common import RESULTS, Stopwatch, run_jobs, write_report
+from benchmarks.common import RESULTS, Stopwatch, iqm_text, run_jobs, write_report
 
 VARIANTS: dict[str, list[str]] = {
     "default": [],
@@ -53,8 +53,9 @@ def one_run(job: tuple[str, int]) -> dict[str, object]:
 
 def table(rows: list[dict[str, object]]) -> str:
     lines = [
-        "| variant | seeds at >= 0.99 | median episodes to 0.99 | median s to 0.99 | max s to 0.99 | mean final score | s per run |",
-        "|---|---|---|---|---|---|---|",
+        "| variant | seeds at >= 0.99 | median episodes to 0.99 | IQM of episodes to 0.99 | median s to 0.99 "
+        "| max s to 0.99 | mean final score | IQM of final scores | s per run |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for variant in VARIANTS:
         rs = [r for r in rows if r["variant"] == variant]
@@ -66,12 +67,19 @@ def table(rows: list[dict[str, object]]) -> str:
         med_e = f"{statistics.median(eps):.0f}" if eps else "never"
         med_s = f"{statistics.median(secs):.1f}" if secs else "never"
         max_s = f"{max(secs):.1f}" if secs else "never"
-        final = statistics.mean(float(r["final"]) for r in rs)  # type: ignore[arg-type]
+        finals = [float(r["final"]) for r in rs]  # type: ignore[arg-type]
         wall = statistics.mean(float(r["wall"]) for r in rs)  # type: ignore[arg-type]
         lines.append(
-            f"| {variant} | {len(reached)}/{len(rs)} | {med_e} | {med_s} | {max_s} | {final:.3f} | {wall:.1f} |"
+            f"| {variant} | {len(reached)}/{len(rs)} | {med_e} | {_iqm(eps, len(rs), 0)} | {med_s} | {max_s} "
+            f"| {statistics.mean(finals):.3f} | {_iqm(finals, len(rs), 3)} | {wall:.1f} |"
         )
     return "\n".join(lines)
+
+
+def _iqm(values: list[float], runs: int, digits: int) -> str:
+    """rliable's IQM over the seeds with its bootstrap interval; '-' under three seeds or where a run
+    never got there (it has no episode count to average)."""
+    return iqm_text([values], digits) if len(values) == runs >= 3 else "-"
 
 
 def _seconds(value: object) -> str:

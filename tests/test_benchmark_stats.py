@@ -87,6 +87,31 @@ def test_team_sizes_page_gives_the_iqm_of_recipes_with_three_seeds_from_the_save
     assert f"a {iqm_text([[0.9, 0.8, 1.0], [0.7, 0.6, 0.8]])}" in page and "b [" not in page
 
 
+def test_paper_single_table_gives_the_iqm_over_seeds_only_where_every_seed_got_there():
+    from benchmarks import paper_single
+
+    def run(variant: str, seed: int, episodes: int | None, final: float) -> dict[str, object]:
+        return {
+            "variant": variant,
+            "seed": seed,
+            "episodes_to_099": episodes,
+            "seconds_to_099": None if episodes is None else episodes / 100,
+            "final": final,
+            "wall": 6.0,
+        }
+
+    finals = [1.0, 0.96, 0.99, 0.97]
+    rows = [run("default", s, e, f) for s, e, f in zip(range(11, 15), (160, 200, 384, 180), finals)]
+    rows += [run("huber loss", s, e, 0.9) for s, e in zip(range(11, 14), (200, None, 300))]
+    table = paper_single.table(rows)
+    default = next(line for line in table.splitlines() if line.startswith("| default |"))
+    assert f"| {iqm_text([[160, 200, 384, 180]], 0)} |" in default
+    assert f"| {iqm_text([finals])} |" in default
+    huber = next(line for line in table.splitlines() if line.startswith("| huber loss |"))
+    assert huber.startswith("| huber loss | 2/3 | 250 | - |")  # a seed that never got there has no count
+    assert f"| {iqm_text([[0.9] * 3])} |" in huber
+
+
 def _add_slowly(job: tuple[str, int]) -> None:
     import time
     from pathlib import Path
