@@ -277,7 +277,9 @@ def sweep_jobs(minutes: float, saved_runs: Sequence[dict[str, Any]] = ()) -> lis
     but those ``saved_runs`` already holds at that budget: a sweep that stopped, or gained a setting, goes on
     where it was."""
     done = {
-        (r["algorithm"], r.get("settings"), r.get("minutes")) for r in saved_runs if r.get("layouts_seed") == VALIDATION_SEED
+        (r["algorithm"], r.get("settings"), r.get("minutes"))
+        for r in saved_runs
+        if r.get("layouts_seed") == VALIDATION_SEED
     }
     return [
         (a, name, "random", minutes, 200, 0, VALIDATION_SEED)
