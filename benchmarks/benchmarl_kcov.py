@@ -378,15 +378,9 @@ def report(saved_runs: list[dict[str, Any]]) -> None:
             )
     load = os.getloadavg()[0]
     best = best_settings(swept)
-    tested = ", ".join(
-        str(s)
-        for s in sorted({r["seed"] for r in rows if "minutes" in r and best.get(r["algorithm"]) == r["settings"]})
-    )
-    untested = [  # a setting swept after the test runs that beat the one they ran
-        a.upper()
-        for a, name in best.items()
-        if not any(r["algorithm"] == a and r.get("settings") == name and r["seed"] != 0 for r in rows)
-    ]
+    at_best = [r for r in rows if r["seed"] != 0 and best.get(r["algorithm"]) == r.get("settings")]  # test runs
+    tested = ", ".join(str(s) for s in sorted({r["seed"] for r in at_best}))
+    untested = [a.upper() for a in best if a not in {r["algorithm"] for r in at_best}]  # swept after its test runs
     pending = (
         f" The sweep's best setting for {' and '.join(untested)}, found after their test runs, has not run on the "
         "test seeds yet: their rows there ran the setting that was best before it."

@@ -79,7 +79,7 @@ def table(rows: list[dict[str, object]]) -> str:
 def _iqm(values: list[float], runs: int, digits: int) -> str:
     """rliable's IQM over the seeds with its bootstrap interval; '-' under three seeds or where a run
     never got there (it has no episode count to average)."""
-    return iqm_text([values], digits) if len(values) == runs >= 3 else "-"
+    return iqm_text([values], digits) if len(values) == runs and runs >= 3 else "-"
 
 
 def _seconds(value: object) -> str:
