@@ -412,6 +412,35 @@ def test_a_world_of_one_reads_its_steps_from_a_table_with_the_same_numbers(scena
     assert read == 4 * scenario.max_steps
 
 
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        Scenario(width=10, height=10, layout="random"),
+        Scenario(width=9, height=7, layout="random", sensing="always", energy_cost=0.3),
+        Scenario(layout="random", credit="difference", objective="k_coverage", terminate_on_full_coverage=True),
+        Scenario(layout="random", n_targets=12, radius=1.0),
+    ],
+    ids=["scan", "always", "difference-terminate", "many-targets"],
+)
+def test_each_new_layouts_table_equals_one_built_from_every_entry(scenario):
+    """A world of one steps again only the entries that sense when the layout changes: every array of
+    each such table must equal the table a world builds from scratch on that layout."""
+    one = World(scenario, batch=1, seed=5)
+    for _ in range(4):
+        one.reset()
+        table = one.transitions()
+        whole = World(scenario, batch=1, seed=0)
+        whole.target_pos[:] = one.target_pos
+        fresh = whole.transitions()
+        assert table is not None and fresh is not None and table is not fresh
+        for field in dataclasses.fields(table):
+            a, b = getattr(table, field.name), getattr(fresh, field.name)
+            if isinstance(a, np.ndarray):
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), field.name
+            else:
+                assert a == b, field.name
+
+
 def test_a_world_of_one_stepped_past_its_episode_end_observes_as_a_computing_world_does():
     scenario = Scenario(max_steps=5)
     one, two = World(scenario, batch=1, seed=0), World(scenario, batch=2, seed=0)

@@ -177,7 +177,7 @@ class World:
         self._chargers = charger_mask(scenario)
         self._tabulates = batch == 1 and tabulates(scenario)
         self._table: Transitions | None = None
-        self._scratch: World | None = None
+        self._tabulator: _Tabulator | None = None
         self._last_key: int | None = None
         self.reset()
 
@@ -318,10 +318,9 @@ class World:
     def _current_table(self) -> Transitions:
         layout = self.target_pos.tobytes()
         if self._table is None or self._table.layout != layout:
-            if self._scratch is None:
-                entries = self.scenario.width * self.scenario.height * N_ACTIONS
-                self._scratch = World(self.scenario, batch=entries, seed=0)
-            self._table = self._scratch._build_table(self.target_pos[0])
+            if self._tabulator is None:
+                self._tabulator = _Tabulator(self.scenario)
+            self._table = self._tabulator.table(self.target_pos[0])
         return self._table
 
     @property
@@ -362,33 +361,6 @@ class World:
             truncated=np.array([not terminated and int(self.t[0]) >= self.scenario.max_steps]),
             energy=floats[:, 2:3],
             lost=flags[:, 3:4],
-        )
-
-    def _build_table(self, targets: IntArray) -> Transitions:
-        """Step this world (of W H N_ACTIONS environments of the same scenario) from every cell with every
-        action on ``targets`` (m, 2): the table of every step one UAV can take on that layout."""
-        sc = self.scenario
-        cells = np.arange(sc.width * sc.height)
-        self.uav_pos[:, 0, 0] = np.repeat(cells % sc.width, N_ACTIONS)
-        self.uav_pos[:, 0, 1] = np.repeat(cells // sc.width, N_ACTIONS)
-        self.target_pos[:] = targets
-        self.t[:] = 0
-        done = self.step(np.tile(np.arange(N_ACTIONS), len(cells))[:, None])
-        assert done.energy is not None and done.lost is not None
-        floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
-        flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
-        return Transitions(
-            sc,
-            targets[None].astype(np.int64).tobytes(),
-            self.uav_pos.copy(),
-            np.broadcast_to(targets, self.target_pos.shape),
-            done.degree,
-            self.t.copy(),
-            np.zeros_like(self.battery),
-            self.radius_sq,
-            floats,
-            flags,
-            np.stack([self.last_kcov, self.last_cov1], axis=-1),
         )
 
     def check_actions(self, actions: NDArray[np.integer]) -> IntArray:
@@ -435,6 +407,83 @@ class World:
         """Each UAV's share of the running episode, shape (B, n): its return under the credit scheme
         (the team return with team credit) and its blocked moves."""
         return {"return": self.ep_agent_return.copy(), "blocked_moves": self.ep_agent_blocked.astype(np.float64)}
+
+
+class _Tabulator:
+    """Builds the tables of steps of a world of one, one per layout. The first steps every (cell, action)
+    entry with the engine's own step; each later layout steps again only the entries that sense, since
+    an entry that senses nothing has the same result on any layout (no target is covered, so the degrees,
+    rewards and shares are those of an empty sky) and the moves do not depend on the targets. With
+    random layouts that is a sixth of the entries for paper-single (tests/test_engine.py checks every
+    table against a whole build)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.first: Transitions | None = None
+        self.sensing = np.empty(0, dtype=np.int64)
+        self.world: World | None = None
+
+    def table(self, targets: IntArray) -> Transitions:
+        """The table of every step on ``targets`` (m, 2)."""
+        sc = self.scenario
+        if self.first is None:
+            entries = np.arange(sc.width * sc.height * N_ACTIONS)
+            self.first = _stepped(World(sc, batch=len(entries), seed=0), entries, targets)
+            self.sensing = np.flatnonzero(self.first.flags[:, 0])
+            return self.first
+        first, at = self.first, self.sensing
+        if len(at) == 0:
+            return dataclasses.replace(first, layout=_layout_key(targets), target_pos=_broadcast(targets, first))
+        if self.world is None:
+            self.world = World(sc, batch=len(at), seed=0)
+        again = _stepped(self.world, at, targets)
+        degree, floats, flags, shares = first.degree.copy(), first.floats.copy(), first.flags.copy(), first.shares.copy()
+        degree[at], floats[at], flags[at], shares[at] = again.degree, again.floats, again.flags, again.shares
+        return dataclasses.replace(
+            first,
+            layout=again.layout,
+            target_pos=_broadcast(targets, first),
+            degree=degree,
+            floats=floats,
+            flags=flags,
+            shares=shares,
+        )
+
+
+def _layout_key(targets: IntArray) -> bytes:
+    return targets[None].astype(np.int64).tobytes()
+
+
+def _broadcast(targets: IntArray, table: Transitions) -> IntArray:
+    return np.broadcast_to(targets, (table.batch, *targets.shape))
+
+
+def _stepped(world: World, entries: IntArray, targets: IntArray) -> Transitions:
+    """Step ``world`` (of len(entries) environments) from each (cell, action) entry (cell x + W y, entry
+    cell * N_ACTIONS + action) on ``targets`` (m, 2): those entries of the table of steps."""
+    sc = world.scenario
+    cells, actions = np.divmod(entries, N_ACTIONS)
+    world.uav_pos[:, 0, 0] = cells % sc.width
+    world.uav_pos[:, 0, 1] = cells // sc.width
+    world.target_pos[:] = targets
+    world.t[:] = 0
+    done = world.step(actions[:, None])
+    assert done.energy is not None and done.lost is not None
+    floats = np.stack([done.reward, done.agent_rewards[:, 0], done.energy[:, 0]], axis=-1)
+    flags = np.stack([done.sensing[:, 0], done.blocked[:, 0], done.terminated, done.lost[:, 0]], axis=-1)
+    return Transitions(
+        sc,
+        _layout_key(targets),
+        world.uav_pos.copy(),
+        np.broadcast_to(targets, world.target_pos.shape),
+        done.degree,
+        world.t.copy(),
+        np.zeros_like(world.battery),
+        world.radius_sq,
+        floats,
+        flags,
+        np.stack([world.last_kcov, world.last_cov1], axis=-1),
+    )
 
 
 def optimality_score(

@@ -191,23 +191,66 @@ def observe(world: World) -> NDArray[np.float32]:
 
 @dataclasses.dataclass(frozen=True)
 class _After:
-    """The observations after every step of a table of steps, and the time left at each step."""
+    """The observations after every step of a table of steps, and the time left at each step.
+
+    An entry's observation is a function of the UAV's cell after it and the degrees it leaves. An entry
+    that senses nothing leaves every degree at 0, so one row per cell stands for all of those (five of
+    the six actions), and the table observes W H cells plus its sensing entries, not every entry: with
+    random layouts, where each layout needs its own, a third of the work."""
 
     scenario: Scenario
     obs: NDArray[np.float32]
+    """(rows, 1, D) the distinct observations, each at the table's step (the time is set by :meth:`at`)."""
+    row: NDArray[np.intp]
+    """(entries,) each entry's row of ``obs``."""
     time: int
     left: NDArray[np.float32]
 
     @classmethod
     def of(cls, table: Transitions) -> _After:
         sc = table.scenario
-        return cls(sc, vector_observation(table), VectorLayout.of(sc).time, time_left(sc, np.arange(sc.max_steps + 1)))
+        sensing = table.flags[:, 0]
+        cells = sc.width * sc.height
+        own = table.uav_pos[:, 0, 0] + sc.width * table.uav_pos[:, 0, 1]
+        row = np.where(sensing, cells + np.cumsum(sensing) - 1, own)
+        grid = np.arange(cells)
+        uav_pos = np.concatenate([np.stack([grid % sc.width, grid // sc.width], -1)[:, None], table.uav_pos[sensing]])
+        b = len(uav_pos)
+        rows = _Rows(
+            sc,
+            uav_pos,
+            np.broadcast_to(table.target_pos[0], (b, *table.target_pos.shape[1:])),
+            np.concatenate([np.zeros((cells, sc.n_targets), dtype=table.degree.dtype), table.degree[sensing]]),
+            np.broadcast_to(table.t[0], (b,)),
+            np.broadcast_to(table.battery[0], (b, *table.battery.shape[1:])),
+            table.radius_sq,
+        )
+        time = VectorLayout.of(sc).time
+        return cls(sc, vector_observation(rows), row, time, time_left(sc, np.arange(sc.max_steps + 1)))
 
     def at(self, key: int, t: int) -> NDArray[np.float32]:
         """The observation after entry ``key`` at step ``t``."""
-        out = self.obs[key : key + 1].copy()
+        row = int(self.row[key])
+        out = self.obs[row : row + 1].copy()
         out[0, 0, self.time] = self.left[t] if t < len(self.left) else time_left(self.scenario, np.array([t]))[0]
         return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Rows:
+    """States to observe, read like a World (:class:`State`): the distinct rows of a table of steps."""
+
+    scenario: Scenario
+    uav_pos: NDArray[np.int64]
+    target_pos: NDArray[np.int64]
+    degree: NDArray[np.int64]
+    t: NDArray[np.int64]
+    battery: NDArray[np.float64]
+    radius_sq: int
+
+    @property
+    def batch(self) -> int:
+        return len(self.uav_pos)
 
 
 _TABLES: weakref.WeakKeyDictionary[Transitions, _After] = weakref.WeakKeyDictionary()
