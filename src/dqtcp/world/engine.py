@@ -437,17 +437,14 @@ class _Tabulator:
         if self.world is None:
             self.world = World(sc, batch=len(at), seed=0)
         again = _stepped(self.world, at, targets)
-        degree, floats, flags, shares = first.degree.copy(), first.floats.copy(), first.flags.copy(), first.shares.copy()
-        degree[at], floats[at], flags[at], shares[at] = again.degree, again.floats, again.flags, again.shares
-        return dataclasses.replace(
-            first,
-            layout=again.layout,
-            target_pos=_broadcast(targets, first),
-            degree=degree,
-            floats=floats,
-            flags=flags,
-            shares=shares,
-        )
+        changed = {name: getattr(first, name).copy() for name in _LAYOUT_FIELDS}
+        for name, array in changed.items():
+            array[at] = getattr(again, name)
+        return dataclasses.replace(first, layout=again.layout, target_pos=_broadcast(targets, first), **changed)
+
+
+_LAYOUT_FIELDS = ("degree", "floats", "flags", "shares")
+"""The fields of a table of steps that an entry which senses changes with the layout."""
 
 
 def _layout_key(targets: IntArray) -> bytes:

@@ -3,7 +3,7 @@
 One environment at a time, the engine's step makes some ninety numpy calls on arrays of one, each a few
 microseconds; read from a table built by the engine's own step over every (cell, action), a step makes a
 dozen, with the same numbers bit for bit (tests/test_engine.py checks it). The observation reads the
-same table.
+same table. A new layout steps again only the entries that sense: the others end alike on any layout.
 """
 
 from __future__ import annotations
@@ -18,21 +18,23 @@ TABLE_ENTRIES = 1 << 18
 targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
 
 TABLE_PAYS_BELOW = 100
-"""With random layouts a table is built anew for every episode. One environment at a time it paid while
-(cells x actions) / steps per episode stayed below about 180 here: 1.5x to 2x faster at 80 (20 x 20,
-30 steps), even at 180, 1.4x slower at 320. Tables are built up to this ratio."""
+"""With random layouts every episode's layout re-steps the entries that sense (W H of them when a UAV
+senses by scanning, all W H 6 when it always senses). One environment at a time that paid while those
+entries per step of an episode stayed below CROSSOVER here (benchmarks/results/table_crossover.md);
+tables are built up to this many."""
 
 
 def tabulates(scenario: Scenario) -> bool:
     """Whether a batch of one reads its steps from a table of the engine's own step (:class:`Transitions`).
 
     One UAV without a battery: a step is then a function of the cell and the action on a given layout,
-    so a table over every (cell, action) holds every step the UAV can take. One environment at a time
-    makes some 90 numpy calls a step, each a few microseconds on arrays of one; a table read makes a dozen."""
+    so a table over every (cell, action) holds every step the UAV can take. With random layouts only
+    while a new layout's entries to step again are few beside the steps of an episode that read them."""
     cells = scenario.width * scenario.height
     if scenario.n_uavs != 1 or scenario.energy or cells * N_ACTIONS * max(scenario.n_targets, 1) > TABLE_ENTRIES:
         return False
-    return scenario.layout != "random" or cells * N_ACTIONS <= TABLE_PAYS_BELOW * scenario.max_steps
+    restepped = cells * (N_ACTIONS if scenario.sensing == "always" else 1)
+    return scenario.layout != "random" or restepped <= TABLE_PAYS_BELOW * scenario.max_steps
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
