@@ -456,6 +456,12 @@ def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
     assert not engine.tabulates(Scenario(battery=20.0))
     assert not engine.tabulates(Scenario(width=100, height=100, base=(50, 50)))  # a table too large to hold
     assert engine.tabulates(Scenario(width=90, height=90, base=(45, 45)))
+    # With random layouts only while a new layout's entries to step again are few beside an episode's steps.
+    assert engine.tabulates(Scenario(width=64, height=64, layout="random"))
+    assert not engine.tabulates(Scenario(width=70, height=70, layout="random"))
+    assert not engine.tabulates(Scenario(width=64, height=64, layout="random", max_steps=20))
+    assert engine.tabulates(Scenario(width=26, height=26, layout="random", sensing="always"))
+    assert not engine.tabulates(Scenario(width=28, height=28, layout="random", sensing="always"))
     assert not World(Scenario(), batch=2).transitions()
 
 

@@ -17,11 +17,12 @@ TABLE_ENTRIES = 1 << 18
 """The most (cell, action, target) entries a table of steps holds: 12,000 for 20 x 20 cells and 5
 targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
 
-TABLE_PAYS_BELOW = 100
+TABLE_PAYS_BELOW = 150
 """With random layouts every episode's layout re-steps the entries that sense (W H of them when a UAV
-senses by scanning, all W H 6 when it always senses). One environment at a time that paid while those
-entries per step of an episode stayed below CROSSOVER here (benchmarks/results/table_crossover.md);
-tables are built up to this many."""
+senses by scanning, all W H 6 when it always senses). One environment at a time, with 30 steps, tables
+were 1.1x faster at 137 such entries per step (64 x 64, scanning), 0.9x at 193 (76 x 76), and 1.5x at
+157 (28 x 28, always sensing: a sensing entry costs less than the cells its layout observes again);
+benchmarks/results/table_crossover.md. Tables are built up to this many."""
 
 
 def tabulates(scenario: Scenario) -> bool:

@@ -1,0 +1,87 @@
+"""Where reading steps from tables stops paying with random layouts: the measurement behind TABLE_PAYS_BELOW.
+
+One environment at a time (our Gymnasium env, random actions, a new random layout at every reset), with
+the steps read from tables and, interleaved with that, computed, on square grids of growing size with
+paper-single's 30 steps, scanning (a new layout re-steps its W H scan entries) and sensing always (it
+re-steps all W H 6). The column that decides is the entries a new layout re-steps per step of an episode.
+Writes ``benchmarks/results/table_crossover.md``.
+
+    python -m benchmarks.table_crossover              # about two minutes
+    python -m benchmarks.table_crossover --seconds 0.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import RESULTS
+from benchmarks.engine_throughput import Rate, gym_env, rate
+
+GRIDS: dict[str, tuple[int, ...]] = {"scan": (20, 36, 52, 64, 76, 90), "always": (12, 16, 20, 28, 36)}
+"""Square grid sides measured for each sensing mode (90 x 90 with 5 targets is the largest table)."""
+
+
+def measured(sensing: str, side: int, seconds: float, rounds: int) -> tuple[Rate, Rate]:
+    """The best of ``rounds`` interleaved rates of the env reading tables and computing, by wall rate."""
+    from dqtcp.world import table
+
+    scenario = {"layout": "random", "sensing": sensing, "width": side, "height": side}
+    limit = table.TABLE_PAYS_BELOW
+    table.TABLE_PAYS_BELOW = 10**9
+    try:
+        tabled = gym_env(**scenario)
+    finally:
+        table.TABLE_PAYS_BELOW = limit
+    computed = gym_env(tables=False, **scenario)
+    best = [Rate(0.0, 0.0), Rate(0.0, 0.0)]
+    for _ in range(rounds):
+        best = [max(best[0], rate(tabled, seconds)), max(best[1], rate(computed, seconds))]
+    return best[0], best[1]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved measurements of each, the best kept")
+    p.add_argument("--out", type=Path, default=RESULTS)
+    args = p.parse_args()
+    from dqtcp.world.rules import N_ACTIONS
+    from dqtcp.world.table import TABLE_PAYS_BELOW
+
+    load = os.getloadavg()[0]
+    lines = [
+        "| sensing | grid | entries re-stepped per step | tables (steps/s) | computed (steps/s) "
+        "| tables per CPU-s | computed per CPU-s | tables faster by |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for sensing, sides in GRIDS.items():
+        for side in sides:
+            tabled, computed = measured(sensing, side, args.seconds, args.rounds)
+            per_step = side * side * (N_ACTIONS if sensing == "always" else 1) / 30
+            line = (
+                f"| {sensing} | {side} x {side} | {per_step:,.0f} | {tabled.wall:,.0f} | {computed.wall:,.0f} "
+                f"| {tabled.cpu:,.0f} | {computed.cpu:,.0f} | {tabled.cpu / computed.cpu:.2f}x |"
+            )
+            lines.append(line)
+            print(line, flush=True)
+    header = (
+        "# Tables against computed steps with random layouts\n\n"
+        f"One environment at a time, one process ({platform.machine()}, numpy {np.__version__}), paper-single's "
+        f"rules and 30 steps on square grids; the best of {args.rounds} interleaved measurements of about "
+        f"{args.seconds:g} s each; load average {load:.1f} on {os.cpu_count()} cores at the start. "
+        f"`TABLE_PAYS_BELOW` is {TABLE_PAYS_BELOW} entries re-stepped per step. "
+        "Command: `python -m benchmarks.table_crossover`.\n"
+    )
+    text = header + "\n" + "\n".join(lines) + "\n"
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "table_crossover.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
