@@ -4,10 +4,11 @@ One environment at a time (our Gymnasium env, random actions, a new random layou
 the steps read from tables and, interleaved with that, computed, on square grids of growing size with
 paper-single's 30 steps, scanning (a new layout re-steps its W H scan entries) and sensing always (it
 re-steps all W H 6). The column that decides is the entries a new layout re-steps per step of an episode.
-Writes ``benchmarks/results/table_crossover.md``.
+Writes ``benchmarks/results/table_crossover.md`` and ``table_crossover.png``.
 
     python -m benchmarks.table_crossover              # about two minutes
     python -m benchmarks.table_crossover --seconds 0.5
+    python -m benchmarks.table_crossover --plot-only  # the picture again from the saved table
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS
+from benchmarks.common import RESULTS, read_tables
 from benchmarks.engine_throughput import Rate, gym_env, rate
 
 GRIDS: dict[str, tuple[int, ...]] = {"scan": (20, 36, 52, 64, 76, 90), "always": (12, 16, 20, 28, 36)}
@@ -49,7 +50,12 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     p.add_argument("--rounds", type=int, default=3, help="interleaved measurements of each, the best kept")
     p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--plot-only", action="store_true", help="draw the picture again from the saved table")
     args = p.parse_args()
+    page = args.out / "table_crossover.md"
+    if args.plot_only:
+        plot(page, args.out / "table_crossover.png")
+        return
     from dqtcp.world.rules import N_ACTIONS
     from dqtcp.world.table import TABLE_PAYS_BELOW
 
@@ -79,8 +85,40 @@ def main() -> None:
     )
     text = header + "\n" + "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "table_crossover.md").write_text(text)
+    page.write_text(text)
     print(text)
+    plot(page, args.out / "table_crossover.png")
+
+
+def plot(page: Path, path: Path) -> None:
+    """How much faster tables are against the entries a new layout steps again per step, a line per
+    sensing mode, with the limit tables are built up to."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dqtcp.world.table import TABLE_PAYS_BELOW
+
+    (_, _, body), *_ = read_tables(page)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    for sensing, marker, below in (("scan", "o", -12), ("always", "s", 5)):
+        rows = [row for row in body if row[0] == sensing]
+        xs = [float(row[2].replace(",", "")) for row in rows]
+        ys = [float(row[-1].rstrip("x")) for row in rows]
+        ax.plot(xs, ys, marker=marker, label=f"sensing = {sensing}")
+        for x, y, row in zip(xs, ys, rows):
+            ax.annotate(row[1].replace(" ", ""), (x, y), textcoords="offset points", xytext=(5, below), fontsize=7)
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.axvline(TABLE_PAYS_BELOW, color="grey", ls="--", lw=0.8, label=f"TABLE_PAYS_BELOW = {TABLE_PAYS_BELOW}")
+    ax.set_xlabel("entries a new layout steps again, per step of an episode")
+    ax.set_ylabel("tables faster than computed steps (CPU time)")
+    ax.set_title("One env, random layouts: where tables pay")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
