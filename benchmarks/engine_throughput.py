@@ -86,19 +86,21 @@ def one_at_a_time(env: Any) -> Callable[[], int]:
 
 
 def gym_env(tables: bool = True, **overrides: object) -> Callable[[], int]:
-    """One step of our Gymnasium env (made as users make it) under random actions; ``tables = False``
-    makes it compute every step, as a world of one did before it read them from tables."""
+    """One step of our Gymnasium env (made as users make it) under random actions. ``tables = True``
+    reads its steps from tables wherever they fit, even on random layouts where they may not pay (on
+    paper-single they do, so that is what users get); ``False`` computes every step, as a world of one
+    did before it read them from tables."""
     import gymnasium as gym
 
     import dqtcp  # noqa: F401
     from dqtcp.world import table
 
-    entries = table.TABLE_ENTRIES
-    table.TABLE_ENTRIES = entries if tables else 0
+    entries, pays = table.TABLE_ENTRIES, table.TABLE_PAYS_BELOW
+    table.TABLE_ENTRIES, table.TABLE_PAYS_BELOW = (entries, 1 << 62) if tables else (0, pays)
     try:
         env = gym.make("dqtcp/TargetCoverage-v1", **overrides)
     finally:
-        table.TABLE_ENTRIES = entries
+        table.TABLE_ENTRIES, table.TABLE_PAYS_BELOW = entries, pays
     return one_at_a_time(env)
 
 

@@ -22,23 +22,24 @@ import numpy as np
 
 from benchmarks.common import RESULTS, read_tables
 from benchmarks.engine_throughput import Rate, gym_env, rate
+from dqtcp.world.scenario import preset
+from dqtcp.world.table import TABLE_PAYS_BELOW, resteps
 
 GRIDS: dict[str, tuple[int, ...]] = {"scan": (20, 36, 52, 64, 76, 90), "always": (12, 16, 20, 28, 36)}
 """Square grid sides measured for each sensing mode (90 x 90 with 5 targets is the largest table)."""
+STEPS = 30
+"""Steps per episode, paper-single's."""
+
+
+def scenario_of(sensing: str, side: int) -> dict[str, object]:
+    """paper-single's overrides for one measurement: random layouts on a square grid of ``side``."""
+    return {"layout": "random", "sensing": sensing, "width": side, "height": side, "max_steps": STEPS}
 
 
 def measured(sensing: str, side: int, seconds: float, rounds: int) -> tuple[Rate, Rate]:
     """The best of ``rounds`` interleaved rates of the env reading tables and computing, by wall rate."""
-    from dqtcp.world import table
-
-    scenario = {"layout": "random", "sensing": sensing, "width": side, "height": side}
-    limit = table.TABLE_PAYS_BELOW
-    table.TABLE_PAYS_BELOW = 10**9
-    try:
-        tabled = gym_env(**scenario)
-    finally:
-        table.TABLE_PAYS_BELOW = limit
-    computed = gym_env(tables=False, **scenario)
+    scenario = scenario_of(sensing, side)
+    tabled, computed = gym_env(**scenario), gym_env(tables=False, **scenario)
     best = [Rate(0.0, 0.0), Rate(0.0, 0.0)]
     for _ in range(rounds):
         best = [max(best[0], rate(tabled, seconds)), max(best[1], rate(computed, seconds))]
@@ -56,9 +57,6 @@ def main() -> None:
     if args.plot_only:
         plot(page, args.out / "table_crossover.png")
         return
-    from dqtcp.world.rules import N_ACTIONS
-    from dqtcp.world.table import TABLE_PAYS_BELOW
-
     load = os.getloadavg()[0]
     lines = [
         "| sensing | grid | entries re-stepped per step | tables (steps/s) | computed (steps/s) "
@@ -68,7 +66,7 @@ def main() -> None:
     for sensing, sides in GRIDS.items():
         for side in sides:
             tabled, computed = measured(sensing, side, args.seconds, args.rounds)
-            per_step = side * side * (N_ACTIONS if sensing == "always" else 1) / 30
+            per_step = resteps(preset("paper-single").replace(**scenario_of(sensing, side))) / STEPS
             line = (
                 f"| {sensing} | {side} x {side} | {per_step:,.0f} | {tabled.wall:,.0f} | {computed.wall:,.0f} "
                 f"| {tabled.cpu:,.0f} | {computed.cpu:,.0f} | {tabled.cpu / computed.cpu:.2f}x |"
@@ -78,7 +76,7 @@ def main() -> None:
     header = (
         "# Tables against computed steps with random layouts\n\n"
         f"One environment at a time, one process ({platform.machine()}, numpy {np.__version__}), paper-single's "
-        f"rules and 30 steps on square grids; the best of {args.rounds} interleaved measurements of about "
+        f"rules and {STEPS} steps on square grids; the best of {args.rounds} interleaved measurements of about "
         f"{args.seconds:g} s each; load average {load:.1f} on {os.cpu_count()} cores at the start. "
         f"`TABLE_PAYS_BELOW` is {TABLE_PAYS_BELOW} entries re-stepped per step. "
         "Command: `python -m benchmarks.table_crossover`.\n"
@@ -97,8 +95,6 @@ def plot(page: Path, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from dqtcp.world.table import TABLE_PAYS_BELOW
 
     (_, _, body), *_ = read_tables(page)
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)

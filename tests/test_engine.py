@@ -10,6 +10,7 @@ from dqtcp.world.engine import DOWN, LEFT, RIGHT, SCAN, STAY, UP, World
 from dqtcp.world.layouts import fixed_layout
 from dqtcp.world.observation import nearest_charger, observe
 from dqtcp.world.scenario import Scenario
+from dqtcp.world.table import TABLE_PAYS_BELOW
 
 
 def world_at(uavs, targets, **kw) -> World:
@@ -375,11 +376,12 @@ def test_sensed_equals_the_plain_formula_for_any_cells(largest):
     [
         Scenario(),
         Scenario(width=10, height=10, layout="random"),
+        Scenario(width=9, height=7, layout="random", sensing="always", energy_cost=0.3),
         Scenario(energy_cost=0.3, sensing="always", chargers=((10, 10), (3, 3))),
         Scenario(credit="difference", objective="k_coverage", terminate_on_full_coverage=True, radius=9.0),
         Scenario(no_fly_rects=((8, 8, 9, 12),), observe_nearest=2, max_steps=7),
     ],
-    ids=["fixed", "random", "energy-cost-always", "difference-terminate", "no-fly-nearest"],
+    ids=["fixed", "random", "random-always", "energy-cost-always", "difference-terminate", "no-fly-nearest"],
 )
 def test_a_world_of_one_reads_its_steps_from_a_table_with_the_same_numbers(scenario):
     """One UAV without a battery steps from a table built by the engine's own step: every result, every
@@ -456,12 +458,16 @@ def test_only_worlds_whose_steps_are_a_function_of_cell_and_action_tabulate():
     assert not engine.tabulates(Scenario(battery=20.0))
     assert not engine.tabulates(Scenario(width=100, height=100, base=(50, 50)))  # a table too large to hold
     assert engine.tabulates(Scenario(width=90, height=90, base=(45, 45)))
-    # With random layouts only while a new layout's entries to step again are few beside an episode's steps.
-    assert engine.tabulates(Scenario(width=64, height=64, layout="random"))
-    assert not engine.tabulates(Scenario(width=70, height=70, layout="random"))
-    assert not engine.tabulates(Scenario(width=64, height=64, layout="random", max_steps=20))
-    assert engine.tabulates(Scenario(width=26, height=26, layout="random", sensing="always"))
-    assert not engine.tabulates(Scenario(width=28, height=28, layout="random", sensing="always"))
+    # With random layouts only while a new layout's entries to step again (the W H scans, or all W H 6
+    # entries when a UAV always senses) are at most TABLE_PAYS_BELOW per step of an episode.
+    steps, per_step = 30, TABLE_PAYS_BELOW
+    for sensing, sensing_actions in (("scan", 1), ("always", engine.N_ACTIONS)):
+        side = math.isqrt(per_step * steps // sensing_actions)
+        for width, height, max_steps, pays in ((side, side, steps, True), (side + 1, side, steps, False)):
+            sc = Scenario(width=width, height=height, layout="random", sensing=sensing, max_steps=max_steps)
+            assert engine.tabulates(sc) == pays, (sensing, width, height)
+            assert engine.tabulates(sc.replace(max_steps=2 * max_steps))  # longer episodes read a table more
+            assert engine.tabulates(sc.replace(layout="fixed"))
     assert not World(Scenario(), batch=2).transitions()
 
 

@@ -421,7 +421,8 @@ class _Tabulator:
         self.scenario = scenario
         self.first: Transitions | None = None
         self.sensing = np.empty(0, dtype=np.int64)
-        self.world: World | None = None
+        self.sensing_world: World | None = None
+        """A world of as many environments as entries that sense, which steps them again."""
 
     def table(self, targets: IntArray) -> Transitions:
         """The table of every step on ``targets`` (m, 2)."""
@@ -432,15 +433,17 @@ class _Tabulator:
             self.sensing = np.flatnonzero(self.first.flags[:, 0])
             return self.first
         first, at = self.first, self.sensing
-        if len(at) == 0:
-            return dataclasses.replace(first, layout=_layout_key(targets), target_pos=_broadcast(targets, first))
-        if self.world is None:
-            self.world = World(sc, batch=len(at), seed=0)
-        again = _stepped(self.world, at, targets)
-        changed = {name: getattr(first, name).copy() for name in _LAYOUT_FIELDS}
-        for name, array in changed.items():
-            array[at] = getattr(again, name)
-        return dataclasses.replace(first, layout=again.layout, target_pos=_broadcast(targets, first), **changed)
+        changed: dict[str, Any] = {}
+        if len(at):
+            if self.sensing_world is None:
+                self.sensing_world = World(sc, batch=len(at), seed=0)
+            again = _stepped(self.sensing_world, at, targets)
+            for name in _LAYOUT_FIELDS:
+                changed[name] = getattr(first, name).copy()
+                changed[name][at] = getattr(again, name)
+        return dataclasses.replace(
+            first, layout=_layout_key(targets), target_pos=_broadcast(targets, first.batch), **changed
+        )
 
 
 _LAYOUT_FIELDS = ("degree", "floats", "flags", "shares")
@@ -451,8 +454,8 @@ def _layout_key(targets: IntArray) -> bytes:
     return targets[None].astype(np.int64).tobytes()
 
 
-def _broadcast(targets: IntArray, table: Transitions) -> IntArray:
-    return np.broadcast_to(targets, (table.batch, *targets.shape))
+def _broadcast(targets: IntArray, batch: int) -> IntArray:
+    return np.broadcast_to(targets, (batch, *targets.shape))
 
 
 def _stepped(world: World, entries: IntArray, targets: IntArray) -> Transitions:
@@ -472,7 +475,7 @@ def _stepped(world: World, entries: IntArray, targets: IntArray) -> Transitions:
         sc,
         _layout_key(targets),
         world.uav_pos.copy(),
-        np.broadcast_to(targets, world.target_pos.shape),
+        _broadcast(targets, world.batch),
         done.degree,
         world.t.copy(),
         np.zeros_like(world.battery),

@@ -193,10 +193,10 @@ def observe(world: World) -> NDArray[np.float32]:
 class _After:
     """The observations after every step of a table of steps, and the time left at each step.
 
-    An entry's observation is a function of the UAV's cell after it and the degrees it leaves. An entry
-    that senses nothing leaves every degree at 0, so one row per cell stands for all of those (five of
-    the six actions), and the table observes W H cells plus its sensing entries, not every entry: with
-    random layouts, where each layout needs its own, a third of the work."""
+    An entry's observation is a function of the UAV's cell after it and the degrees it leaves. Entries
+    that sense nothing leave every degree at 0, so those ending in the same cell share one row: the
+    table observes one entry per such cell and every entry that senses, not every entry (with random
+    layouts, where each layout needs its own, a third of the work when the UAV scans)."""
 
     scenario: Scenario
     obs: NDArray[np.float32]
@@ -210,19 +210,19 @@ class _After:
     def of(cls, table: Transitions) -> _After:
         sc = table.scenario
         sensing = table.flags[:, 0]
-        cells = sc.width * sc.height
-        own = table.uav_pos[:, 0, 0] + sc.width * table.uav_pos[:, 0, 1]
-        row = np.where(sensing, cells + np.cumsum(sensing) - 1, own)
-        grid = np.arange(cells)
-        uav_pos = np.concatenate([np.stack([grid % sc.width, grid // sc.width], -1)[:, None], table.uav_pos[sensing]])
-        b = len(uav_pos)
+        quiet, loud = np.flatnonzero(~sensing), np.flatnonzero(sensing)
+        cell = table.uav_pos[quiet, 0, 0] + sc.width * table.uav_pos[quiet, 0, 1]
+        _, first, same = np.unique(cell, return_index=True, return_inverse=True)
+        row = np.empty(table.batch, dtype=np.intp)
+        row[quiet], row[loud] = same, len(first) + np.arange(len(loud))
+        pick = np.concatenate([quiet[first], loud])
         rows = _Rows(
             sc,
-            uav_pos,
-            np.broadcast_to(table.target_pos[0], (b, *table.target_pos.shape[1:])),
-            np.concatenate([np.zeros((cells, sc.n_targets), dtype=table.degree.dtype), table.degree[sensing]]),
-            np.broadcast_to(table.t[0], (b,)),
-            np.broadcast_to(table.battery[0], (b, *table.battery.shape[1:])),
+            table.uav_pos[pick],
+            table.target_pos[pick],
+            table.degree[pick],
+            table.t[pick],
+            table.battery[pick],
             table.radius_sq,
         )
         time = VectorLayout.of(sc).time
@@ -238,7 +238,8 @@ class _After:
 
 @dataclasses.dataclass(frozen=True)
 class _Rows:
-    """States to observe, read like a World (:class:`State`): the distinct rows of a table of steps."""
+    """States to observe, read like a World (:class:`State`): the entries of a table of steps that
+    stand for all the others."""
 
     scenario: Scenario
     uav_pos: NDArray[np.int64]

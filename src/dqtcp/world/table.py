@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from dqtcp.world.rules import N_ACTIONS, BoolArray, FloatArray, IntArray
+import numpy as np
+
+from dqtcp.world.rules import N_ACTIONS, BoolArray, FloatArray, IntArray, sensing_mask
 from dqtcp.world.scenario import Scenario
 
 TABLE_ENTRIES = 1 << 18
@@ -18,11 +20,16 @@ TABLE_ENTRIES = 1 << 18
 targets; at the cap (90 x 90 with 5 targets) building the tables peaks at about 35 MB in 0.1 s."""
 
 TABLE_PAYS_BELOW = 150
-"""With random layouts every episode's layout re-steps the entries that sense (W H of them when a UAV
+"""With random layouts every episode's layout re-steps the entries that sense (:func:`resteps`: W H when a UAV
 senses by scanning, all W H 6 when it always senses). One environment at a time, with 30 steps, tables
 were 1.1x faster at 137 such entries per step (64 x 64, scanning), 0.9x at 193 (76 x 76), and 1.5x at
 157 (28 x 28, always sensing: a sensing entry costs less than the cells its layout observes again);
 benchmarks/results/table_crossover.md. Tables are built up to this many."""
+
+
+def resteps(scenario: Scenario) -> int:
+    """The entries a new layout's table steps again: every (cell, action) whose action senses."""
+    return scenario.width * scenario.height * int(sensing_mask(np.arange(N_ACTIONS), scenario).sum())
 
 
 def tabulates(scenario: Scenario) -> bool:
@@ -34,8 +41,7 @@ def tabulates(scenario: Scenario) -> bool:
     cells = scenario.width * scenario.height
     if scenario.n_uavs != 1 or scenario.energy or cells * N_ACTIONS * max(scenario.n_targets, 1) > TABLE_ENTRIES:
         return False
-    restepped = cells * (N_ACTIONS if scenario.sensing == "always" else 1)
-    return scenario.layout != "random" or restepped <= TABLE_PAYS_BELOW * scenario.max_steps
+    return scenario.layout != "random" or resteps(scenario) <= TABLE_PAYS_BELOW * scenario.max_steps
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
