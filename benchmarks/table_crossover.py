@@ -53,6 +53,8 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=RESULTS)
     p.add_argument("--plot-only", action="store_true", help="draw the picture again from the saved table")
     args = p.parse_args()
+    if args.seconds <= 0 or args.rounds < 1:
+        p.error(f"--seconds must be > 0 and --rounds >= 1, got {args.seconds} and {args.rounds}")
     page = args.out / "table_crossover.md"
     if args.plot_only:
         plot(page, args.out / "table_crossover.png")
