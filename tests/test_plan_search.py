@@ -1,6 +1,8 @@
 """The plan search (dqtcp.policies.plan_search): never a worse plan, UAVs on distinct cells, and the
 moves a single UAV cannot make."""
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -42,6 +44,31 @@ def test_two_uavs_leave_a_target_they_k_cover_for_a_cell_that_lets_them_k_cover_
     assert covers[plan][:, 1:].all()  # both on cells that watch B and C
 
 
+def test_of_cells_that_cover_the_same_targets_each_uav_takes_the_nearest_free_one() -> None:
+    # The search runs over sets of targets, not cells: the cells of a set must still go to the UAVs by
+    # the shortest way, one UAV each. Three UAVs, k = 3, one target: every cell near it is alike.
+    sc = Scenario(
+        width=16,
+        height=16,
+        n_uavs=3,
+        k=3,
+        n_targets=1,
+        radius=2.0,
+        layout="explicit",
+        targets=((12, 12),),
+        base=(2, 2),
+        objective="k_coverage",
+    )
+    cells, covers = cover_matrix(sc, np.array(sc.targets))
+    starts = np.array(sc.start_cells)
+    distance = np.abs(starts[:, None, :] - cells[None]).sum(-1)
+    plan = improve(covers, distance, np.flatnonzero(~covers[:, 0])[:3], sc)
+    assert len(set(plan.tolist())) == 3 and covers[plan, 0].all()
+    covering = np.flatnonzero(covers[:, 0])
+    fewest = min(distance[np.arange(3), list(p)].sum() for p in itertools.permutations(covering, 3))
+    assert distance[np.arange(3), plan].sum() == fewest
+
+
 @pytest.mark.parametrize("n, k, m, side", [(6, 2, 8, 16), (12, 3, 15, 24)])
 def test_search_never_rates_a_plan_below_the_one_it_was_given(n: int, k: int, m: int, side: int) -> None:
     sc = Scenario(n_uavs=n, k=k, n_targets=m, width=side, height=side, layout="random", objective="k_coverage")
@@ -81,7 +108,7 @@ def test_the_weighted_search_reaches_the_maximum_where_single_and_completion_mov
     planner = Planner(sc)
     rng = np.random.default_rng(3)
     short = 0
-    for targets in heldout.heldout_layouts(sc, 6, seed=11):
+    for targets in heldout.heldout_layouts(sc, 10, seed=11):
         cells, covers, _ = planner.plan_cells(targets, np.array(sc.start_cells))
         start = rng.choice(len(cells), size=sc.n_uavs, replace=False)
         distance = planner._distances(cells)

@@ -30,8 +30,14 @@ can circle: on two 12-UAV layouts of seed 7, twenty thousand sweeps stop a targe
 reach the maximum.
 The draws are seeded, so a plan is the same on any machine.
 
+All of this runs over the distinct sets of targets that cells cover, not over the cells: cells of one
+set differ only in the way there, so a set takes as many UAVs as it has cells, and its distance to a
+UAV is that of its nearest cell. At 64 UAVs on 64 x 64 that is 450 rows for 3,000 cells. Each set's
+UAVs then get its cells by the shortest total way, and a climb over the cells polishes the travel;
+the plan given is returned where it rates better still.
+
 It is how a learned plan is finished at play time (``agent.plan_search``): the network proposes, the
-search repairs it. Its cost grows with UAVs x cells x targets per sweep.
+search repairs it. Its cost grows with UAVs x sets x targets per sweep.
 """
 
 from __future__ import annotations
@@ -109,16 +115,40 @@ def improve(
     0 = none and no kicks), polished by completion rounds and climbs, and ``kicks`` kicks (default
     ``KICKS // n``; 0 = none).
     ``distance`` (n, C) holds each UAV's steps to each cell, the last key of the rating."""
-    plan = np.asarray(chosen, dtype=np.int64).copy()
-    if len(plan) == 0 or covers.shape[1] == 0:
-        return plan
-    search = _Search(covers, distance, scenario, sweeps, sideways)
-    plan = search.completed(search.climb(plan))
+    given = np.asarray(chosen, dtype=np.int64).copy()
+    if len(given) == 0 or covers.shape[1] == 0:
+        return given
+    sets, set_of = np.unique(covers, axis=0, return_inverse=True)
+    set_of = set_of.ravel()
+    search = _Search(sets, _nearest(distance, set_of, len(sets)), scenario, sweeps, sideways, np.bincount(set_of))
+    plan = search.completed(search.climb(set_of[given]))
     breakout = min(BREAKOUT, PER_UAV * len(plan)) if breakout is None else breakout
     if breakout > 0:
         kicks = max(1, KICKS // len(plan)) if kicks is None else kicks
         plan = search.kicked(search.polished(search.breakout(plan, breakout)), kicks)
-    return plan
+    cells = _Search(covers, distance, scenario, sweeps, sideways)
+    found = cells.climb(_cells_of(plan, set_of, distance))
+    return found if not _better(cells.merit(given), cells.merit(found)) else given
+
+
+def _nearest(distance: NDArray[np.int64], set_of: NDArray[np.int64], count: int) -> NDArray[np.int64]:
+    """(n, S) each UAV's steps to the nearest cell of each set."""
+    out = np.full((len(distance), count), np.iinfo(np.int64).max, dtype=np.int64)
+    for i in range(len(distance)):
+        np.minimum.at(out[i], set_of, distance[i])
+    return out
+
+
+def _cells_of(plan: NDArray[np.int64], set_of: NDArray[np.int64], distance: NDArray[np.int64]) -> NDArray[np.int64]:
+    """A plan of sets (n,) as distinct cells: each set's UAVs on its cells by the shortest total way."""
+    from scipy.optimize import linear_sum_assignment
+
+    out = np.empty_like(plan)
+    for s in np.unique(plan):
+        uavs, cells = np.flatnonzero(plan == s), np.flatnonzero(set_of == s)
+        rows, cols = linear_sum_assignment(distance[np.ix_(uavs, cells)])
+        out[uavs[rows]] = cells[cols]
+    return out
 
 
 def _key(plan: NDArray[np.int64]) -> bytes:
@@ -127,7 +157,8 @@ def _key(plan: NDArray[np.int64]) -> bytes:
 
 
 class _Search:
-    """One layout's plan ratings, and the two kinds of move.
+    """One layout's plan ratings, and the two kinds of move, over rows (cells, or sets of alike cells)
+    that each hold up to ``room`` UAVs (one per cell).
 
     What a UAV adds from a cell is linear in the cell's row of ``covers``: given the others' degrees,
     each target it covers gains a k-covered target where it had k - 1, the covered gain where it had
@@ -141,22 +172,20 @@ class _Search:
         scenario: Scenario,
         sweeps: int = SWEEPS,
         sideways: int = SIDEWAYS,
+        room: NDArray[np.int64] | None = None,
     ) -> None:
         self.covers, self.distance, self.scenario, self.k = covers, distance, scenario, scenario.k
         self.sweeps, self.sideways = sweeps, sideways
-        from scipy import sparse  # here, not at import: every learner imports this module, few search
-
+        self.room = np.ones(len(covers), dtype=np.int64) if room is None else room
         self.cover_int = covers.astype(np.int16)
-        self.coverable = self.cover_int.sum(0) >= self.k  # (m,) the targets enough cells cover to k-cover
-        self.cover_float = sparse.csr_array(covers.astype(np.float64))  # a cell covers a few targets of many
-        self.gains = _gains(scenario, covers.shape[1])
+        self.coverable = self.room @ self.cover_int >= self.k  # (m,) the targets enough cells cover to k-cover
+        self.cover_float = covers.astype(np.float64)
+        self.added = _added(scenario)
 
     def weights(self, degree: NDArray[np.int16]) -> NDArray[np.float64]:
         """(m, 3) what covering each target adds to a plan whose degrees are ``degree`` (m,): a k-covered
         target, reward per step (less the constant penalty), progress."""
-        completes = (degree == self.k - 1).astype(np.float64)
-        reward = self.gains[0] * (degree == 0) + self.gains[1] * completes
-        return np.stack([completes, reward, (degree < self.k).astype(np.float64)], 1)
+        return self.added[np.minimum(degree, self.k)]
 
     def rated(self, degree: NDArray[np.int16]) -> tuple[NDArray[np.float64], ...]:
         """What each cell adds to a plan whose degrees are ``degree``: the three keys, each (C,)."""
@@ -227,17 +256,22 @@ class _Search:
         for _ in range(sweeps):
             if best[0] >= coverable:
                 break
+            held = self.held(plan)
             for i in range(n):
                 here = int(plan[i])
                 without = degree - self.cover_int[here]
                 value = self.cover_float @ (weight * counted[np.minimum(without, k)])
                 own = value[here]
-                value[plan] = -np.inf
+                held[here] -= 1
+                value[held >= self.room] = -np.inf
+                held[here] += 1
                 top = value.max()
                 if top <= own + _slack(top):
                     continue
                 rows = np.flatnonzero(value >= top - _slack(top))
                 plan[i] = rows[np.argmin(self.distance[i, rows])]
+                held[here] -= 1
+                held[plan[i]] += 1
                 degree = without + self.cover_int[plan[i]]
             merit = self.merit(plan)
             stale += 1
@@ -267,7 +301,8 @@ class _Search:
             short = np.flatnonzero((self.cover_int[plan].sum(0) < self.k) & self.coverable)
             if len(short) == 0:
                 break
-            free = np.setdiff1d(np.flatnonzero(self.covers[:, rng.choice(short)]), plan)
+            covering = np.flatnonzero(self.covers[:, rng.choice(short)])
+            free = np.repeat(covering, (self.room - self.held(plan))[covering])
             movers = rng.choice(n, size=min(KICKED, n), replace=False)
             if len(free) < len(movers):
                 continue
@@ -279,20 +314,23 @@ class _Search:
                 plan, best, idle = tried, merit, 0
         return plan
 
+    def held(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
+        """(rows,) how many UAVs of ``plan`` each row holds."""
+        return np.bincount(plan, minlength=len(self.covers))
+
     def climb(self, plan: NDArray[np.int64]) -> NDArray[np.int64]:
         """Single moves, each UAV in turn to the free cell that rates best, until a sweep moves none."""
         plan = plan.copy()
         degree = self.cover_int[plan].sum(0)
-        free = np.ones(len(self.covers), dtype=bool)
-        free[plan] = False
+        held = self.held(plan)
         for _ in range(self.sweeps):
             moved = False
             for i in range(len(plan)):
                 here = int(plan[i])
                 without = degree - self.cover_int[here]
-                free[here] = True
-                best = self.best_cell(without, free, i)
-                free[best] = False
+                held[here] -= 1
+                best = self.best_cell(without, held < self.room, i)
+                held[best] += 1
                 if best != here:
                     moved = True
                     plan[i], degree = best, without + self.cover_int[best]
@@ -306,35 +344,33 @@ class _Search:
         on the free covering cell that rates best. None where too few free cells cover it."""
         plan = plan.copy()
         degree = self.cover_int[plan].sum(0)
-        free = np.ones(len(self.covers), dtype=bool)
-        free[plan] = False
-        if int((self.covers[:, target] & free).sum()) < self.k - int(degree[target]):
+        held = self.held(plan)
+        if int((self.room - held)[self.covers[:, target]].sum()) < self.k - int(degree[target]):
             return None
         for _ in range(self.k - int(degree[target])):
             movable = np.flatnonzero(~self.covers[plan, target])
             if len(movable) == 0:
                 return None
-            lost = [self._loss(degree - self.cover_int[plan[u]], plan[u]) for u in movable]
+            lost = (self.cover_float[plan[movable]] @ self.weights(np.maximum(degree - 1, 0))).tolist()
             u = int(movable[min(range(len(movable)), key=lambda j: lost[j])])
             degree = degree - self.cover_int[plan[u]]
-            free[plan[u]] = True
-            cell = self.best_cell(degree, self.covers[:, target] & free, u)
-            plan[u], free[cell] = cell, False
+            held[plan[u]] -= 1
+            cell = self.best_cell(degree, self.covers[:, target] & (held < self.room), u)
+            plan[u] = cell
+            held[cell] += 1
             degree = degree + self.cover_int[cell]
         return plan
 
-    def _loss(self, without: NDArray[np.int16], cell: int) -> tuple[float, ...]:
-        """What a UAV on ``cell`` adds to the others' degrees ``without``."""
-        return tuple(float(v) for v in self.covers[cell] @ self.weights(without))
 
-
-def _gains(scenario: Scenario, m: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per target, what being covered at all adds to the step reward, and what k-covered adds on top
-    (the constant penalty of uncovered targets is left out: it does not change which plan is better)."""
-    return (
-        np.full(m, scenario.reward_partial - scenario.penalty_uncovered),
-        np.full(m, scenario.reward_k - scenario.reward_partial),
-    )
+def _added(scenario: Scenario) -> NDArray[np.float64]:
+    """(k + 1, 3) what one more UAV on a target that has d of them (d < k, or k for k and more) adds: a
+    k-covered target, reward per step (being covered at all, then k-covered; the constant penalty of
+    uncovered targets is left out, as it does not change which plan is better), progress."""
+    d = np.arange(scenario.k + 1)
+    completes = (d == scenario.k - 1).astype(np.float64)
+    covered = (d == 0) * (scenario.reward_partial - scenario.penalty_uncovered)
+    reward = covered + completes * (scenario.reward_k - scenario.reward_partial)
+    return np.stack([completes, reward, (d < scenario.k).astype(np.float64)], 1)
 
 
 def _better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
@@ -345,6 +381,6 @@ def _better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     return False
 
 
-def _slack(*values: float) -> float:
+def _slack(x: float, y: float = 0.0) -> float:
     """How far apart two float sums of the same terms may lie and still count as equal."""
-    return 1e-9 * max(1.0, *(abs(v) for v in values))
+    return 1e-9 * max(1.0, abs(x), abs(y))
