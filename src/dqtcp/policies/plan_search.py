@@ -133,10 +133,8 @@ def improve(
 
 def _nearest(distance: NDArray[np.int64], set_of: NDArray[np.int64], count: int) -> NDArray[np.int64]:
     """(n, S) each UAV's steps to the nearest cell of each set."""
-    out = np.full((len(distance), count), np.iinfo(np.int64).max, dtype=np.int64)
-    for i in range(len(distance)):
-        np.minimum.at(out[i], set_of, distance[i])
-    return out
+    order = np.argsort(set_of, kind="stable")
+    return np.minimum.reduceat(distance[:, order], np.searchsorted(set_of[order], np.arange(count)), axis=1)
 
 
 def _cells_of(plan: NDArray[np.int64], set_of: NDArray[np.int64], distance: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -262,9 +260,9 @@ class _Search:
                 without = degree - self.cover_int[here]
                 value = self.cover_float @ (weight * counted[np.minimum(without, k)])
                 own = value[here]
-                held[here] -= 1
-                value[held >= self.room] = -np.inf
-                held[here] += 1
+                full = held >= self.room
+                full[here] = False  # its own row has room for it
+                value[full] = -np.inf
                 top = value.max()
                 if top <= own + _slack(top):
                     continue
